@@ -1,0 +1,43 @@
+# SwarmTouch top-level build. The two commands a user needs:
+#   make demo   set up everything, then run the whole system in simulation
+#   make test   set up everything, then run every test (Python, native firmware, AVR build, simavr)
+# Both are idempotent: they only redo the steps whose inputs changed.
+
+PYTHON ?= python3
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash native-tests clean
+
+all: test
+
+setup: sysdeps venv
+
+sysdeps:
+	@scripts/ensure-system-packages
+
+venv: $(STAMP)
+
+# Reinstall when the package metadata changes; an editable install picks up code edits by itself.
+$(STAMP): pyproject.toml
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -e '.[dev]'
+	@touch $@
+
+demo: setup
+	$(VENV)/bin/swarmtouch demo
+
+test: setup
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+# Regenerate the protocol code from protocol/swarmtouch.toml (commit the result).
+generate:
+	$(PYTHON) protocol/generate.py
+
+check-generated:
+	$(PYTHON) protocol/generate.py --check
+
+clean:
+	rm -rf build .pytest_cache

@@ -1,0 +1,1 @@
+"""Simulators for SwarmTouch: everything the host talks to, so the system runs without hardware."""
