@@ -23,12 +23,12 @@ sys.path.insert(0, str(HERE))
 from gen import emit_cpp, emit_python, vectors  # noqa: E402
 from gen.model import Spec, SpecError, load  # noqa: E402
 
-SPEC = HERE / "swarmtouch.toml"
-OUTPUTS = {
-    "cpp": ROOT / "firmware/glove/include/swarmtouch_protocol.h",
-    "python": ROOT / "host/swarmtouch/protocol.py",
-    "vectors": HERE / "vectors.json",
-    "cpp_vectors": ROOT / "firmware/glove/test/test_protocol/protocol_vectors.inc",
+SPEC_PATH = "protocol/swarmtouch.toml"
+OUTPUT_PATHS = {
+    "cpp": "firmware/glove/include/swarmtouch_protocol.h",
+    "python": "host/swarmtouch/protocol.py",
+    "vectors": "protocol/vectors.json",
+    "cpp_vectors": "firmware/glove/test/test_protocol/protocol_vectors.inc",
 }
 
 
@@ -68,16 +68,18 @@ def render(spec: Spec) -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--check", action="store_true", help="fail if a generated file differs from the spec")
-    parser.add_argument("--spec", type=Path, default=SPEC, help="spec to read (default: protocol/swarmtouch.toml)")
+    parser.add_argument("--root", type=Path, default=ROOT, help="repository to read the spec from and write to")
     args = parser.parse_args(argv)
+    root = args.root.resolve()
     try:
-        spec = load(args.spec)
+        spec = load(root / SPEC_PATH)
     except SpecError as exc:
         print(f"protocol spec error: {exc}", file=sys.stderr)
         return 2
     texts = render(spec)
     stale = []
-    for key, path in OUTPUTS.items():
+    for key, relative in OUTPUT_PATHS.items():
+        path = root / relative
         current = path.read_text() if path.exists() else None
         if current == texts[key]:
             continue
@@ -90,9 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         else:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(texts[key])
-            print(f"wrote {path.relative_to(ROOT)}")
+            print(f"wrote {relative}")
     if stale:
-        names = ", ".join(str(p.relative_to(ROOT)) for p in stale)
+        names = ", ".join(str(p.relative_to(root)) for p in stale)
         print(
             f"stale generated protocol code: {names}\n"
             "Generated files are never edited by hand: change protocol/swarmtouch.toml, run `make generate`, commit both.",

@@ -7,6 +7,7 @@ has one unambiguous reason to be dropped.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import random
 import struct
@@ -50,8 +51,8 @@ def _value(ftype: FieldType, mode: str, rng: random.Random, gen: types.ModuleTyp
 
 def _plain(value):
     """A message or struct as JSON-ready data."""
-    if hasattr(value, "__dataclass_fields__"):
-        return {k: _plain(getattr(value, k)) for k in value.__dataclass_fields__}
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
     return value
@@ -94,7 +95,7 @@ def build(spec: Spec, gen: types.ModuleType) -> dict:
         ("shorter_than_a_frame", wire(b"\x01\x02\x03\x04\x05"), "BAD_LENGTH", "to_glove"),
         ("payload_too_short_for_play", wire(raw_frame(spec.schema_hash, 1, play.MSG_ID, play_payload[:-1])), "BAD_LENGTH", "to_glove"),
         ("payload_too_long_for_play", wire(raw_frame(spec.schema_hash, 1, play.MSG_ID, play_payload + b"\x00")), "BAD_LENGTH", "to_glove"),
-        ("step_count_over_max", wire(raw_frame(spec.schema_hash, 1, 0x12, bytes([0, max_steps + 1]) + step_bytes * (max_steps + 1))), "BAD_LENGTH", "to_glove"),
+        ("step_count_over_max", wire(raw_frame(spec.schema_hash, 1, 0x12, bytes([0, max_steps + 1]) + step_bytes)), "BAD_LENGTH", "to_glove"),
         ("cobs_block_past_end", "0005112200", "BAD_COBS", "to_glove"),
         ("oversize", "00" + "55" * (spec.max_encoded_frame_bytes + 1) + "00", "OVERSIZE", "to_glove"),
         ("foreign_schema", wire(raw_frame(spec.schema_hash ^ 0x5A5A0001, 1, play.MSG_ID, play_payload)), "BAD_SCHEMA", "to_glove"),
@@ -104,6 +105,13 @@ def build(spec: Spec, gen: types.ModuleType) -> dict:
     assert gen.MESSAGES_BY_ID[0x12].__name__ == "DefinePattern"
     assert 0x7F not in gen.MESSAGES_BY_ID and 0x55 not in gen.UNIVERSAL_BY_ID
     invalid_vectors = [{"name": n, "hex": h, "error": e, "direction": d} for n, h, e, d in invalid]
+    for v in invalid_vectors:  # each must be dropped by the generated Python for its stated reason
+        try:
+            gen.decode_frame(bytes.fromhex(v["hex"])[1:-1])
+        except gen.FrameError as exc:
+            assert exc.reason.name == v["error"], f"vector {v['name']}: {exc.reason.name}, expected {v['error']}"
+        else:
+            raise AssertionError(f"vector {v['name']} decoded, expected {v['error']}")
 
     # A stream: garbage, a frame, a garbled frame, another frame, then half a frame.
     rng = random.Random("stream")

@@ -170,7 +170,7 @@ inline size_t frame_payload(uint32_t schema_hash, uint8_t seq, uint8_t msg_id, c
 /// Encode message @p m as a complete wire frame into @p out (MAX_WIRE_FRAME_BYTES).
 template <class Message>
 inline size_t encode_frame(const Message& m, uint8_t seq, uint8_t* out) {
-  uint8_t payload[Message::MAX_SIZE > 0 ? Message::MAX_SIZE : 1];
+  uint8_t payload[Message::MAX_SIZE > 0 ? Message::MAX_SIZE : 1] = {};
   const uint8_t n = encode(m, payload);
   return frame_payload(Message::UNIVERSAL ? UNIVERSAL_SCHEMA_HASH : SCHEMA_HASH, seq, Message::ID, payload, n, out);
 }

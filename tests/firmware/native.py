@@ -1,0 +1,68 @@
+"""Build the firmware's native doctest binaries and expose every doctest case to pytest.
+
+Each doctest case becomes one pytest test, so the run's closing summary line counts native
+firmware tests too. Each case runs in its own process: a sanitizer abort fails only that case.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+GLOVE = ROOT / "firmware" / "glove"
+BUILD = ROOT / "build"
+NATIVE = BUILD / "native"
+
+
+class NativeBuildError(RuntimeError):
+    """The native firmware tests did not build; the message carries the compiler output."""
+
+
+@dataclass(frozen=True)
+class DoctestCase:
+    binary: Path
+    name: str
+    source: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.binary.name}::{self.name}"
+
+
+def make(target: str) -> None:
+    """Run ``make -C firmware/glove TARGET``; raise with the output if it fails."""
+    result = subprocess.run(
+        ["make", "-s", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
+        capture_output=True, text=True,
+    )
+    if result.returncode != 0:
+        raise NativeBuildError(f"make {target} failed:\n{result.stdout}\n{result.stderr}")
+
+
+def list_cases() -> list[DoctestCase]:
+    """Build every native test binary and list its doctest cases."""
+    make("native-tests")
+    cases: list[DoctestCase] = []
+    for binary in sorted(NATIVE.glob("test_*")):
+        out = subprocess.run([str(binary), "--list-test-cases", "--reporters=xml"], capture_output=True, text=True, check=True)
+        for node in ET.fromstring(out.stdout).iter("TestCase"):
+            name = node.get("name", "")
+            if any(c in name for c in ",*?\\"):
+                raise NativeBuildError(f"doctest case name {name!r} in {binary.name} must not contain , * ? or \\ (they are filter syntax)")
+            cases.append(DoctestCase(binary, name, f"{node.get('filename')}:{node.get('line')}"))
+    names = [c.id for c in cases]
+    duplicates = {n for n in names if names.count(n) > 1}
+    if duplicates:
+        raise NativeBuildError(f"duplicate doctest case names: {sorted(duplicates)}")
+    return cases
+
+
+def run_case(case: DoctestCase, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
+    """Run one doctest case by exact name."""
+    return subprocess.run(
+        [str(case.binary), f"--test-case={case.name}", "--no-intro", "--no-version"],
+        capture_output=True, text=True, timeout=timeout_s,
+    )
