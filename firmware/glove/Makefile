@@ -47,7 +47,7 @@ OWN_WARN    := -Wall -Wextra -Werror
 AVR_LDFLAGS := -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections -mmcu=$(MCU)
 
 ARDUINO_C   := $(wildcard $(CORE_DIR)/*.c)
-ARDUINO_CPP := $(filter-out $(CORE_DIR)/main.cpp,$(wildcard $(CORE_DIR)/*.cpp))
+ARDUINO_CPP := $(wildcard $(CORE_DIR)/*.cpp)
 ARDUINO_S   := $(wildcard $(CORE_DIR)/*.S)
 ARDUINO_OBJ := $(patsubst $(CORE_DIR)/%,$(UNO_BUILD)/arduino/%.o,$(ARDUINO_C) $(ARDUINO_CPP) $(ARDUINO_S))
 FW_SRCS     := src/main.cpp $(CORE_SRCS)

@@ -1,0 +1,247 @@
+#include "core/glove.h"
+
+#include <string.h>
+
+namespace swarmtouch {
+namespace glove {
+
+using proto::DropReason;
+using proto::EventKind;
+using proto::FrameView;
+using proto::NackReason;
+
+Glove::Glove(MotorOutput& motors, ByteSink& out, Storage& storage)
+    : out_(out),
+      storage_(storage),
+      library_(calibration_),
+      player_(motors, library_),
+      now_ms_(0),
+      last_valid_ms_(0),
+      link_alive_(false),
+      tx_seq_(0) {
+  memset(&counters_, 0, sizeof counters_);
+}
+
+void Glove::begin(uint32_t now_ms) {
+  now_ms_ = now_ms;
+  loadCalibration(storage_, calibration_);
+  player_.stop();
+}
+
+void Glove::onByte(uint8_t byte, uint32_t now_ms) {
+  now_ms_ = now_ms;
+  switch (reader_.feed(byte)) {
+    case FrameReader::Result::NONE:
+      return;
+    case FrameReader::Result::DROPPED:
+      countDrop(reader_.lastDrop());
+      // The CRC held, so this is a peer built from another spec: tell it who we are.
+      if (reader_.lastDrop() == DropReason::BAD_SCHEMA) sendIdentity();
+      return;
+    case FrameReader::Result::FRAME:
+      handleFrame(reader_.frame());
+      return;
+  }
+}
+
+void Glove::handleFrame(const FrameView& f) {
+  const DropReason reason = proto::dispatch_to_glove(f, *this);
+  if (reason == DropReason::NONE) {
+    ++counters_.frames_ok;
+    last_valid_ms_ = now_ms_;
+    link_alive_ = true;
+    return;
+  }
+  countDrop(reason);
+  // Header and CRC are good, so seq and id are trustworthy: say why it was refused.
+  nack(f, reason == DropReason::UNKNOWN_ID ? NackReason::UNKNOWN_MESSAGE : NackReason::BAD_PAYLOAD);
+}
+
+void Glove::countDrop(DropReason reason) {
+  switch (reason) {
+    case DropReason::BAD_COBS: ++counters_.bad_cobs; break;
+    case DropReason::BAD_LENGTH: ++counters_.bad_length; break;
+    case DropReason::OVERSIZE: ++counters_.oversize; break;
+    case DropReason::BAD_CRC: ++counters_.bad_crc; break;
+    case DropReason::BAD_SCHEMA: ++counters_.bad_schema; break;
+    case DropReason::UNKNOWN_ID: ++counters_.unknown_id; break;
+    case DropReason::NONE: break;
+  }
+}
+
+void Glove::tick(uint32_t now_ms) {
+  now_ms_ = now_ms;
+  if (link_alive_ && static_cast<uint32_t>(now_ms - last_valid_ms_) >= proto::WATCHDOG_TIMEOUT_MS) {
+    link_alive_ = false;
+    ++counters_.watchdog_stops;
+    const uint8_t was = player_.pattern();
+    player_.stop();
+    event(EventKind::WATCHDOG, was);
+    return;
+  }
+  const uint8_t pattern = player_.pattern();
+  if (player_.tick(now_ms)) event(EventKind::FINISHED, pattern);
+}
+
+bool Glove::mayPreempt(const FrameView& f, uint8_t priority) {
+  if (player_.playing() && priority < player_.priority()) {
+    nack(f, NackReason::LOWER_PRIORITY);
+    return false;
+  }
+  if (player_.playing()) event(EventKind::PREEMPTED, player_.pattern());
+  return true;
+}
+
+void Glove::on(const FrameView&, const proto::Identify&) { sendIdentity(); }
+
+void Glove::on(const FrameView&, const proto::Heartbeat&) {}
+
+void Glove::on(const FrameView&, const proto::Ping& m) {
+  proto::Pong pong;
+  pong.nonce = m.nonce;
+  send(pong);
+}
+
+void Glove::on(const FrameView&, const proto::GetStatus&) {
+  proto::Status s;
+  s.fw_major = proto::FIRMWARE_VERSION_MAJOR;
+  s.fw_minor = proto::FIRMWARE_VERSION_MINOR;
+  s.fw_patch = proto::FIRMWARE_VERSION_PATCH;
+  s.schema_hash = proto::SCHEMA_HASH;
+  s.uptime_ms = now_ms_;
+  s.pattern = player_.pattern();
+  s.priority = player_.priority();
+  s.calibration_source = static_cast<uint8_t>(calibration_.source);
+  s.frames_ok = counters_.frames_ok;
+  s.bad_cobs = counters_.bad_cobs;
+  s.bad_length = counters_.bad_length;
+  s.oversize = counters_.oversize;
+  s.bad_crc = counters_.bad_crc;
+  s.bad_schema = counters_.bad_schema;
+  s.unknown_id = counters_.unknown_id;
+  s.nacks = counters_.nacks;
+  s.watchdog_stops = counters_.watchdog_stops;
+  send(s);
+}
+
+void Glove::on(const FrameView& f, const proto::Play& m) {
+  if (m.pattern == proto::pattern_id::NONE) {  // "play nothing": a stop that respects priority
+    if (!mayPreempt(f, m.priority)) return;
+    player_.stop();
+    ack(f);
+    return;
+  }
+  const uint8_t refused = library_.check(m.pattern);
+  if (refused) {
+    nack(f, static_cast<NackReason>(refused));
+    return;
+  }
+  if (!mayPreempt(f, m.priority)) return;
+  player_.start(m.pattern, m.repeat, m.priority, calibration_.kick_ms, now_ms_);
+  ack(f);
+  event(EventKind::STARTED, m.pattern);
+}
+
+void Glove::on(const FrameView& f, const proto::Stop&) {
+  const uint8_t was = player_.pattern();
+  const bool playing = player_.playing();
+  player_.stop();
+  ack(f);
+  if (playing) event(EventKind::STOPPED, was);
+}
+
+void Glove::on(const FrameView& f, const proto::DefinePattern& m) {
+  const uint8_t slot_id = static_cast<uint8_t>(proto::CUSTOM_PATTERN_BASE + m.slot);
+  // Never change a pattern under the player's feet.
+  if (player_.playing() && player_.pattern() == slot_id && m.slot < proto::MAX_CUSTOM_PATTERNS) {
+    player_.stop();
+    event(EventKind::STOPPED, slot_id);
+  }
+  const uint8_t refused = library_.define(m);
+  if (refused) {
+    nack(f, static_cast<NackReason>(refused));
+    return;
+  }
+  ack(f);
+}
+
+void Glove::on(const FrameView& f, const proto::TestMotor& m) {
+  if (m.motor >= proto::MOTOR_COUNT || m.duration_ms == 0) {
+    nack(f, NackReason::BAD_ARGUMENT);
+    return;
+  }
+  if (!mayPreempt(f, m.priority)) return;
+  player_.startRaw(m.motor, m.duty, m.duration_ms, m.priority, now_ms_);
+  ack(f);
+  event(EventKind::STARTED, proto::pattern_id::TEST_MOTOR);
+}
+
+void Glove::on(const FrameView& f, const proto::SetCalibration& m) {
+  if (m.kick_ms > proto::MAX_KICK_MS || m.save > 1) {
+    nack(f, NackReason::BAD_ARGUMENT);
+    return;
+  }
+  memcpy(calibration_.duty, m.duty, sizeof calibration_.duty);
+  calibration_.kick_ms = m.kick_ms;
+  calibration_.source = proto::CalibrationSource::HOST;
+  if (m.save) {
+    if (!saveCalibration(storage_, calibration_)) {
+      nack(f, NackReason::STORAGE_FAILED);
+      return;
+    }
+    calibration_.source = proto::CalibrationSource::EEPROM;
+  }
+  ack(f);
+}
+
+void Glove::on(const FrameView&, const proto::GetCalibration&) {
+  proto::Calibration c;
+  memcpy(c.duty, calibration_.duty, sizeof c.duty);
+  c.kick_ms = calibration_.kick_ms;
+  c.source = static_cast<uint8_t>(calibration_.source);
+  send(c);
+}
+
+void Glove::ack(const FrameView& f) {
+  proto::Ack a;
+  a.seq = f.seq;
+  a.msg_id = f.msg_id;
+  send(a);
+}
+
+void Glove::nack(const FrameView& f, NackReason reason) {
+  ++counters_.nacks;
+  proto::Nack n;
+  n.seq = f.seq;
+  n.msg_id = f.msg_id;
+  n.reason = static_cast<uint8_t>(reason);
+  send(n);
+}
+
+void Glove::event(EventKind kind, uint8_t pattern) {
+  proto::Event e;
+  e.kind = static_cast<uint8_t>(kind);
+  e.pattern = pattern;
+  e.uptime_ms = now_ms_;
+  send(e);
+}
+
+void Glove::sendIdentity() {
+  proto::Identity id;
+  id.schema_hash = proto::SCHEMA_HASH;
+  id.protocol_version = proto::PROTOCOL_VERSION;
+  id.fw_major = proto::FIRMWARE_VERSION_MAJOR;
+  id.fw_minor = proto::FIRMWARE_VERSION_MINOR;
+  id.fw_patch = proto::FIRMWARE_VERSION_PATCH;
+  send(id);
+}
+
+template <class Message>
+void Glove::send(const Message& m) {
+  uint8_t wire[proto::MAX_WIRE_FRAME_BYTES];
+  const size_t n = proto::encode_frame(m, tx_seq_++, wire);
+  out_.write(wire, static_cast<uint8_t>(n));
+}
+
+}  // namespace glove
+}  // namespace swarmtouch

@@ -1,0 +1,89 @@
+/// @file
+/// The glove's application logic: frames in, patterns on the motors, replies out, watchdog.
+/// Pure C++ over the hardware interfaces; the board, the native tests and the emulator all run it.
+#ifndef SWARMTOUCH_GLOVE_GLOVE_H
+#define SWARMTOUCH_GLOVE_GLOVE_H
+
+#include "core/calibration.h"
+#include "core/frame_reader.h"
+#include "core/hardware.h"
+#include "core/pattern_library.h"
+#include "core/player.h"
+#include "swarmtouch_protocol.h"
+
+namespace swarmtouch {
+namespace glove {
+
+/// Frame outcomes, as reported in Status.
+struct Counters {
+  uint32_t frames_ok;
+  uint32_t bad_cobs;
+  uint32_t bad_length;
+  uint32_t oversize;
+  uint32_t bad_crc;
+  uint32_t bad_schema;
+  uint32_t unknown_id;
+  uint32_t nacks;
+  uint32_t watchdog_stops;
+};
+
+/// The whole glove. Call begin() once, onByte() for every received byte and tick() as often as
+/// possible (every loop iteration; at least every millisecond for exact edges).
+class Glove {
+ public:
+  Glove(MotorOutput& motors, ByteSink& out, Storage& storage);
+
+  /// Load the calibration (or defaults) and turn the motors off.
+  void begin(uint32_t now_ms);
+  /// Feed one byte received from the host at @p now_ms.
+  void onByte(uint8_t byte, uint32_t now_ms);
+  /// Advance patterns and the link watchdog to @p now_ms.
+  void tick(uint32_t now_ms);
+
+  const Counters& counters() const { return counters_; }
+  const Calibration& calibration() const { return calibration_; }
+  const Player& player() const { return player_; }
+
+  /// @name Message handlers (called by proto::dispatch_to_glove)
+  ///@{
+  void on(const proto::FrameView& f, const proto::Identify& m);
+  void on(const proto::FrameView& f, const proto::Heartbeat& m);
+  void on(const proto::FrameView& f, const proto::Ping& m);
+  void on(const proto::FrameView& f, const proto::GetStatus& m);
+  void on(const proto::FrameView& f, const proto::Play& m);
+  void on(const proto::FrameView& f, const proto::Stop& m);
+  void on(const proto::FrameView& f, const proto::DefinePattern& m);
+  void on(const proto::FrameView& f, const proto::TestMotor& m);
+  void on(const proto::FrameView& f, const proto::SetCalibration& m);
+  void on(const proto::FrameView& f, const proto::GetCalibration& m);
+  ///@}
+
+ private:
+  void handleFrame(const proto::FrameView& f);
+  void countDrop(proto::DropReason reason);
+  /// Whether a command of @p priority may replace what is playing; nacks it if not.
+  bool mayPreempt(const proto::FrameView& f, uint8_t priority);
+  void ack(const proto::FrameView& f);
+  void nack(const proto::FrameView& f, proto::NackReason reason);
+  void event(proto::EventKind kind, uint8_t pattern);
+  void sendIdentity();
+  template <class Message>
+  void send(const Message& m);
+
+  ByteSink& out_;
+  Storage& storage_;
+  Calibration calibration_;
+  PatternLibrary library_;
+  Player player_;
+  FrameReader reader_;
+  Counters counters_;
+  uint32_t now_ms_;
+  uint32_t last_valid_ms_;
+  bool link_alive_;  // a valid frame arrived and the watchdog has not tripped since
+  uint8_t tx_seq_;
+};
+
+}  // namespace glove
+}  // namespace swarmtouch
+
+#endif  // SWARMTOUCH_GLOVE_GLOVE_H

@@ -1,0 +1,47 @@
+/// @file
+/// The thin interfaces between the glove's logic and its hardware. The board implements them
+/// with PWM, the UART and EEPROM; native tests with recorders; the emulator with JSON lines.
+#ifndef SWARMTOUCH_GLOVE_HARDWARE_H
+#define SWARMTOUCH_GLOVE_HARDWARE_H
+
+#include <stdint.h>
+
+namespace swarmtouch {
+namespace glove {
+
+/// Drives the vibration motors.
+class MotorOutput {
+ public:
+  /// Set motor @p motor (0 = thumb .. MOTOR_COUNT-1) to PWM duty @p duty (0 off .. 255 full).
+  virtual void setDuty(uint8_t motor, uint8_t duty) = 0;
+
+ protected:
+  ~MotorOutput() {}
+};
+
+/// Carries reply bytes to the host.
+class ByteSink {
+ public:
+  /// Send @p n bytes; may block until they fit the transmit buffer.
+  virtual void write(const uint8_t* data, uint8_t n) = 0;
+
+ protected:
+  ~ByteSink() {}
+};
+
+/// Persistent storage that survives power-off.
+class Storage {
+ public:
+  /// Read @p n bytes at @p address.
+  virtual void read(uint16_t address, uint8_t* data, uint8_t n) = 0;
+  /// Write @p n bytes at @p address (on EEPROM this blocks ~3.4 ms per changed byte).
+  virtual void write(uint16_t address, const uint8_t* data, uint8_t n) = 0;
+
+ protected:
+  ~Storage() {}
+};
+
+}  // namespace glove
+}  // namespace swarmtouch
+
+#endif  // SWARMTOUCH_GLOVE_HARDWARE_H

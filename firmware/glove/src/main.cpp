@@ -1,0 +1,69 @@
+// Board glue for the Arduino UNO: UART, PWM on the spec's pins, millis() and EEPROM.
+// Everything else lives in core/, which never touches the hardware.
+#include <Arduino.h>
+#include <avr/eeprom.h>
+
+#include "core/glove.h"
+
+namespace {
+
+using swarmtouch::glove::ByteSink;
+using swarmtouch::glove::Glove;
+using swarmtouch::glove::MotorOutput;
+using swarmtouch::glove::Storage;
+namespace proto = swarmtouch::proto;
+
+class PwmMotors : public MotorOutput {
+ public:
+  // analogWrite turns 0 and 255 into plain LOW/HIGH, anything else into the timer's PWM.
+  void setDuty(uint8_t motor, uint8_t duty) override { analogWrite(proto::MOTOR_PINS[motor], duty); }
+};
+
+class SerialSink : public ByteSink {
+ public:
+  void write(const uint8_t* data, uint8_t n) override { Serial.write(data, n); }
+};
+
+class EepromStorage : public Storage {
+ public:
+  void read(uint16_t address, uint8_t* data, uint8_t n) override {
+    eeprom_read_block(data, reinterpret_cast<const void*>(address), n);
+  }
+  // update, not write: unchanged bytes are not rewritten, sparing EEPROM wear and time.
+  void write(uint16_t address, const uint8_t* data, uint8_t n) override {
+    eeprom_update_block(data, reinterpret_cast<void*>(address), n);
+  }
+};
+
+PwmMotors motors;
+SerialSink sink;
+EepromStorage storage;
+Glove glove(motors, sink, storage);
+
+// Arduino's init() leaves Timer1 and Timer2 in phase-correct PWM (~490 Hz) and Timer0 in fast
+// PWM (~977 Hz, also millis()). Put Timer1 and Timer2 in 8-bit fast PWM with the same /64
+// prescaler so every motor gets the same carrier, and because simavr does not model
+// phase-correct PWM.
+void useFastPwmEverywhere() {
+  TCCR1A = _BV(WGM10);                         // fast PWM 8-bit (mode 5) with WGM12 below
+  TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10);  // clk/64
+  TCCR2A = _BV(WGM21) | _BV(WGM20);            // fast PWM (mode 3)
+  TCCR2B = _BV(CS22);                          // clk/64 (Timer2's prescaler bits differ)
+}
+
+}  // namespace
+
+void setup() {
+  for (uint8_t m = 0; m < proto::MOTOR_COUNT; ++m) {
+    digitalWrite(proto::MOTOR_PINS[m], LOW);
+    pinMode(proto::MOTOR_PINS[m], OUTPUT);
+  }
+  useFastPwmEverywhere();
+  Serial.begin(proto::UART_BAUD);
+  glove.begin(millis());
+}
+
+void loop() {
+  while (Serial.available() > 0) glove.onByte(static_cast<uint8_t>(Serial.read()), millis());
+  glove.tick(millis());
+}
