@@ -293,7 +293,7 @@ inline size_t frame_payload(uint32_t schema_hash, uint8_t seq, uint8_t msg_id, c
   w.u32(schema_hash);
   w.u8(seq);
   w.u8(msg_id);
-  memcpy(w.p, payload, payload_len);
+  if (payload_len) memcpy(w.p, payload, payload_len);
   w.p += payload_len;
   w.u16(crc16(raw, static_cast<size_t>(w.p - raw)));
   out[0] = 0;

@@ -67,7 +67,8 @@ void Player::stop() {
 void Player::enterStep(uint8_t index) {
   step_index_ = index;
   library_.step(pattern_, index, step_);
-  enterPhase(Phase::KICK);
+  // A zero-length kick would still flash full duty for an instant: skip the phase instead.
+  enterPhase(kick_ms_ ? Phase::KICK : Phase::ON);
 }
 
 void Player::enterPhase(Phase phase) {
