@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash native-tests clean
+.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash clean
 
 all: test
 
@@ -38,6 +38,13 @@ generate:
 
 check-generated:
 	$(PYTHON) protocol/generate.py --check
+
+# Glove firmware for the Arduino UNO with Debian's toolchain (see firmware/glove/README.md).
+firmware: sysdeps
+	$(MAKE) -C firmware/glove uno BUILD=$(CURDIR)/build
+
+flash: sysdeps
+	$(MAKE) -C firmware/glove flash BUILD=$(CURDIR)/build PORT=$(PORT)
 
 clean:
 	rm -rf build .pytest_cache
