@@ -35,7 +35,7 @@ class DoctestCase:
 def make(target: str) -> None:
     """Run ``make -C firmware/glove TARGET``; raise with the output if it fails."""
     result = subprocess.run(
-        ["make", "-s", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
+        ["make", "-s", "-j2", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
         capture_output=True, text=True,
     )
     if result.returncode != 0:

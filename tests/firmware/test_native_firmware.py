@@ -6,12 +6,18 @@ import re
 
 import pytest
 
-from native import DoctestCase, list_cases, run_case
+from native import DoctestCase, NativeBuildError, list_cases, run_case
 
-CASES = list_cases()
+# A build failure must fail one test, not abort the whole session at collection.
+try:
+    CASES = list_cases()
+    BUILD_ERROR = None
+except NativeBuildError as exc:
+    CASES, BUILD_ERROR = [], str(exc)
 
 
-def test_native_suite_is_not_empty():
+def test_native_firmware_tests_build_and_exist():
+    assert BUILD_ERROR is None, BUILD_ERROR
     assert len(CASES) > 0, "no doctest cases were found in build/native/test_*"
 
 

@@ -62,7 +62,7 @@ TEST_CASE("watchdog does not trip before the host ever spoke") {
   CHECK(g.glove.counters().watchdog_stops == 0);
 }
 
-TEST_CASE("status reports identity, what is playing and every counter") {
+TEST_CASE("status reports identity and what is playing and every counter") {
   GloveFixture g;
   g.send(play(proto::pattern_id::ED, 0, 7));
   const uint8_t garbage[] = {0x13, 0x37, 0x00};
@@ -104,7 +104,7 @@ TEST_CASE("a frame from a host built from another spec is counted and answered w
   CHECK(g.replies.identities[0].schema_hash == proto::SCHEMA_HASH);
 }
 
-TEST_CASE("bad CRC, truncated, oversize and bad COBS frames are counted and not answered") {
+TEST_CASE("bad CRC and truncated and oversize and bad COBS frames are counted and not answered") {
   GloveFixture g;
   std::vector<uint8_t> f = frameOf(play(proto::pattern_id::CD), 1);
   std::vector<uint8_t> bad_crc = f;
