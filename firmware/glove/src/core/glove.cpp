@@ -103,7 +103,7 @@ void Glove::on(const FrameView&, const proto::Ping& m) {
 }
 
 void Glove::on(const FrameView&, const proto::GetStatus&) {
-  proto::Status s;
+  proto::Status s = counters_;
   s.fw_major = proto::FIRMWARE_VERSION_MAJOR;
   s.fw_minor = proto::FIRMWARE_VERSION_MINOR;
   s.fw_patch = proto::FIRMWARE_VERSION_PATCH;
@@ -112,15 +112,6 @@ void Glove::on(const FrameView&, const proto::GetStatus&) {
   s.pattern = player_.pattern();
   s.priority = player_.priority();
   s.calibration_source = static_cast<uint8_t>(calibration_.source);
-  s.frames_ok = counters_.frames_ok;
-  s.bad_cobs = counters_.bad_cobs;
-  s.bad_length = counters_.bad_length;
-  s.oversize = counters_.oversize;
-  s.bad_crc = counters_.bad_crc;
-  s.bad_schema = counters_.bad_schema;
-  s.unknown_id = counters_.unknown_id;
-  s.nacks = counters_.nacks;
-  s.watchdog_stops = counters_.watchdog_stops;
   send(s);
 }
 

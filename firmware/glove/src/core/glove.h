@@ -14,18 +14,9 @@
 namespace swarmtouch {
 namespace glove {
 
-/// Frame outcomes, as reported in Status.
-struct Counters {
-  uint32_t frames_ok;
-  uint32_t bad_cobs;
-  uint32_t bad_length;
-  uint32_t oversize;
-  uint32_t bad_crc;
-  uint32_t bad_schema;
-  uint32_t unknown_id;
-  uint32_t nacks;
-  uint32_t watchdog_stops;
-};
+/// The glove keeps its counters (frames_ok, bad_crc, ..., watchdog_stops) in the Status message
+/// itself, so what it reports and what it counts cannot drift apart.
+typedef proto::Status Counters;
 
 /// The whole glove. Call begin() once, onByte() for every received byte and tick() as often as
 /// possible (every loop iteration; at least every millisecond for exact edges).
