@@ -33,9 +33,10 @@ def _type_name(annotation: Any) -> str:
         return " or ".join(_type_name(a) for a in typing.get_args(annotation))
     if origin is tuple:
         args = typing.get_args(annotation)
+        plural = {float: "numbers", int: "integers", str: "strings", bool: "booleans"}.get(args[0], _type_name(args[0]))
         if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_type_name(args[0])}"
-        return f"a list of {len(args)} {_type_name(args[0])}"
+            return f"a list of {plural}"
+        return f"a list of {len(args)} {plural}"
     if origin in (dict, collections.abc.Mapping):
         return "a table"
     if annotation is type(None):

@@ -84,7 +84,7 @@ def _worker(backend: str, settings: dict[str, str], conn: Any) -> None:
 
         mocap = motioncapture.connect(backend, settings)
     except BaseException as exc:  # report everything: the parent decides what to tell the user
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        conn.send(("error", f"{type(exc).__name__}: {exc}", None))
         return
     conn.send(("connected", None, None))
     while True:

@@ -127,7 +127,10 @@ class MocapScene:
         return self._feed_errors
 
     def models(self) -> list[BodyModel]:
-        """Model definitions of every body seen so far, in id order."""
+        """Model definitions of every body known now (the callback is asked too), in id order."""
+        for name in self._true_poses(0.0):
+            with self._lock:
+                self._id_for(name)
         with self._lock:
             ids = sorted(self._ids.items(), key=lambda item: item[1])
         return [BodyModel(body_id, name, self.config.marker_offsets_m) for name, body_id in ids]

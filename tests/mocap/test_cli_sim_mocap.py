@@ -1,0 +1,48 @@
+"""``swarmtouch sim mocap`` runs the fake Motive server standalone and says how to connect."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import tomllib
+
+from swarmtouch.mocap import open_source
+from swarmtouch_sim.mocap.server import free_udp_port
+
+from mocap_testkit import wait_until
+
+
+def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
+    port = free_udp_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--hand", "sweep", "--rate", "120", "--natnet", "3.1",
+         "--command-port", str(port), "--data-port", "0", "--duration", "20"],
+        stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+    )
+    try:
+        lines = []
+        while not (lines and lines[-1].startswith("Ctrl-C")):
+            lines.append(process.stdout.readline())
+        text = "".join(lines)
+        assert re.search(rf"NatNet 3\.1, unicast\) on 127\.0\.0\.1: command port {port}", text)
+        settings = tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"]
+        source = open_source(settings)
+        try:
+            assert wait_until(lambda: source.stats().frames_received >= 20)
+            assert source.latest().frame.tracked("hand") is not None
+        finally:
+            source.close()
+    finally:
+        process.terminate()
+        process.wait(5)
+
+
+def test_unknown_hand_is_refused_with_the_choices():
+    result = subprocess.run(
+        [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--hand", "zigzag"],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}, timeout=30,
+    )
+    assert result.returncode == 2
+    assert "neither a profile (sweep, figure8, hold) nor an existing file" in result.stdout
