@@ -124,7 +124,8 @@ def test_noise_is_seeded_and_small(make_server, make_natnet_source):
     source = make_natnet_source(server)
     xs = []
     source.add_listener(lambda frame, _: xs.append(frame.bodies["hand"].pos_m[0]))
-    step_and_receive(server, source, 200)
+    for _ in range(10):  # in bursts a socket buffer holds
+        step_and_receive(server, source, 20)
     assert len(xs) == 200
     mean = sum(xs) / len(xs)
     std = math.sqrt(sum((x - mean) ** 2 for x in xs) / len(xs))

@@ -36,6 +36,10 @@ from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource
 
 log = logging.getLogger(__name__)
 
+# Receive buffer asked for on the client's sockets (the kernel caps it at net.core.rmem_max):
+# the default holds only a few dozen small datagrams, which a stall of this process overflows.
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+
 # How often the receive thread wakes when no packet comes, to check for stop and (unicast)
 # let the client send its keep-alive.
 IDLE_WAKE_S = 0.1
@@ -193,6 +197,11 @@ class NatNetSource(MocapSource):
             if self._unknown_ids:
                 self._request_model_def()
 
+    def _interrupt(self) -> None:
+        # update_sync() drains the sockets before it returns, which under a flood of frames is
+        # never; closing the sockets under it ends it.
+        self._disconnect()
+
     def _disconnect(self) -> None:
         if self._client is not None:
             self._client.shutdown()
@@ -204,6 +213,8 @@ class NatNetSource(MocapSource):
         # If a future natnet renames them, fall back to short polling rather than fail.
         sockets = [getattr(client, "_NatNetClient__data_socket", None), getattr(client, "_NatNetClient__command_socket", None)]
         if all(isinstance(s, socket.socket) for s in sockets):
+            for sock in sockets:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)  # type: ignore[union-attr]
             return sockets  # type: ignore[return-value]
         log.warning("natnet client internals changed; polling its sockets every millisecond instead")
         return []
@@ -219,11 +230,9 @@ class NatNetSource(MocapSource):
             time.sleep(0.001)
         try:
             self._client.update_sync()  # type: ignore[union-attr]
-        except (OSError, ValueError) as exc:
-            if not self._stop.is_set():
-                self._count_decode_error()
-                log.debug("natnet: %s", exc)
         except Exception as exc:  # a packet the client cannot parse: count it, keep receiving
+            if self._stop.is_set():
+                return  # the sockets were closed under the client on purpose
             self._count_decode_error()
             log.warning("natnet could not decode a packet from %s: %s: %s", self.config.server_ip, type(exc).__name__, exc)
 

@@ -238,6 +238,8 @@ class MocapSource(ABC):
         self._stop.set()
         with self._cond:
             self._cond.notify_all()
+        if self._started:
+            self._interrupt()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout_s)
             if self._thread.is_alive():
@@ -266,6 +268,9 @@ class MocapSource(ABC):
 
     def _uses_thread(self) -> bool:
         return True
+
+    def _interrupt(self) -> None:
+        """Unblock a receive loop that might not look at ``stop`` soon (close its sockets)."""
 
     def _count_decode_error(self) -> None:
         with self._cond:
