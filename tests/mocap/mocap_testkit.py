@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 from typing import Callable
 
@@ -29,3 +30,15 @@ def step_and_receive(server: FakeMotiveServer, source: MocapSource, count: int =
         f"frame {last} never reached the source; stats {source.stats()}"
     )
     return source.latest()
+
+
+def free_udp_ports(count: int) -> list[int]:
+    """``count`` distinct UDP ports free on loopback now (held together while chosen, so distinct)."""
+    probes = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for probe in probes:
+            probe.bind(("127.0.0.1", 0))
+        return [probe.getsockname()[1] for probe in probes]
+    finally:
+        for probe in probes:
+            probe.close()

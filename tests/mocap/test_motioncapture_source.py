@@ -14,11 +14,10 @@ import subprocess
 import sys
 
 import pytest
-from mocap_testkit import wait_until
+from mocap_testkit import free_udp_ports, wait_until
 
 from swarmtouch.mocap import MocapConnectError, MocapUnavailableError, create_source, parse_source_config
 from swarmtouch.mocap import motioncapture_source
-from swarmtouch_sim.mocap.server import free_udp_port
 
 needs_libmotioncapture = pytest.mark.skipif(
     not motioncapture_source.motioncapture_available(), reason=motioncapture_source.EXTRA_HINT
@@ -53,7 +52,7 @@ def test_unknown_backend_error_from_the_library_reaches_the_user():
 @needs_libmotioncapture
 def test_optitrack_backend_reads_the_fake_motive_server_multicast():
     # The fake server runs in its own process: libmotioncapture's connect holds the GIL.
-    command_port, data_port = free_udp_port(), free_udp_port()
+    command_port, data_port = free_udp_ports(2)
     server = subprocess.Popen(
         [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--hand", "hold", "--multicast", "--natnet", "4.1",
          "--command-port", str(command_port), "--data-port", str(data_port), "--duration", "20"],

@@ -163,12 +163,14 @@ class FakeMotiveServer:
     def start(self) -> "FakeMotiveServer":
         """Bind the sockets and start serving (and streaming, in real-time mode)."""
         cfg = self.config
-        self._command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._command.bind((cfg.host, cfg.command_port))
-        self._command.settimeout(COMMAND_POLL_S)
+        # Data first: a data port chosen in advance must not be taken by the command socket's
+        # free-port pick.
         self._data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._data.bind((cfg.host, cfg.data_port))
+        self._command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._command.bind((cfg.host, cfg.command_port))
+        self._command.settimeout(COMMAND_POLL_S)
         if cfg.multicast:
             self._data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(cfg.host))
             self._data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
