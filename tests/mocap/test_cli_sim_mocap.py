@@ -24,7 +24,9 @@ def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
     try:
         lines = []
         while not (lines and lines[-1].startswith("Ctrl-C")):
-            lines.append(process.stdout.readline())
+            line = process.stdout.readline()
+            assert line, f"the server exited before printing its settings:\n{''.join(lines)}"
+            lines.append(line)
         text = "".join(lines)
         assert re.search(rf"NatNet 3\.1, unicast\) on 127\.0\.0\.1: command port {port}", text)
         settings = tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"]
