@@ -1,0 +1,150 @@
+"""Write a run directory as the run goes, so a crash or Ctrl-C loses nothing.
+
+Layout of ``runs/<stamp>-<name>/``:
+
+- ``config.toml``: the configuration the run used, verbatim;
+- ``versions.json``: SwarmTouch, protocol schema, Python and library versions;
+- ``ticks.csv``: one row per control tick (columns named with units, e.g. ``hand_vx_mps``),
+  flushed every tick;
+- ``events.jsonl``: phase changes, faults, patterns sent, glove events, one JSON object a line,
+  flushed every event;
+- ``run.mcap``: the same ticks and events for Foxglove / PlotJuggler (JSON-encoded messages on
+  ``/swarmtouch/tick`` and ``/swarmtouch/event``), finalised on close;
+- ``summary.json``: written on close.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+import time
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from mcap.writer import Writer as McapWriter
+
+TICK_TOPIC = "/swarmtouch/tick"
+EVENT_TOPIC = "/swarmtouch/event"
+_PACKAGES = ("swarmtouch", "numpy", "scipy", "cflib", "natnet", "digi-xbee", "pyserial", "mcap")
+
+
+def new_run_dir(root: Path, name: str) -> Path:
+    """Create ``root/<UTC stamp>-<name>`` (never reusing an existing directory)."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    root.mkdir(parents=True, exist_ok=True)
+    for suffix in [""] + [f"-{i}" for i in range(1, 1000)]:
+        path = root / f"{stamp}-{name}{suffix}"
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"could not create a new run directory under {root}")
+
+
+def versions() -> dict[str, str]:
+    """Versions of SwarmTouch, its protocol and the libraries a run depends on."""
+    from swarmtouch import protocol
+
+    out = {"python": platform.python_version(), "platform": platform.platform(),
+           "protocol_schema": f"0x{protocol.SCHEMA_HASH:08X}"}
+    for package in _PACKAGES:
+        try:
+            out[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            out[package] = "not installed"
+    return out
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+class RunLogWriter:
+    """Appends ticks and events to a run directory.
+
+    Parameters
+    ----------
+    path : Path
+        The run directory (see :func:`new_run_dir`).
+    columns : sequence of str
+        Tick columns, in the order :meth:`tick` receives values.
+    config_text : str
+        The run's configuration, stored verbatim as ``config.toml``.
+    clock_ns : callable, optional
+        Wall-clock time for MCAP log times [ns since the epoch].
+    """
+
+    def __init__(self, path: Path, columns: Sequence[str], config_text: str, *, clock_ns=time.time_ns) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError("tick columns must be unique")
+        self._clock_ns = clock_ns
+        (self.path / "config.toml").write_text(config_text)
+        (self.path / "versions.json").write_text(json.dumps(versions(), indent=1) + "\n")
+        self._ticks_file = open(self.path / "ticks.csv", "w", newline="")
+        self._ticks = csv.writer(self._ticks_file)
+        self._ticks.writerow(self.columns)
+        self._ticks_file.flush()
+        self._events_file = open(self.path / "events.jsonl", "w")
+        self._mcap_file = open(self.path / "run.mcap", "wb")
+        self._mcap = McapWriter(self._mcap_file)
+        self._mcap.start(profile="", library="swarmtouch")
+        tick_schema = {"type": "object", "properties": {c: {"type": ["number", "string", "null"]} for c in self.columns}}
+        event_schema = {"type": "object", "properties": {"t_s": {"type": "number"}, "kind": {"type": "string"}}}
+        self._tick_channel = self._channel(TICK_TOPIC, "swarmtouch.Tick", tick_schema)
+        self._event_channel = self._channel(EVENT_TOPIC, "swarmtouch.Event", event_schema)
+        self._sequence = 0
+        self.ticks_written = 0
+        self.events_written = 0
+        self._closed = False
+
+    def _channel(self, topic: str, name: str, schema: dict) -> int:
+        schema_id = self._mcap.register_schema(name, "jsonschema", json.dumps(schema).encode())
+        return self._mcap.register_channel(topic, "json", schema_id)
+
+    def _publish(self, channel: int, record: Mapping[str, Any]) -> None:
+        now = self._clock_ns()
+        self._sequence += 1
+        self._mcap.add_message(channel, now, json.dumps(record).encode(), now, self._sequence)
+
+    def tick(self, values: Sequence[Any]) -> None:
+        """Append one tick; ``values`` in the order of :attr:`columns`."""
+        if len(values) != len(self.columns):
+            raise ValueError(f"tick has {len(values)} values for {len(self.columns)} columns")
+        self._ticks.writerow(values)
+        self._ticks_file.flush()
+        self._publish(self._tick_channel, {c: _json_value(v) for c, v in zip(self.columns, values)})
+        self.ticks_written += 1
+
+    def event(self, t_s: float, kind: str, **fields: Any) -> None:
+        """Append one event (``kind`` like ``"phase"``, ``"pattern"``, ``"fault"``)."""
+        record = {"t_s": round(t_s, 6), "kind": kind, **{k: _json_value(v) for k, v in fields.items()}}
+        self._events_file.write(json.dumps(record) + "\n")
+        self._events_file.flush()
+        self._publish(self._event_channel, record)
+        self.events_written += 1
+
+    def close(self, summary: Mapping[str, Any] | None = None) -> None:
+        """Write ``summary.json`` and finalise the files (safe to call twice)."""
+        if self._closed:
+            return
+        self._closed = True
+        if summary is not None:
+            (self.path / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+        self._mcap.finish()
+        for f in (self._mcap_file, self._ticks_file, self._events_file):
+            f.close()
+
+    def __enter__(self) -> "RunLogWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
