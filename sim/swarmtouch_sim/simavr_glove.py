@@ -224,8 +224,13 @@ class Arrival:
 
 @dataclass(frozen=True)
 class Reply:
-    """A frame the firmware sent (or one the host decoder dropped), timed at its closing delimiter."""
+    """A frame the firmware sent (or one the host decoder dropped).
 
+    ``start_us`` is when the firmware wrote its first byte (the leading delimiter) to UDR0,
+    ``t_us`` when it wrote the closing delimiter: the host has the frame one byte time later.
+    """
+
+    start_us: float
     t_us: float
     frame: protocol.Frame | protocol.Dropped
 
@@ -293,11 +298,11 @@ class GloveRun:
         return tuple(self.duty_changes(m, start_ms, end_ms) for m in range(len(self.segments)))
 
     def messages(self, cls: type, start_ms: float = 0.0, end_ms: float = float("inf")) -> list[tuple[float, object]]:
-        """Replies of message class ``cls`` sent with ``start_ms <= t < end_ms``, as ``(t_ms, message)``."""
+        """Replies of message class ``cls`` that began with ``start_ms <= t < end_ms``, as ``(t_ms, message)``."""
         return [
-            (r.t_us / 1000.0, r.message)
+            (r.start_us / 1000.0, r.message)
             for r in self.replies
-            if isinstance(r.message, cls) and start_ms <= r.t_us / 1000.0 < end_ms
+            if isinstance(r.message, cls) and start_ms <= r.start_us / 1000.0 < end_ms
         ]
 
 
@@ -366,9 +371,14 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
 def _decode_replies(tx: Sequence[tuple[float, int]]) -> list[Reply]:
     decoder = protocol.FrameDecoder()
     replies = []
+    start_us = None
     for t_us, byte in tx:
-        for frame in decoder.feed(bytes([byte])):
-            replies.append(Reply(t_us, frame))
+        start_us = t_us if start_us is None else start_us
+        frames = decoder.feed(bytes([byte]))
+        for frame in frames:
+            replies.append(Reply(start_us, t_us, frame))
+        if frames:
+            start_us = None
     return replies
 
 
