@@ -12,7 +12,8 @@
  *   {"type":"edge","motor":m,"cycle":..,"level":l}   raw pin edges (with --edges)
  *   {"type":"call",...} / {"type":"probe",...}       function probes (--probe, --probe-log)
  *   {"type":"warning","message":".."}
- *   {"type":"end","cycle":..,"t_us":..,"wall_s":..,"rx_backlog":n}
+ *   {"type":"end","cycle":..,"t_us":..,"wall_s":..,"rx_backlog":n,"stack_bytes":s}
+ *                                             s = deepest stack seen (RAMEND - lowest SP)
  *
  * The simulation runs as fast as it can (no real-time pacing); all times are simulated.
  *
@@ -43,6 +44,7 @@
 #include <string.h>
 #include <time.h>
 
+#include <avr_eeprom.h>
 #include <avr_extint.h>
 #include <avr_ioport.h>
 #include <avr_uart.h>
@@ -318,6 +320,50 @@ static int replay_edges(harness_t *h, FILE *in, const char *name, duty_meter_con
 	return 0;
 }
 
+/* ---------------------------------------------------------------- EEPROM image */
+
+/* simavr's EEPROM ioctls return -1 even when they succeed, and some versions refuse a SET of
+ * the whole EEPROM; GET with no buffer hands out the EEPROM's own memory, which works in all. */
+static uint8_t *eeprom_memory(avr_t *avr)
+{
+	avr_eeprom_desc_t desc = { .ee = NULL, .offset = 0, .size = 0 };
+	avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &desc);
+	return desc.ee;
+}
+
+/* Power cycles: load the EEPROM from a file before the run, save it after. A missing input
+ * file is a blank chip; simavr's blank EEPROM reads 0xFF like a new one. */
+static int eeprom_load(avr_t *avr, const char *path)
+{
+	uint8_t *ee = eeprom_memory(avr);
+	FILE *in = fopen(path, "rb");
+	if (!in)
+		return errno == ENOENT ? 0 : -1;
+	if (!ee) {
+		fclose(in);
+		errno = ENODEV;
+		return -1;
+	}
+	size_t n = fread(ee, 1, avr->e2end + 1u, in);
+	int failed = n == 0 && ferror(in);
+	fclose(in);
+	return failed ? -1 : 0;
+}
+
+static int eeprom_save(avr_t *avr, const char *path)
+{
+	uint8_t *ee = eeprom_memory(avr);
+	if (!ee) {
+		errno = ENODEV;
+		return -1;
+	}
+	FILE *out = fopen(path, "wb");
+	if (!out)
+		return -1;
+	size_t n = fwrite(ee, 1, avr->e2end + 1u, out);
+	return fclose(out) == 0 && n == avr->e2end + 1u ? 0 : -1;
+}
+
 /* ---------------------------------------------------------------- main */
 
 static void usage(FILE *to)
@@ -335,6 +381,8 @@ static void usage(FILE *to)
 		  "  --probe NAME=ADDR    cycle statistics around the function at byte address ADDR\n"
 		  "  --probe-log NAME=ADDR  the same, plus one line per call\n"
 		  "  --edges              also print every pin edge\n"
+		  "  --eeprom-in FILE     EEPROM contents at power-up (missing file = blank chip)\n"
+		  "  --eeprom-out FILE    write the EEPROM contents here at the end\n"
 		  "  --replay-edges FILE  no simulation: run the duty meter on '<motor> <cycle> <level>' lines\n"
 		  "  --out FILE           write the JSON lines here instead of stdout\n"
 		  "  -v                   more of simavr's own log on stderr\n",
@@ -360,10 +408,13 @@ int main(int argc, char **argv)
 		{ "edges", no_argument, 0, 'E' },
 		{ "replay-edges", required_argument, 0, 'R' },
 		{ "out", required_argument, 0, 'o' },
+		{ "eeprom-in", required_argument, 0, 'i' },
+		{ "eeprom-out", required_argument, 0, 'O' },
 		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
 	const char *elf = NULL, *script_path = NULL, *replay = NULL, *out_path = NULL, *mcu = "atmega328p";
+	const char *eeprom_in = NULL, *eeprom_out = NULL;
 	double duration_ms = -1, baud = 57600, steady_us = 3000;
 	int bits_per_byte = 10;
 	unsigned long freq = 16000000;
@@ -386,6 +437,8 @@ int main(int argc, char **argv)
 		case 'E': h->log_edges = 1; break;
 		case 'R': replay = optarg; break;
 		case 'o': out_path = optarg; break;
+		case 'i': eeprom_in = optarg; break;
+		case 'O': eeprom_out = optarg; break;
 		case 'v': h->verbosity++; break;
 		case 'p': {
 			char port;
@@ -472,6 +525,10 @@ int main(int argc, char **argv)
 	firmware.frequency = (uint32_t)freq;
 	avr_load_firmware(avr, &firmware);
 	avr->frequency = (uint32_t)freq;
+	if (eeprom_in && eeprom_load(avr, eeprom_in) < 0) {
+		fprintf(stderr, "cannot load the EEPROM image %s: %s\n", eeprom_in, strerror(errno));
+		return 3;
+	}
 	/* Quirk 5: no per-cycle polling of INT0/INT1 (PD2, PD3) while they are low. */
 	avr_extint_set_strict_lvl_trig(avr, 0, 0);
 	avr_extint_set_strict_lvl_trig(avr, 1, 0);
@@ -516,6 +573,7 @@ int main(int argc, char **argv)
 	clock_gettime(CLOCK_MONOTONIC, &wall0);
 	uint64_t end_cycle = (uint64_t)(duration_ms * 1000 * h->cycles_per_us);
 	int status = 0;
+	uint16_t lowest_sp = avr->ramend;
 	while (avr->cycle < end_cycle) {
 		int state = avr_run(avr);
 		if (state == cpu_Done || state == cpu_Crashed) {
@@ -527,6 +585,10 @@ int main(int argc, char **argv)
 		}
 		for (int i = 0; i < h->probe_count; i++)
 			probe_step(&h->probes[i], avr, h->isr_cycles, h->out, h->cycles_per_us);
+		uint16_t sp = (uint16_t)(avr->data[R_SPL] | avr->data[R_SPH] << 8);
+		/* before the C runtime sets SP up it reads 0; ignore that */
+		if (sp && sp < lowest_sp)
+			lowest_sp = sp;
 	}
 	clock_gettime(CLOCK_MONOTONIC, &wall1);
 
@@ -535,10 +597,16 @@ int main(int argc, char **argv)
 	for (int i = 0; i < h->probe_count; i++)
 		probe_report(&h->probes[i], h->out);
 	double wall_s = (wall1.tv_sec - wall0.tv_sec) + (wall1.tv_nsec - wall0.tv_nsec) / 1e9;
-	fprintf(h->out, "{\"type\":\"end\",\"cycle\":%llu,\"t_us\":%.4f,\"wall_s\":%.3f,\"rx_backlog\":%u,\"rx_pending\":%zu}\n",
+	fprintf(h->out,
+			"{\"type\":\"end\",\"cycle\":%llu,\"t_us\":%.4f,\"wall_s\":%.3f,\"rx_backlog\":%u,\"rx_pending\":%zu,"
+			"\"stack_bytes\":%u}\n",
 			(unsigned long long)avr->cycle, t_us(h, avr->cycle), wall_s, h->feeder.rx_backlog,
-			h->feeder.line < script.count ? script.count - h->feeder.line : 0);
+			h->feeder.line < script.count ? script.count - h->feeder.line : 0, (unsigned)(avr->ramend - lowest_sp));
 	fflush(h->out);
 	script_free(&script);
+	if (eeprom_out && eeprom_save(avr, eeprom_out) < 0) {
+		fprintf(stderr, "cannot write the EEPROM image %s: %s\n", eeprom_out, strerror(errno));
+		return 3;
+	}
 	return status;
 }

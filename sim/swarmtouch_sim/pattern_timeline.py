@@ -62,6 +62,14 @@ def default_duties() -> tuple[tuple[int, ...], ...]:
     return tuple(per_level for _ in range(protocol.MOTOR_COUNT))
 
 
+def duties_from_calibration(duty: Sequence[int]) -> tuple[tuple[int, ...], ...]:
+    """``duties[motor][level]`` from a SetCalibration/Calibration ``duty`` field (motor-major, levels low..high)."""
+    active = len(protocol.LEVELS) - 1
+    if len(duty) != protocol.MOTOR_COUNT * active:
+        raise ValueError(f"a calibration has {protocol.MOTOR_COUNT * active} duties (motor-major), got {len(duty)}")
+    return tuple((0, *duty[m * active:(m + 1) * active]) for m in range(protocol.MOTOR_COUNT))
+
+
 def pattern_duration_ms(steps: Sequence[protocol.Step], repeat: int = 1) -> int:
     """How long ``repeat`` plays of ``steps`` last, gaps included [ms]."""
     return repeat * sum(step.duration_ms + step.gap_ms for step in steps)

@@ -18,6 +18,7 @@ Example
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import tempfile
@@ -264,6 +265,10 @@ class GloveRun:
         Logged probe calls.
     rx_backlog : int
         Bytes that arrived while the firmware had not yet read the previous one.
+    stack_bytes : int
+        Deepest stack the firmware used (RAMEND minus the lowest stack pointer seen).
+    eeprom : bytes
+        The EEPROM at the end: pass it to the next :func:`run_glove` to simulate a power cycle.
     """
 
     segments: tuple[tuple[DutySegment, ...], ...]
@@ -277,6 +282,8 @@ class GloveRun:
     probes: dict = field(default_factory=dict)
     calls: tuple[tuple[str, float], ...] = ()
     rx_backlog: int = 0
+    stack_bytes: int = 0
+    eeprom: bytes = b""
 
     def arrival(self, transmission: Transmission) -> Arrival:
         """The arrival of ``transmission`` (the object :class:`GloveScript` returned)."""
@@ -322,7 +329,7 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
     probes: dict = {}
     calls: list[tuple[str, float]] = []
     uart_ready_us = end_us = wall_s = None
-    rx_backlog = 0
+    rx_backlog = stack_bytes = 0
     for text in lines:
         record = json.loads(text)
         kind = record["type"]
@@ -348,6 +355,7 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
         elif kind == "end":
             end_us, wall_s = record["t_us"], record.get("wall_s", 0.0)
             rx_backlog = record.get("rx_backlog", 0)
+            stack_bytes = record.get("stack_bytes", 0)
     if end_us is None:
         raise SimavrRunError("the harness output ends without its 'end' record: it was killed or crashed")
     for per_motor in segments:
@@ -365,6 +373,7 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
         probes=probes,
         calls=tuple(calls),
         rx_backlog=rx_backlog,
+        stack_bytes=stack_bytes,
     )
 
 
@@ -394,6 +403,7 @@ def run_glove(
     baud: float = protocol.UART_BAUD,
     probes: Sequence[tuple[str, int]] = (),
     logged_probes: Sequence[tuple[str, int]] = (),
+    eeprom: bytes | None = None,
     extra_args: Sequence[str] = (),
     timeout_s: float | None = None,
 ) -> GloveRun:
@@ -412,6 +422,8 @@ def run_glove(
         The host's baud rate; bytes are 10 bit times apart when back to back.
     probes, logged_probes : sequence of (name, byte address)
         Functions to count cycles around (logged ones also report each call).
+    eeprom : bytes, optional
+        EEPROM contents at power-up (e.g. a previous run's ``eeprom``); blank (0xFF) by default.
     timeout_s : float, optional
         Wall-clock limit; by default 20 s plus 3x the simulated time.
 
@@ -434,15 +446,22 @@ def run_glove(
             command += ["--probe", f"{name}=0x{address:x}"]
         for name, address in logged_probes:
             command += ["--probe-log", f"{name}=0x{address:x}"]
+        eeprom_out = Path(tmp) / "eeprom-out.bin"
+        command += ["--eeprom-out", str(eeprom_out)]
+        if eeprom is not None:
+            eeprom_in = Path(tmp) / "eeprom-in.bin"
+            eeprom_in.write_bytes(eeprom)
+            command += ["--eeprom-in", str(eeprom_in)]
         command += list(extra_args)
         timeout_s = timeout_s if timeout_s is not None else 20.0 + 3.0 * duration_ms / 1000.0
         try:
             result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:
             raise SimavrRunError(f"the simulation of {duration_ms} ms did not finish within {timeout_s:.0f} s of wall time") from None
-    if result.returncode not in (0, 4):
-        raise SimavrRunError(f"glove_harness exited with {result.returncode}:\n{result.stderr}")
-    return parse_output(result.stdout.splitlines(), script, len(pins))
+        if result.returncode not in (0, 4):
+            raise SimavrRunError(f"glove_harness exited with {result.returncode}:\n{result.stderr}")
+        run = parse_output(result.stdout.splitlines(), script, len(pins))
+        return dataclasses.replace(run, eeprom=eeprom_out.read_bytes())
 
 
 def replay_edges(edges: Iterable[tuple[int, int, int]], *, pin_count: int, harness: Path, end_cycle: int = 0,
