@@ -8,13 +8,14 @@ All timings are simulated AVR time, so they do not depend on how busy this machi
 Methods
 -------
 Play latency
-    Many Play frames, spaced so that their arrival sweeps every phase of the firmware's 1 ms
-    clock and the 1.024 ms PWM carrier. Latency = first motor duty change on a pin minus the end
-    of the Play frame's last stop bit. The firmware part (until its first ``setDuty`` call) is
-    read off a probe on ``PwmMotors::setDuty``.
+    Play frames (each followed by a Stop after the first pulse) at random phases of the
+    firmware's millis() clock and the 1.024 ms PWM carrier. Latency = first motor duty change on
+    a pin minus the end of the Play frame's last stop bit. The firmware part (until its first
+    ``setDuty`` call) is read off a probe on ``PwmMotors::setDuty``.
 Edge timing error
-    All six built-in patterns in sequence, several sessions each shifted by a fraction of a
-    millisecond; every measured duty change minus the spec's (timed from the Play's arrival).
+    Every measured duty change minus the spec's, timed from the Play's arrival: all six
+    built-in patterns in sequence (sessions shifted across the millis() error cycle), and the
+    first pulses of the latency sweep.
 Scheduler tick
     The firmware runs unchanged. The harness watches the program counter after each
     instruction and counts cycles around ``HardwareSerial::available()``, which ``loop()``
@@ -37,7 +38,9 @@ sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 from swarmtouch import protocol  # noqa: E402
 
 from swarmtouch_sim import simavr_glove  # noqa: E402
-from swarmtouch_sim.glove_scenarios import BOOT_MS, builtin_patterns_in_sequence, pattern_edge_errors  # noqa: E402
+from swarmtouch_sim.glove_scenarios import (  # noqa: E402
+    BOOT_MS, MILLIS_CYCLE_MS, builtin_patterns_in_sequence, first_steps_at_random_phases, pattern_edge_errors,
+)
 
 CPU_MHZ = simavr_glove.CPU_HZ / 1e6
 TICK_BUDGET_CYCLES = simavr_glove.CPU_HZ // 1000  # the player works in whole milliseconds
@@ -53,38 +56,33 @@ def memory(artifacts: simavr_glove.Artifacts, build_dir: Path) -> None:
     print("  " + (budget_line[0] if budget_line else out.stdout.strip()))
 
 
-def latency(artifacts: simavr_glove.Artifacts, plays: int) -> None:
-    print(f"\n== Play frame -> first motor edge ({plays} plays over all patterns and clock phases; target <= 1 ms)")
+def phase_sweep(artifacts: simavr_glove.Artifacts, plays: int) -> list[float]:
+    """Play latency at random clock phases; returns the first-pulse edge errors [ms]."""
+    print(f"\n== Play frame -> first motor edge ({plays} plays, all patterns, random clock phases; target <= 1 ms)")
     set_duty = simavr_glove.symbol_address(artifacts.elf, "PwmMotors::setDuty")
-    script = simavr_glove.GloveScript()
-    spacing_ms = 61.0 + 1.024 / plays * 7  # steps through the carrier and millis() phases
-    sent = []
-    names = list(protocol.BUILTIN_PATTERNS)
-    for k in range(plays):
-        t_ms = BOOT_MS + k * spacing_ms
-        pattern = protocol.BUILTIN_PATTERNS[names[k % len(names)]]
-        sent.append(script.send(t_ms, protocol.Play(pattern=pattern.id, repeat=1, priority=1)))
-        script.send(t_ms + 30.0, protocol.Stop())
-    run = simavr_glove.run_glove(script, BOOT_MS + plays * spacing_ms + 10.0, artifacts=artifacts,
+    scenario = first_steps_at_random_phases(plays)
+    run = simavr_glove.run_glove(scenario.script, scenario.duration_ms, artifacts=artifacts,
                                  logged_probes=[("setDuty", set_duty)])
-    pin_ms, firmware_ms = [], []
-    for play in sent:
-        arrived_ms = run.arrival(play).last_ms
+    pin_ms, firmware_ms, edge_errors_ms = [], [], []
+    for played in scenario.plays:
+        arrived_ms = run.arrival(played.play).last_ms
         window = run.all_duty_changes(arrived_ms - 1.0, arrived_ms + 25.0)
         pin_ms.append(min(c.t_ms for per_motor in window for c in per_motor) - arrived_ms)
-        firmware_ms.append(min(t / 1000 for name, t in run.calls if t / 1000 >= arrived_ms) - arrived_ms)
+        firmware_ms.append(min(t / 1000 for _, t in run.calls if t / 1000 >= arrived_ms) - arrived_ms)
+        edge_errors_ms += [e.time_error_ms for e in pattern_edge_errors(run, played)]
     _row("to the first pin edge", pin_ms)
     _row("to the first setDuty() call", firmware_ms)
     print("  note: simavr starts a PWM output at once when analogWrite() reconfigures a timer; on silicon the first"
           "\n        pulse waits for the timer's next BOTTOM, i.e. up to one 1.024 ms carrier period more")
+    return edge_errors_ms
 
 
-def edge_timing(artifacts: simavr_glove.Artifacts, sessions: int) -> None:
-    print(f"\n== Edge timing error, all six patterns x {sessions} clock phases (target <= 1 ms)")
+def edge_timing(artifacts: simavr_glove.Artifacts, sessions: int, sweep_errors_ms: list[float]) -> None:
+    print(f"\n== Edge timing error vs the spec, timed from the Play's arrival (target <= 1 ms)")
     onsets, offsets, worst_by_pattern = [], [], {}
     stack = 0
     for k in range(sessions):
-        scenario = builtin_patterns_in_sequence(start_ms=BOOT_MS + k / sessions)
+        scenario = builtin_patterns_in_sequence(start_ms=BOOT_MS + k * MILLIS_CYCLE_MS / sessions + k / sessions)
         run = simavr_glove.run_glove(scenario.script, scenario.duration_ms, artifacts=artifacts)
         stack = max(stack, run.stack_bytes)
         for played in scenario.plays:
@@ -93,11 +91,16 @@ def edge_timing(artifacts: simavr_glove.Artifacts, sessions: int) -> None:
                 name = played.pattern.name
                 worst_by_pattern[name] = max(worst_by_pattern.get(name, 0.0), abs(e.time_error_ms))
     everything = onsets + offsets
-    print(f"  worst |error| {max(map(abs, everything)):.3f} ms over {len(everything)} edges "
-          f"(mean {statistics.fmean(everything):+.3f} ms)")
+    print(f"  all six patterns x {sessions} sessions: worst |error| {max(map(abs, everything)):.3f} ms over "
+          f"{len(everything)} edges (mean {statistics.fmean(everything):+.3f} ms)")
     _row("onsets (late > 0)", onsets)
     _row("offsets", offsets)
     print("  worst per pattern: " + ", ".join(f"{n} {w:.3f}" for n, w in worst_by_pattern.items()) + " ms")
+    print(f"  first pulses at random phases: worst |error| {max(map(abs, sweep_errors_ms)):.3f} ms over "
+          f"{len(sweep_errors_ms)} edges")
+    _row("", sweep_errors_ms)
+    print("  why: the player runs on millis(), which lags true time by 0..2 ms (1.024 ms overflow steps plus"
+          "\n       the 24 us/overflow it catches up only every ~42.7 ms); the pattern is anchored at millis()")
     print(f"  deepest stack seen: {stack} bytes (add to the static RAM above)")
 
 
@@ -134,13 +137,13 @@ def _row(label: str, values_ms: list[float]) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", type=Path, default=simavr_glove.DEFAULT_BUILD, help="build directory")
-    parser.add_argument("--plays", type=int, default=48, help="Play frames in the latency sweep")
+    parser.add_argument("--plays", type=int, default=96, help="Play frames in the random-phase sweep")
     parser.add_argument("--sessions", type=int, default=2, help="six-pattern sessions (clock phases) for edge timing")
     args = parser.parse_args()
     artifacts = simavr_glove.build(args.build)
     memory(artifacts, args.build)
-    latency(artifacts, args.plays)
-    edge_timing(artifacts, args.sessions)
+    sweep_errors_ms = phase_sweep(artifacts, args.plays)
+    edge_timing(artifacts, args.sessions, sweep_errors_ms)
     tick_cost(artifacts)
     return 0
 

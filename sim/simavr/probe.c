@@ -114,10 +114,13 @@ void probe_report(probe_t *p, FILE *out)
 		write_stats(out, SET_NAMES[i], &p->with_isr[i]);
 	}
 	fputs("},\"without_isr\":{", out);
+	int first = 1;
 	for (int i = 0; i < PROBE_SET_COUNT; i++) {
-		if (i)
+		if (i == PROBE_PERIOD)
+			continue; /* a period is the rhythm of the calls: only meaningful with the ISRs in it */
+		if (!first)
 			fputc(',', out);
-		/* a period spans whole calls, so it is only given with the ISRs in it */
+		first = 0;
 		write_stats(out, SET_NAMES[i], &p->without_isr[i]);
 	}
 	fputs("}}\n", out);

@@ -9,6 +9,7 @@
  *   period        entry to the next entry
  *   gap_zero      return with r25:r24 == 0 to the next entry (what the caller did in between)
  *   gap_nonzero   the same after a non-zero return value
+ * Each is reported with and without ISR time ("period" only with it).
  */
 #ifndef SWARMTOUCH_SIM_PROBE_H
 #define SWARMTOUCH_SIM_PROBE_H

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -12,6 +13,11 @@ from swarmtouch_sim.simavr_glove import GloveRun, GloveScript, Transmission
 
 BOOT_MS = 20.0
 """First transmission time: the firmware enables its UART receiver well before (about 0.5 ms)."""
+
+MILLIS_CYCLE_MS = 1.024 * 125 / 3
+"""Arduino's millis() gains 1 ms per 1.024 ms Timer0 overflow and catches up the 24 us it loses
+each time with an extra millisecond every 125/3 overflows: its error against true time repeats
+with this period (about 42.7 ms)."""
 
 
 @dataclass(frozen=True)
@@ -86,3 +92,31 @@ def pattern_edge_errors(run: GloveRun, played: PlayedPattern, *, repeat: int = 1
     expected = tuple(tuple(c for c in per_motor if c.t_ms < end_ms) for per_motor in expected)
     measured = run.all_duty_changes(played.play.due_ms, end_ms)
     return pair_edges(measured, expected)
+
+
+def first_steps_at_random_phases(
+    count: int,
+    *,
+    seed: int = 1,
+    names: Sequence[str] | None = None,
+    stop_after_ms: float = 310.0,
+    spacing_ms: float = 360.0,
+) -> Scenario:
+    """Play patterns' first pulses at ``count`` random phases of the firmware's millisecond clock.
+
+    Each Play is followed by a Stop after ``stop_after_ms`` (past every built-in first pulse, in
+    its gap), so each played pattern's window holds its first step's onsets and offsets. The due
+    times jitter by up to one :data:`MILLIS_CYCLE_MS`, which with the sub-millisecond offsets
+    they bring samples every phase of millis() against true time.
+    """
+    names = list(protocol.BUILTIN_PATTERNS) if names is None else list(names)
+    rng = random.Random(seed)
+    script = GloveScript()
+    plays = []
+    for k in range(count):
+        pattern = protocol.BUILTIN_PATTERNS[names[k % len(names)]]
+        t_ms = start = BOOT_MS + k * spacing_ms + rng.uniform(0.0, MILLIS_CYCLE_MS)
+        play = script.send(t_ms, protocol.Play(pattern=pattern.id, repeat=1, priority=1))
+        stop = script.send(start + stop_after_ms, protocol.Stop())
+        plays.append(PlayedPattern(pattern, play, stop.due_ms))
+    return Scenario(script, tuple(plays), BOOT_MS + count * spacing_ms + MILLIS_CYCLE_MS + 20.0)

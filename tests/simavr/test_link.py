@@ -45,8 +45,9 @@ def test_garbage_is_counted_and_the_play_is_acked(garbage_session):
     (_, status), = run.messages(protocol.Status, status_request.due_ms)
     drops = status.bad_cobs + status.bad_length + status.oversize + status.bad_crc + status.bad_schema + status.unknown_id
     assert drops > 0
-    good_before_status = [t for t in run.arrivals if t.transmission.message is not None and t.last_us < run.arrival(status_request).last_us]
-    assert status.frames_ok == len(good_before_status) - 0  # GetStatus counts after its reply
+    status_arrived_us = run.arrival(status_request).last_us
+    good_before = [a for a in run.arrivals if a.transmission.message is not None and a.last_us < status_arrived_us]
+    assert status.frames_ok == len(good_before)  # the GetStatus itself is counted after its reply
     assert status.pattern == protocol.PatternId.NONE and status.watchdog_stops == 0
 
 

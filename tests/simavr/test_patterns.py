@@ -10,7 +10,8 @@ import pytest
 
 from swarmtouch import protocol
 
-from swarmtouch_sim.glove_scenarios import pattern_edge_errors
+from swarmtouch_sim import simavr_glove
+from swarmtouch_sim.glove_scenarios import first_steps_at_random_phases, pattern_edge_errors
 from swarmtouch_sim.pattern_timeline import pattern_duration_ms
 from timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
 
@@ -53,3 +54,17 @@ def test_heartbeats_keep_the_link_watchdog_quiet_for_the_whole_session(pattern_s
     assert protocol.EventKind.WATCHDOG not in kinds
     assert not run.warnings and run.rx_backlog == 0
     assert all(isinstance(r.frame, protocol.Frame) for r in run.replies), "the glove sent a frame the host cannot decode"
+
+
+@pytest.fixture(scope="module")
+def phase_sweep(artifacts):
+    """First pulses of every pattern at 36 random phases of the firmware's millis() clock."""
+    scenario = first_steps_at_random_phases(36)
+    return scenario, simavr_glove.run_glove(scenario.script, scenario.duration_ms, artifacts=artifacts)
+
+
+def test_first_pulse_edges_stay_within_tolerance_at_any_clock_phase(phase_sweep):
+    scenario, run = phase_sweep
+    errors = [e for played in scenario.plays for e in pattern_edge_errors(run, played)]
+    assert len(errors) == 2 * sum(1 for p in scenario.plays for level in p.pattern.steps[0].levels if level)
+    assert_edges_within_tolerance(errors, "first pulses at random clock phases")
