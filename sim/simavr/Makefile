@@ -11,6 +11,7 @@ CC     ?= cc
 
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr)
+SIMAVR_HEADER := $(firstword $(wildcard $(patsubst -I%,%/sim_avr.h,$(filter -I%,$(SIMAVR_CFLAGS)))))
 CFLAGS  ?= -O2 -g
 CFLAGS  += -std=gnu11 -Wall -Wextra -Werror $(SIMAVR_CFLAGS)
 
@@ -22,8 +23,7 @@ all: $(OUT)/glove_harness
 
 $(OUT)/glove_harness: $(SRCS) $(HDRS) Makefile
 	@mkdir -p $(OUT)
-	@test -f /usr/include/simavr/sim_avr.h -o -n "$(filter-out -I/usr/include/simavr,$(SIMAVR_CFLAGS))" || \
-		{ echo "simavr headers missing: apt-get install simavr libsimavr-dev" >&2; exit 1; }
+	@test -n "$(SIMAVR_HEADER)" || { echo "simavr headers not found: apt-get install simavr libsimavr-dev" >&2; exit 1; }
 	$(CC) $(CFLAGS) $(SRCS) -o $@ $(SIMAVR_LIBS)
 
 clean:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -101,9 +102,8 @@ def symbol_address(elf: Path, name: str) -> int:
     """
     out = subprocess.run(["avr-nm", "-C", str(elf)], capture_output=True, text=True, check=True).stdout
     matches = {}
-    for line in out.splitlines():
-        address, kind, symbol = line.split(" ", 2)
-        if kind in "Tt" and name in symbol:
+    for address, symbol in re.findall(r"^([0-9a-fA-F]+) [Tt] (.+)$", out, re.M):
+        if name in symbol:
             matches[symbol] = int(address, 16)
     if len(matches) != 1:
         found = ", ".join(sorted(matches)) or "none"
