@@ -16,6 +16,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.demo",
     "swarmtouch.commands.protocol_info",
     "swarmtouch.commands.sim_mocap",
+    "swarmtouch.commands.sim_glove_avr",
 )
 
 GROUP_HELP = {
