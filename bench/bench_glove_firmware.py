@@ -99,8 +99,8 @@ def edge_timing(artifacts: simavr_glove.Artifacts, sessions: int, sweep_errors_m
     print(f"  first pulses at random phases: worst |error| {max(map(abs, sweep_errors_ms)):.3f} ms over "
           f"{len(sweep_errors_ms)} edges")
     _row("", sweep_errors_ms)
-    print("  why: the player runs on millis(), which lags true time by 0..2 ms (1.024 ms overflow steps plus"
-          "\n       the 24 us/overflow it catches up only every ~42.7 ms); the pattern is anchored at millis()")
+    print("  why: the player's clock counts whole milliseconds from micros() (4 us steps), and loop() ticks"
+          "\n       every ~16-18 us; the rest is simavr starting PWM output at once (see above)")
     print(f"  deepest stack seen: {stack} bytes (add to the static RAM above)")
 
 

@@ -1,4 +1,4 @@
-// Board glue for the Arduino UNO: UART, PWM on the spec's pins, millis() and EEPROM.
+// Board glue for the Arduino UNO: UART, PWM on the spec's pins, a millisecond clock and EEPROM.
 // Everything else lives in core/, which never touches the hardware.
 #include <Arduino.h>
 #include <avr/eeprom.h>
@@ -51,6 +51,26 @@ void useFastPwmEverywhere() {
   TCCR2B = _BV(CS22);                          // clk/64 (Timer2's prescaler bits differ)
 }
 
+// millis() advances once per Timer0 overflow (1.024 ms) and catches up the lost 24 us only
+// every ~42 ms, so it lags true time by 0-2 ms: enough to put pattern edges 1.4 ms off. Count
+// true milliseconds from micros() deltas instead (unsigned differences: wrap-safe, as long as
+// loop() runs at least every 71 minutes).
+uint32_t true_ms = 0;
+uint32_t last_us = 0;
+uint16_t leftover_us = 0;
+
+uint32_t nowMs() {
+  const uint32_t us = micros();
+  uint32_t delta = (us - last_us) + leftover_us;
+  last_us = us;
+  while (delta >= 1000) {
+    delta -= 1000;
+    ++true_ms;
+  }
+  leftover_us = static_cast<uint16_t>(delta);
+  return true_ms;
+}
+
 }  // namespace
 
 void setup() {
@@ -60,10 +80,11 @@ void setup() {
   }
   useFastPwmEverywhere();
   Serial.begin(proto::UART_BAUD);
-  glove.begin(millis());
+  last_us = micros();
+  glove.begin(nowMs());
 }
 
 void loop() {
-  while (Serial.available() > 0) glove.onByte(static_cast<uint8_t>(Serial.read()), millis());
-  glove.tick(millis());
+  while (Serial.available() > 0) glove.onByte(static_cast<uint8_t>(Serial.read()), nowMs());
+  glove.tick(nowMs());
 }

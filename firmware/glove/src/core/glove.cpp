@@ -88,8 +88,14 @@ bool Glove::mayPreempt(const FrameView& f, uint8_t priority) {
     nack(f, NackReason::LOWER_PRIORITY);
     return false;
   }
-  if (player_.playing()) event(EventKind::PREEMPTED, player_.pattern());
   return true;
+}
+
+void Glove::startPlaying(const FrameView& f, uint8_t started, uint8_t was, bool preempting) {
+  // The motors changed first; only now spend time encoding the replies.
+  ack(f);
+  if (preempting) event(EventKind::PREEMPTED, was);
+  event(EventKind::STARTED, started);
 }
 
 void Glove::on(const FrameView&, const proto::Identify&) { sendIdentity(); }
@@ -116,10 +122,13 @@ void Glove::on(const FrameView&, const proto::GetStatus&) {
 }
 
 void Glove::on(const FrameView& f, const proto::Play& m) {
+  const uint8_t was = player_.pattern();
+  const bool playing = player_.playing();
   if (m.pattern == proto::pattern_id::NONE) {  // "play nothing": a stop that respects priority
     if (!mayPreempt(f, m.priority)) return;
     player_.stop();
     ack(f);
+    if (playing) event(EventKind::STOPPED, was);
     return;
   }
   const uint8_t refused = library_.check(m.pattern);
@@ -129,8 +138,7 @@ void Glove::on(const FrameView& f, const proto::Play& m) {
   }
   if (!mayPreempt(f, m.priority)) return;
   player_.start(m.pattern, m.repeat, m.priority, calibration_.kick_ms, now_ms_);
-  ack(f);
-  event(EventKind::STARTED, m.pattern);
+  startPlaying(f, m.pattern, was, playing);
 }
 
 void Glove::on(const FrameView& f, const proto::Stop&) {
@@ -162,9 +170,10 @@ void Glove::on(const FrameView& f, const proto::TestMotor& m) {
     return;
   }
   if (!mayPreempt(f, m.priority)) return;
+  const uint8_t was = player_.pattern();
+  const bool playing = player_.playing();
   player_.startRaw(m.motor, m.duty, m.duration_ms, m.priority, now_ms_);
-  ack(f);
-  event(EventKind::STARTED, proto::pattern_id::TEST_MOTOR);
+  startPlaying(f, proto::pattern_id::TEST_MOTOR, was, playing);
 }
 
 void Glove::on(const FrameView& f, const proto::SetCalibration& m) {

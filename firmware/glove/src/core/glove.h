@@ -54,6 +54,8 @@ class Glove {
   void countDrop(proto::DropReason reason);
   /// Whether a command of @p priority may replace what is playing; nacks it if not.
   bool mayPreempt(const proto::FrameView& f, uint8_t priority);
+  /// Replies after the player started @p started (replacing @p was when @p preempting).
+  void startPlaying(const proto::FrameView& f, uint8_t started, uint8_t was, bool preempting);
   void ack(const proto::FrameView& f);
   void nack(const proto::FrameView& f, proto::NackReason reason);
   void event(proto::EventKind kind, uint8_t pattern);
