@@ -1,0 +1,185 @@
+"""Frozen parameter dataclasses built from config mappings (TOML tables), with clear errors.
+
+Every parameter set of the controller is a frozen dataclass with the paper's defaults. Its
+``from_mapping`` constructor (see :func:`from_mapping`) takes the table of a TOML file (a plain
+``dict``), rejects unknown keys and bad values, and names the key and the fix in the message, so a
+broken config is refused before takeoff. Field checks live in each dataclass's ``__post_init__``,
+so building a parameter set in code is validated the same way.
+
+The supported field types are ``float``, ``int``, ``bool``, ``str``, fixed-length ``tuple[float,
+...]`` vectors, ``X | None`` and nested parameter dataclasses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of range.
+
+    The message starts with the dotted key (``controller.safety.min_separation_m: ...``) and says
+    how to fix it.
+    """
+
+
+def key_path(path: str, key: str) -> str:
+    """Join a dotted config path and a key (``"a.b" + "c" -> "a.b.c"``)."""
+    return f"{path}.{key}" if path else key
+
+
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` naming ``name`` if it is not finite."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+    return value
+
+
+def check_positive(name: str, value: float) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` unless it is finite and > 0."""
+    value = check_finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return value
+
+
+def check_non_negative(name: str, value: float) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` unless it is finite and >= 0."""
+    value = check_finite(name, value)
+    if value < 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {value!r}")
+    return value
+
+
+def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    """Return ``value``, or raise ``ValueError`` listing ``choices`` if it is not one of them."""
+    if value not in choices:
+        raise ValueError(f"{name}: must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def check_vector(name: str, value: Any, length: int = 3) -> tuple[float, ...]:
+    """Return ``value`` as a tuple of ``length`` finite floats, or raise ``ValueError``."""
+    try:
+        items = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a list of {length} numbers, got {value!r}") from None
+    if len(items) != length:
+        raise ValueError(f"{name}: must have {length} numbers, got {len(items)}: {value!r}")
+    if not all(math.isfinite(v) for v in items):
+        raise ValueError(f"{name}: must be finite numbers, got {value!r}")
+    return items
+
+
+def reject_unknown_keys(mapping: Mapping[str, Any], allowed: typing.Iterable[str], path: str) -> None:
+    """Raise :class:`ConfigError` for the first key of ``mapping`` not in ``allowed``."""
+    allowed = list(allowed)
+    for key in mapping:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ConfigError(
+                f"{key_path(path, str(key))}: unknown key; {hint}known keys: {', '.join(allowed)}"
+            )
+
+
+def require_mapping(value: Any, path: str) -> Mapping[str, Any]:
+    """Return ``value`` if it is a mapping (a TOML table), else raise :class:`ConfigError`."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{path or 'config'}: must be a table of keys, got {type(value).__name__}")
+    return value
+
+
+def _convert(value: Any, hint: Any, path: str) -> Any:
+    """Convert a TOML value to the field type ``hint``; raise ConfigError naming ``path``."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(value, args[0], path)
+    if dataclasses.is_dataclass(hint):
+        return from_mapping(hint, value, path)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{path}: must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{path}: must have {len(args)} items, got {len(value)}: {value!r}")
+        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: must be true or false, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{path}: must be a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: must be a whole number, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: must be a string, got {value!r}")
+        return value
+    return value
+
+
+def from_mapping(cls: type[T], mapping: Any, path: str = "") -> T:
+    """Build the frozen parameter dataclass ``cls`` from a config mapping.
+
+    Keys missing from ``mapping`` keep their defaults; unknown keys, values of the wrong type and
+    values that fail the dataclass's own checks raise :class:`ConfigError`, whose message starts
+    with the dotted key (``path`` + key).
+
+    Parameters
+    ----------
+    cls : type
+        A frozen dataclass whose fields all have defaults.
+    mapping : Mapping
+        The config table, e.g. ``tomllib.load(f)["controller"]``.
+    path : str
+        Dotted location of ``mapping`` in the config, used in error messages.
+
+    Returns
+    -------
+    cls
+        The validated parameter set.
+    """
+    mapping = require_mapping(mapping, path)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    reject_unknown_keys(mapping, fields, path)
+    hints = typing.get_type_hints(cls)
+    kwargs = {name: _convert(value, hints[name], key_path(path, name)) for name, value in mapping.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        # Field checks name the field first ("limit_m: must be > 0"); prefix the config path.
+        raise ConfigError(f"{key_path(path, '')}{exc}" if path else str(exc)) from None
+
+
+def read_toml(source: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; raise :class:`ConfigError` saying what to fix if it cannot be read."""
+    try:
+        with open(source, "rb") as handle:
+            return tomllib.load(handle)
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read ({exc.strerror}); check the path") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
