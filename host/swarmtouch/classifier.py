@@ -27,14 +27,14 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
-from swarmtouch import paramsets
 from swarmtouch.formation import Formation
 from swarmtouch.kinematic_filter import ConstantVelocityFilter
 from swarmtouch.linear_map import differences, row_norms_sq
-from swarmtouch.paramsets import ConfigError, check_choice, check_non_negative, check_positive
+from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_non_negative, check_positive
 from swarmtouch.protocol import BUILTIN_PATTERNS, CUSTOM_PATTERN_BASE, MAX_CUSTOM_PATTERNS, PatternId
 
 
@@ -86,12 +86,14 @@ def _default_pattern(shape: Shape, trend: Trend) -> str:
 
 
 @dataclass(frozen=True)
-class PatternMap:
+class PatternMap(ParamSet):
     """Glove pattern per (shape, trend): a built-in name, ``"none"`` or ``"custom:N"``.
 
     The defaults come from the protocol spec's built-in patterns (``state``/``trend`` of each);
     a regular formation has no pattern.
     """
+
+    config_path: ClassVar[str] = "controller.classifier.patterns"
 
     contracted_decreasing: str = _default_pattern(Shape.CONTRACTED, Trend.DECREASING)
     contracted_constant: str = _default_pattern(Shape.CONTRACTED, Trend.CONSTANT)
@@ -110,18 +112,13 @@ class PatternMap:
             except ValueError as exc:
                 raise ValueError(f"{f.name}: {exc}") from None
 
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "patterns") -> PatternMap:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
-
     def pattern(self, shape: Shape, trend: Trend) -> int:
         """Pattern id for a state (``PatternId.NONE`` for no pattern)."""
         return parse_pattern(getattr(self, f"{shape.value}_{trend.value}"))
 
 
 @dataclass(frozen=True)
-class ClassifierParams:
+class ClassifierParams(ParamSet):
     """How the formation state is judged and turned into glove patterns.
 
     Attributes
@@ -155,6 +152,8 @@ class ClassifierParams:
     patterns : PatternMap
         Pattern per state.
     """
+
+    config_path: ClassVar[str] = "controller.classifier"
 
     metric: str = "mean_link_length"
     include_hand_links: bool = False
@@ -193,11 +192,6 @@ class ClassifierParams:
         check_positive("measurement_std_pct", self.measurement_std_pct)
         check_non_negative("min_hold_s", self.min_hold_s)
         check_non_negative("refresh_s", self.refresh_s)
-
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "classifier") -> ClassifierParams:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
 
 
 @dataclass(slots=True, eq=False)

@@ -5,8 +5,12 @@ the hand's velocity, the formation stretches along the motion when pulled, displ
 the distance from the hand) is defined in :mod:`swarmtouch.goals`.
 
 Per tick (:meth:`FormationController.step`): hand velocity estimate -> impedance links (exact
-discretisation, limit without wind-up) -> goals -> safety (finite, separation, geofence, step) ->
+discretisation, limit without wind-up) -> goals -> safety (finite, geofence, separation, step) ->
 formation state and glove pattern from the measured positions.
+
+The per-tick records (:class:`ControllerTick` and what it holds) are snapshots for the caller to
+read and log, never written again by the controller. They are plain slotted dataclasses rather
+than frozen ones because building a frozen dataclass costs about 2 us more, five times a tick.
 """
 
 from __future__ import annotations
@@ -15,17 +19,16 @@ import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from swarmtouch import paramsets
 from swarmtouch.classifier import ClassifierParams, FormationClassifier, FormationState
 from swarmtouch.formation import Formation, formation_from_mapping
 from swarmtouch.goals import GoalComposer
 from swarmtouch.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
 from swarmtouch.impedance import ImpedanceBank
-from swarmtouch.paramsets import ConfigError, check_choice, check_positive, read_toml, require_mapping
+from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_positive, read_toml, require_mapping
 from swarmtouch.safety import GoalGuard, SafetyFlags, SafetyParams
 
 PARENT_POSITIONS = ("measured", "goals")
@@ -33,7 +36,7 @@ HAND_POSITIONS = ("extrapolated", "raw")
 
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(ParamSet):
     """Parameters of the whole controller (the ``[controller]`` table of a config).
 
     Attributes
@@ -60,6 +63,8 @@ class ControllerParams:
         Formation state and patterns (``[controller.classifier]``).
     """
 
+    config_path: ClassVar[str] = "controller"
+
     tick_s: float = 1.0 / 80.0
     parent_positions: str = "measured"
     hand_position: str = "extrapolated"
@@ -75,11 +80,6 @@ class ControllerParams:
         check_choice("hand_position", self.hand_position, HAND_POSITIONS)
         if self.max_catch_up_ticks < 1:
             raise ValueError(f"max_catch_up_ticks: must be >= 1, got {self.max_catch_up_ticks!r}")
-
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "controller") -> ControllerParams:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
 
 
 @dataclass(slots=True, eq=False)
@@ -220,7 +220,8 @@ class FormationController:
             Latest hand frame (repeats are recognised), or None when there is none.
         drone_positions_m : array_like, shape (n_drones, 3)
             Measured drone positions [m; world], rows in :attr:`Formation.drones` order; a row
-            with NaN marks a drone not tracked this tick.
+            with NaN marks a drone not tracked this tick (so does a position far outside the
+            geofence, see :attr:`SafetyParams.position_margin_m`).
 
         Returns
         -------
@@ -249,12 +250,13 @@ class FormationController:
         force = bank.force_n(hand.vel_mps)
         for _ in range(advanced):
             bank.step(force)
-        if math.isfinite(float(pos.sum())):
-            missing, parents_pos = None, pos
+        missing = self._guard.untrusted_positions(pos)
+        if missing is None:
+            parents_pos = measured = pos
         else:
             # An untracked drone's last safe goal is the best guess of where it is.
-            missing = ~np.isfinite(pos).all(axis=1)
             parents_pos = np.where(missing[:, None], self._guard.last_goals_m, pos)
+            measured = np.where(missing[:, None], np.nan, pos)
         hand_pos = hand.predicted_pos_m if self.params.hand_position == "extrapolated" else hand.pos_m
         if math.isfinite(hand_pos[0] + hand_pos[1] + hand_pos[2]):
             raw = self.composer.compose(parents_pos, hand_pos, bank.pos_m, self._rotation(hand))
@@ -262,7 +264,7 @@ class FormationController:
             # No hand frame yet: nothing to follow, so every drone holds its goal.
             raw = np.full((n, 3), np.nan)
         goals, flags = self._guard.apply(raw, missing)
-        state = self.classifier.update(time_s, pos, hand.pos_m)
+        state = self.classifier.update(time_s, measured, hand.pos_m)
         links = LinkTerms(force, bank.pos_m, bank.vel_mps, bank.limited)
         return ControllerTick(time_s, advanced, goals, raw, hand, links, flags, state)
 

@@ -33,16 +33,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from swarmtouch import paramsets
 from swarmtouch.kinematic_filter import ConstantVelocityFilter, butterworth_delay_s
-from swarmtouch.paramsets import check_non_negative, check_positive
+from swarmtouch.paramsets import ParamSet, check_non_negative, check_positive
 
 
 @dataclass(frozen=True)
-class HandVelocityParams:
+class HandVelocityParams(ParamSet):
     """Tuning of the hand-velocity estimate and of hand-loss handling.
 
     Attributes
@@ -71,6 +71,8 @@ class HandVelocityParams:
         by at most this long [s] (a 60 Hz stream read at 80 Hz does not stutter).
     """
 
+    config_path: ClassVar[str] = "controller.hand"
+
     bandwidth_hz: float = 5.0
     measurement_std_m: float = 0.0005
     frame_rate_hz: float = 80.0
@@ -92,11 +94,6 @@ class HandVelocityParams:
         if self.reacquire_after_frames < 1:
             raise ValueError(f"reacquire_after_frames: must be >= 1, got {self.reacquire_after_frames!r}")
         check_non_negative("max_extrapolation_s", self.max_extrapolation_s)
-
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "hand") -> HandVelocityParams:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
 
     @property
     def delay_s(self) -> float:

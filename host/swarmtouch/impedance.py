@@ -3,7 +3,7 @@
 Each link and each world axis carries one model ``M x'' + D x' + K x = F`` with state
 ``[x, x']`` (``x`` = the link's impedance correction ``x_imp`` in metres). The force comes from the
 hand: ``F = Kv * v_hand`` (eq. 3). With the paper's ``Kv < 0``, ``x_imp`` points against the hand's
-velocity; see :mod:`swarmtouch.controller` for how it enters the goals (the sign convention).
+velocity; :mod:`swarmtouch.goals` defines how it enters the goals (the sign convention).
 
 :func:`discretize` gives the exact zero-order-hold model for one sample time; an
 :class:`ImpedanceBank` steps many links on three axes at once with the limit of eq. (4) applied
@@ -15,18 +15,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.linalg
 
 from swarmtouch import paramsets
-from swarmtouch.paramsets import check_choice, check_finite, check_positive
+from swarmtouch.paramsets import ParamSet, check_choice, check_finite, check_positive
 
 LIMIT_MODES = ("axis", "norm")
 
 
 @dataclass(frozen=True)
-class ImpedanceParams:
+class ImpedanceParams(ParamSet):
     """Parameters of one impedance link (paper defaults, section II-C).
 
     Attributes
@@ -46,6 +47,8 @@ class ImpedanceParams:
         vector bounded by ``limit_m``, so diagonal motion is bounded as tightly as straight motion.
     """
 
+    config_path: ClassVar[str] = "impedance"
+
     mass_kg: float = 1.9
     damping_n_s_per_m: float = 12.6
     stiffness_n_per_m: float = 21.0
@@ -60,11 +63,6 @@ class ImpedanceParams:
         check_finite("velocity_gain_n_s_per_m", self.velocity_gain_n_s_per_m)
         check_positive("limit_m", self.limit_m)
         check_choice("limit_mode", self.limit_mode, LIMIT_MODES)
-
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "impedance") -> ImpedanceParams:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
 
     def replace(self, mapping, path: str = "impedance") -> ImpedanceParams:
         """These parameters with the keys of ``mapping`` overridden (a link's own table)."""
@@ -261,9 +259,13 @@ class ImpedanceBank:
         else:
             limited = (np.abs(x) > limit) & self._axis_mask
         if np.count_nonzero(limited):
-            np.copyto(x, np.clip(x, -limit, limit), where=limited)
+            if self._axis_mask is None:
+                np.maximum(x, -limit, out=x)
+                np.minimum(x, limit, out=x)
+            else:
+                np.copyto(x, np.clip(x, -limit, limit), where=limited)
             # Anti-wind-up: where the limit holds, drop the velocity that pushes outward.
-            v[limited & (v * x > 0.0)] = 0.0
+            np.copyto(v, 0.0, where=limited & (v * x > 0.0))
         if self._norm_links is not None:
             limited = self._limit_norm(x, v, limited)
         self._state, self.limited = new, limited

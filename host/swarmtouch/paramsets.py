@@ -20,9 +20,23 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 T = TypeVar("T")
+
+
+class ParamSet:
+    """Base of the frozen parameter dataclasses: adds :meth:`from_mapping`.
+
+    ``config_path`` is where the set usually sits in a config, used in error messages.
+    """
+
+    config_path: ClassVar[str] = ""
+
+    @classmethod
+    def from_mapping(cls, mapping: Any, path: str | None = None):
+        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
+        return from_mapping(cls, mapping, cls.config_path if path is None else path)
 
 
 class ConfigError(ValueError):

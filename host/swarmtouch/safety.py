@@ -25,20 +25,20 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarmtouch import paramsets
 from swarmtouch.linear_map import differences, row_norms_sq
-from swarmtouch.paramsets import check_non_negative, check_positive, check_vector
+from swarmtouch.paramsets import ParamSet, check_non_negative, check_positive, check_vector
 
 BRUTE_FORCE_MAX_DRONES = 48
 """Up to this many drones every pair is checked each tick (cheaper than any index)."""
 
 
 @dataclass(frozen=True)
-class SafetyParams:
+class SafetyParams(ParamSet):
     """Limits applied to every goal.
 
     Attributes
@@ -51,13 +51,19 @@ class SafetyParams:
         Largest goal change per tick [m] (0.05 m at 80 Hz is 4 m/s).
     separation_passes : int
         Push-apart passes per tick (each resolves the pairs found in it).
+    position_margin_m : float
+        A measured drone position farther than this outside the geofence [m] is not trusted
+        (a tracking glitch); the drone counts as untracked for that tick.
     """
+
+    config_path: ClassVar[str] = "controller.safety"
 
     geofence_min_m: tuple[float, float, float] = (-2.5, -2.5, 0.2)
     geofence_max_m: tuple[float, float, float] = (2.5, 2.5, 2.5)
     min_separation_m: float = 0.2
     max_goal_step_m: float = 0.05
     separation_passes: int = 3
+    position_margin_m: float = 1.0
 
     def __post_init__(self) -> None:
         lo = check_vector("geofence_min_m", self.geofence_min_m)
@@ -72,18 +78,15 @@ class SafetyParams:
         check_positive("max_goal_step_m", self.max_goal_step_m)
         if self.separation_passes < 1:
             raise ValueError(f"separation_passes: must be >= 1, got {self.separation_passes!r}")
-
-    @classmethod
-    def from_mapping(cls, mapping, path: str = "safety") -> SafetyParams:
-        """Build from a config table (see :func:`swarmtouch.paramsets.from_mapping`)."""
-        return paramsets.from_mapping(cls, mapping, path)
+        check_non_negative("position_margin_m", self.position_margin_m)
 
 
 class SafetyFlag(enum.IntFlag):
     """Bits of :attr:`SafetyFlags.bits`, one set per drone and tick."""
 
     POSITION_MISSING = 1
-    """The drone's measured position was not finite; its last safe goal stood in for it."""
+    """The drone's measured position was not finite or far outside the geofence; its last safe
+    goal stood in for it."""
     HELD = 2
     """The raw goal was not finite; the last safe goal was kept."""
     SEPARATION_PUSHED = 4
@@ -143,12 +146,11 @@ class NeighbourIndex:
         self.rebuilds = 0
         self._brute = n_points <= BRUTE_FORCE_MAX_DRONES
         self._built_at: np.ndarray | None = None
+        self._differences = None
         if self._brute:
-            self._set_pairs(*np.triu_indices(n_points, k=1))
-
-    def _set_pairs(self, i: np.ndarray, j: np.ndarray) -> None:
-        self._i, self._j = i, j
-        self._differences = differences(i, j, self.n_points)
+            self._i, self._j = np.triu_indices(n_points, k=1)
+            # Fixed pairs: their differences as one (dense or sparse) product.
+            self._differences = differences(self._i, self._j, n_points)
 
     def close_pairs(self, pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pairs ``(i, j, distance)`` with ``distance < radius_m`` (each pair once, ``i < j``).
@@ -159,7 +161,11 @@ class NeighbourIndex:
             self._rebuild(pos_m)
         if len(self._i) == 0:
             return self._i, self._j, np.zeros(0)
-        dist2 = row_norms_sq(self._differences.apply(pos_m))
+        if self._differences is not None:
+            delta = self._differences.apply(pos_m)
+        else:
+            delta = pos_m[self._i] - pos_m[self._j]
+        dist2 = row_norms_sq(delta)
         close = dist2 < self.radius_m * self.radius_m
         if not np.count_nonzero(close):
             return self._i[:0], self._j[:0], dist2[:0]
@@ -176,7 +182,7 @@ class NeighbourIndex:
     def _rebuild(self, pos_m: np.ndarray) -> None:
         tree = cKDTree(pos_m, balanced_tree=False, compact_nodes=False)
         pairs = tree.query_pairs(self.radius_m + self.skin_m, output_type="ndarray")
-        self._set_pairs(pairs[:, 0], pairs[:, 1])
+        self._i, self._j = pairs[:, 0], pairs[:, 1]
         self._built_at = pos_m.copy()
         self.rebuilds += 1
 
@@ -202,12 +208,26 @@ class GoalGuard:
         self.params = params
         self._lo = np.array(params.geofence_min_m)
         self._hi = np.array(params.geofence_max_m)
+        self._trusted_lo = self._lo - params.position_margin_m
+        self._trusted_hi = self._hi + params.position_margin_m
         self.last_goals_m = np.clip(goals, self._lo, self._hi)
         n = len(goals)
         self._neighbours = NeighbourIndex(n, params.min_separation_m) if params.min_separation_m > 0 and n > 1 else None
         # One shared, read-only all-false mask stands for "no drone flagged" (the common case).
         self._none = np.zeros(n, dtype=bool)
         self._none.setflags(write=False)
+
+    def untrusted_positions(self, pos_m: np.ndarray) -> np.ndarray | None:
+        """Drones whose measured position is not finite or is beyond the geofence's margin.
+
+        Returns None when every position is trusted (the common case), else a boolean mask of
+        shape ``(n_drones,)``.
+        """
+        # NaN fails both comparisons, so one bounds check finds non-finite rows too.
+        inside = (pos_m >= self._trusted_lo) & (pos_m <= self._trusted_hi)
+        if np.count_nonzero(inside) == inside.size:
+            return None
+        return ~inside.all(axis=1)
 
     def apply(self, raw_goals_m: np.ndarray, position_missing: np.ndarray | None = None
               ) -> tuple[np.ndarray, SafetyFlags]:
@@ -218,7 +238,8 @@ class GoalGuard:
         raw_goals_m : ndarray, shape (n_drones, 3)
             Goals from the formation [m; world]; may contain NaN/inf.
         position_missing : ndarray of bool, shape (n_drones,), optional
-            Drones whose measured position was not finite (reported in the flags).
+            Drones whose measured position was not trusted (reported in the flags; see
+            :meth:`untrusted_positions`).
 
         Returns
         -------
