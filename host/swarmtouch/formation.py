@@ -43,6 +43,7 @@ Config (TOML), either a built-in with its arguments or an explicit graph::
 
 from __future__ import annotations
 
+import collections
 import functools
 import math
 from collections.abc import Mapping
@@ -153,7 +154,15 @@ class Formation:
 
     def parents_of(self, drone: str) -> tuple[str, ...]:
         """Names of the parents of ``drone`` (``"hand"`` for the root link)."""
-        return tuple(link.parent for link in self.links if link.child == drone)
+        return tuple(self.links[i].parent for i in self._links_of[self.index[drone]])
+
+    @functools.cached_property
+    def _links_of(self) -> tuple[tuple[int, ...], ...]:
+        """Link rows of each drone (as child)."""
+        rows: list[list[int]] = [[] for _ in self.drones]
+        for i, link in enumerate(self.links):
+            rows[self.index[link.child]].append(i)
+        return tuple(tuple(r) for r in rows)
 
     @functools.cached_property
     def order(self) -> tuple[int, ...]:
@@ -163,21 +172,23 @@ class Formation:
     @functools.cached_property
     def depth(self) -> np.ndarray:
         """Links on the longest path from the hand to each drone, shape ``(n_drones,)``."""
-        depth = np.zeros(self.n_drones, dtype=int)
+        depth = np.zeros(self.n_drones + 1, dtype=int)
+        parent = self.parent_index
         for row in self.order:
-            name = self.drones[row]
-            depth[row] = 1 + max(0 if p == HAND else depth[self.index[p]] for p in self.parents_of(name))
-        return depth
+            depth[row] = 1 + max(depth[parent[i]] for i in self._links_of[row])
+        return depth[:-1]
 
     @functools.cached_property
     def nominal_m(self) -> np.ndarray:
         """Nominal drone positions relative to the hand [m; world], shape ``(n_drones, 3)``."""
-        nominal = np.zeros((self.n_drones + 1, 3))
-        child, parent, offsets = self.child_index, self.parent_index, self.offsets_m
+        # Plain Python: one small mean per drone, far cheaper than a numpy call each.
+        nominal = [(0.0, 0.0, 0.0)] * (self.n_drones + 1)
+        parent = self.parent_index.tolist()
         for row in self.order:
-            mine = child == row
-            nominal[row] = (nominal[parent[mine]] + offsets[mine]).mean(axis=0)
-        return nominal[:-1]
+            mine = self._links_of[row]
+            terms = [(nominal[parent[i]], self.links[i].offset_m) for i in mine]
+            nominal[row] = tuple(sum(p[a] + o[a] for p, o in terms) / len(mine) for a in range(3))
+        return np.array(nominal[:-1])
 
 
 def _validate_graph(drones: tuple[str, ...], links: tuple[Link, ...]) -> None:
@@ -205,7 +216,8 @@ def _validate_graph(drones: tuple[str, ...], links: tuple[Link, ...]) -> None:
         if (link.child, link.parent) in pairs:
             raise ValueError(f"{where}: duplicate link; each child-parent pair may appear once")
         pairs.add((link.child, link.parent))
-    orphans = [name for name in drones if not any(link.child == name for link in links)]
+    children = {link.child for link in links}
+    orphans = [name for name in drones if name not in children]
     if orphans:
         raise ValueError(f"formation: drone(s) {', '.join(orphans)} have no link; give each a parent "
                          f"({HAND!r} or another drone) and an offset_m")
@@ -222,10 +234,10 @@ def _topological_order(drones: tuple[str, ...], links: tuple[Link, ...]) -> tupl
             parents[index[link.child]].add(index[link.parent])
             children[index[link.parent]].append(index[link.child])
     waiting = [len(p) for p in parents]
-    ready = [i for i, n in enumerate(waiting) if n == 0]
+    ready = collections.deque(i for i, n in enumerate(waiting) if n == 0)
     order: list[int] = []
     while ready:
-        row = ready.pop(0)
+        row = ready.popleft()
         order.append(row)
         for child in children[row]:
             waiting[child] -= 1
