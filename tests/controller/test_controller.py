@@ -8,6 +8,9 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from swarmtouch.classifier import ClassifierParams, Shape
 from swarmtouch.controller import ControllerParams, FormationController
@@ -188,6 +191,20 @@ def test_an_untracked_drone_is_stood_in_for_by_its_last_goal():
     np.testing.assert_allclose(tick.goals_m, pos, atol=1e-9)
 
 
+def test_a_glitched_drone_position_far_outside_the_room_is_not_trusted():
+    formation = rhombus()
+    controller = FormationController(formation)
+    hand = np.array([0.5, 0.0, 1.2])
+    pos = hand + formation.nominal_m
+    controller.step(0.0, HandPose(hand, stamp_s=0.0), pos)
+    glitch = pos.copy()
+    glitch[1] = [40.0, 0.0, 1.2]
+    tick = controller.step(TICK_S, HandPose(hand, stamp_s=TICK_S), glitch)
+    assert tick.safety.position_missing.tolist() == [False, True, False, False]
+    np.testing.assert_allclose(tick.goals_m, pos, atol=1e-9)
+    assert tick.formation.metric_m == pytest.approx(0.5), "the glitch is left out of the formation metric"
+
+
 def test_before_the_first_hand_frame_every_drone_holds():
     formation = rhombus()
     controller = FormationController(formation)
@@ -258,3 +275,39 @@ def test_the_classifier_settings_reach_the_formation_state():
     run = run_loop(FormationController(rhombus(), params), sweep_stream())
     assert run.ticks[0].formation.nominal_m == pytest.approx(0.5 * math.sqrt(2.0))
     assert max(t.formation.deviation_pct for t in run.ticks) > 50.0
+
+
+def test_raw_hand_position_uses_the_last_frame_without_extrapolation():
+    formation = line(1)
+    pos = np.array([[-0.5, 0.0, 1.2]])
+    for mode, ahead in (("raw", 0.0), ("extrapolated", 1.0)):
+        controller = FormationController(formation, ControllerParams(hand_position=mode))
+        for k in range(40):
+            frame = HandPose((0.2 * k * TICK_S, 0.0, 1.2), stamp_s=k * TICK_S)
+            controller.step(k * TICK_S, frame, pos)
+        tick = controller.step(40.5 * TICK_S, frame, pos)
+        expected = tick.hand.pos_m + ahead * tick.hand.vel_mps * tick.hand.since_frame_s
+        np.testing.assert_allclose(tick.goals_m[0] - tick.links.pos_m[0] - formation.offsets_m[0], expected,
+                                   atol=1e-9)
+        assert tick.hand.since_frame_s == pytest.approx(1.5 * TICK_S)
+
+
+garbage = st.one_of(st.floats(-5.0, 5.0), st.floats(allow_nan=True, allow_infinity=True), st.just(1e300))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.one_of(st.none(), arrays(float, 3, elements=garbage)),
+                          arrays(float, (4, 3), elements=garbage)), min_size=1, max_size=30))
+def test_no_garbage_in_hand_frames_or_drone_positions_ever_reaches_a_goal(inputs):
+    formation = rhombus()
+    params = ControllerParams()
+    controller = FormationController(formation, params, initial_goals_m=np.array([0.5, 0.0, 1.2]) + formation.nominal_m)
+    lo, hi = np.array(params.safety.geofence_min_m), np.array(params.safety.geofence_max_m)
+    last = controller.step(0.0, None, np.full((4, 3), np.nan)).goals_m
+    for k, (hand, drones) in enumerate(inputs, start=1):
+        frame = None if hand is None else HandPose(hand, stamp_s=k * TICK_S)
+        goals = controller.step(k * TICK_S, frame, drones).goals_m
+        assert np.isfinite(goals).all()
+        assert (goals >= lo).all() and (goals <= hi).all()
+        assert (np.linalg.norm(goals - last, axis=1) <= params.safety.max_goal_step_m * (1 + 1e-9)).all()
+        last = goals
