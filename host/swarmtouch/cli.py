@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.protocol_info",
     "swarmtouch.commands.sim_mocap",
     "swarmtouch.commands.sim_glove_avr",
+    "swarmtouch.commands.formation",
 )
 
 GROUP_HELP = {
