@@ -32,8 +32,10 @@ def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
         settings = tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"]
         source = open_source(settings)
         try:
+            # Frames may arrive before the model definitions that name their bodies (a loaded
+            # machine): the hand must show up once they do.
             assert wait_until(lambda: source.stats().frames_received >= 20)
-            assert source.latest().frame.tracked("hand") is not None
+            assert wait_until(lambda: source.latest().frame.tracked("hand") is not None)
         finally:
             source.close()
     finally:
