@@ -15,6 +15,7 @@ import sys
 COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.demo",
     "swarmtouch.commands.protocol_info",
+    "swarmtouch.commands.sim_swarm",
 )
 
 GROUP_HELP = {

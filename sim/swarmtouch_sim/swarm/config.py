@@ -41,7 +41,7 @@ class AirframeParams:
         Voltage the firmware's battery compensation scales PWM to; below it full thrust sags.
     """
 
-    mass_kg: float = 0.029
+    mass_kg: float = 0.027
     pwm_to_thrust_n: tuple[float, float, float] = (2.130295e-11, 1.032633e-6, 5.484560e-4)
     motor_time_constant_s: float = 0.025
     drag_n_per_mps: tuple[float, float, float] = (0.01, 0.01, 0.015)

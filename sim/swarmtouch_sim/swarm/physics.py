@@ -124,7 +124,7 @@ class RigidBodies:
         impact = np.where(touching, -self.vel_mps[:, 2], 0.0)
         down = below | stay_down
         keep = (~down)[:, None]
-        self.pos_m[:, 2] *= keep[:, 0]
+        self.pos_m[:, 2] = np.where(down, 0.0, self.pos_m[:, 2])
         self.vel_mps *= keep
         self.acc_mps2 = acc * keep
         # A drone resting on its legs is level; the floor stops rolling and pitching.

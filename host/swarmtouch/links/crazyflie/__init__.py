@@ -1,0 +1,17 @@
+"""Crazyflie swarm link on Bitcraze's cflib: connect, check, stream, land safely.
+
+The same code flies real Crazyflies (``radio://...``), CrazySim SITL drones and SwarmTouch's
+simulated swarm (``udp://127.0.0.1:19850+i``). Start with :class:`CrazyflieSwarmLink`.
+"""
+
+from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError, SwarmLinkConfig,
+                                               SwarmLinkError)
+from swarmtouch.links.crazyflie.connect import ConnectReport, DroneConnectResult
+from swarmtouch.links.crazyflie.drone import DroneCounters, Telemetry
+from swarmtouch.links.crazyflie.signals import termination_signals_interrupt
+from swarmtouch.links.crazyflie.swarm_link import (CrazyflieSwarmLink, LinkLostEvent,
+                                                   init_cflib_drivers)
+
+__all__ = ["ConnectReport", "CrazyflieSwarmLink", "DroneConnectResult", "DroneCounters",
+           "LinkLostEvent", "PreflightError", "SwarmConnectError", "SwarmLinkConfig",
+           "SwarmLinkError", "Telemetry", "init_cflib_drivers", "termination_signals_interrupt"]

@@ -1,0 +1,113 @@
+"""Settings and errors of the Crazyflie swarm link."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ON_MISSING_CHOICES = ("abort", "continue")
+ON_LOST_CHOICES = ("land_all", "continue")
+
+
+@dataclass(frozen=True)
+class SwarmLinkConfig:
+    """How the swarm link connects, watches and lands the drones.
+
+    Attributes
+    ----------
+    connect_timeout_s
+        Time every drone gets to reach cflib's ``fully_connected`` (TOCs and all parameter
+        values downloaded). cflib itself never gives up, so this is the only bound.
+    on_missing
+        ``"abort"``: if any drone does not connect, close every link and raise.
+        ``"continue"``: fly with the drones that connected (the report names the others).
+    toc_cache_dir
+        Directory for cflib's TOC cache (speeds up reconnects), or None.
+    lost_link_timeout_s
+        A drone from which nothing (ping echo, log data) arrived for this long is lost.
+    on_link_lost
+        ``"land_all"``: land every other drone when one is lost; ``"continue"``: only report.
+    telemetry_period_ms
+        Period of the telemetry log block (estimated position, battery, supervisor state);
+        0 disables it (lost links are then detected from cflib's 10 Hz pings alone).
+    estimator_settle_timeout_s, estimator_variance_threshold, estimator_log_period_ms,
+    estimator_window
+        Preflight waits until, over the last ``estimator_window`` samples of
+        ``kalman.varPX/PY/PZ`` logged every ``estimator_log_period_ms``, each variance varies by
+        less than the threshold (cflib's own criterion, at a faster period).
+    use_kalman_estimator
+        Preflight selects the Kalman estimator (``stabilizer.estimator = 2``), which external
+        positions need.
+    param_timeout_s
+        How long a confirmed parameter write may take.
+    landing_speed_mps, min_landing_duration_s
+        Landing durations are ``height / landing_speed`` but at least the minimum.
+    notify_stop_remain_valid_ms
+        After the last streamed setpoint, how long the firmware keeps it before the high-level
+        commander takes over (``send_notify_setpoint_stop``).
+    emergency_stop_repeats
+        Emergency stops are sent this many times (a radio may drop one).
+    watchdog_period_s
+        How often link health is checked.
+    """
+
+    connect_timeout_s: float = 10.0
+    on_missing: str = "abort"
+    toc_cache_dir: str | None = None
+    lost_link_timeout_s: float = 0.5
+    on_link_lost: str = "land_all"
+    telemetry_period_ms: int = 50
+    estimator_settle_timeout_s: float = 10.0
+    estimator_variance_threshold: float = 0.001
+    estimator_log_period_ms: int = 100
+    estimator_window: int = 10
+    use_kalman_estimator: bool = True
+    param_timeout_s: float = 2.0
+    landing_speed_mps: float = 0.4
+    min_landing_duration_s: float = 1.0
+    notify_stop_remain_valid_ms: int = 200
+    emergency_stop_repeats: int = 3
+    watchdog_period_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.on_missing not in ON_MISSING_CHOICES:
+            raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
+        if self.on_link_lost not in ON_LOST_CHOICES:
+            raise ValueError(f"on_link_lost must be one of {ON_LOST_CHOICES}, got {self.on_link_lost!r}")
+        positive = ("connect_timeout_s", "lost_link_timeout_s", "estimator_settle_timeout_s",
+                    "param_timeout_s", "landing_speed_mps", "watchdog_period_s")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.lost_link_timeout_s <= 0.15:
+            raise ValueError("lost_link_timeout_s must exceed cflib's 0.1 s ping period, got "
+                             f"{self.lost_link_timeout_s}")
+        if not (0 <= self.telemetry_period_ms <= 2550 and self.telemetry_period_ms % 10 == 0):
+            raise ValueError("telemetry_period_ms must be 0 or a multiple of 10 up to 2550, got "
+                             f"{self.telemetry_period_ms}")
+        if not (10 <= self.estimator_log_period_ms <= 2550 and self.estimator_log_period_ms % 10 == 0):
+            raise ValueError("estimator_log_period_ms must be a multiple of 10 in 10..2550, got "
+                             f"{self.estimator_log_period_ms}")
+        if self.estimator_window < 2:
+            raise ValueError(f"estimator_window must be at least 2, got {self.estimator_window}")
+        if self.emergency_stop_repeats < 1:
+            raise ValueError("emergency_stop_repeats must be at least 1")
+
+
+class SwarmLinkError(RuntimeError):
+    """Something the swarm link cannot do; the message says what to do next."""
+
+
+class SwarmConnectError(SwarmLinkError):
+    """Some drones did not connect and ``on_missing`` is ``"abort"``; see ``report``."""
+
+    def __init__(self, message: str, report: object) -> None:
+        super().__init__(message)
+        self.report = report
+
+
+class PreflightError(SwarmLinkError):
+    """Preflight failed on some drones; ``failures`` maps drone index to the reason."""
+
+    def __init__(self, message: str, failures: dict[int, str]) -> None:
+        super().__init__(message)
+        self.failures = failures

@@ -1,0 +1,546 @@
+""":class:`CrazyflieSwarmLink`: fly N Crazyflies through cflib, safely, from one control loop.
+
+The same code flies real drones (``radio://0/80/2M/E7E7E7E701``), CrazySim's SITL drones and
+SwarmTouch's simulated swarm (``udp://127.0.0.1:19850``); only the URIs differ.
+
+Arrays passed to the per-tick methods have one row per URI given at construction, in that
+order; rows of drones that are missing, lost, landing or stopped are ignored, so the control
+loop never has to track which drones are still up.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import math
+import threading
+import time
+import weakref
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import cflib.crtp
+import numpy as np
+from cflib.crazyflie import Crazyflie
+
+from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError, SwarmLinkConfig,
+                                               SwarmLinkError)
+from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, connect_all
+from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDING, LOST,
+                                              DroneCounters, DroneLink, Telemetry)
+from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
+
+logger = logging.getLogger(__name__)
+
+_drivers_ready = threading.Lock()
+_drivers_initialised = False
+
+
+def init_cflib_drivers() -> None:
+    """Initialise cflib's link drivers once per process (radio, USB, UDP, ...)."""
+    global _drivers_initialised
+    with _drivers_ready:
+        if not _drivers_initialised:
+            cflib.crtp.init_drivers()
+            _drivers_initialised = True
+
+
+@dataclass(frozen=True)
+class LinkLostEvent:
+    """A drone's link was declared lost.
+
+    Attributes
+    ----------
+    index, uri
+        Which drone.
+    reason
+        Why: silence longer than the timeout, or cflib's own link error.
+    silent_s
+        How long nothing had arrived from it.
+    """
+
+    index: int
+    uri: str
+    reason: str
+    silent_s: float
+
+
+def _yaw_quaternion(yaw_deg: float) -> list[float]:
+    half = math.radians(yaw_deg) / 2.0
+    return [0.0, 0.0, math.sin(half), math.cos(half)]
+
+
+class CrazyflieSwarmLink:
+    """Connect, check, command and safely land a swarm of Crazyflies over cflib.
+
+    Parameters
+    ----------
+    uris
+        One cflib URI per drone; their order defines the drone indices.
+    config
+        Timeouts and safety policy.
+    on_link_lost
+        Called (on a helper thread) with a :class:`LinkLostEvent` when a drone goes silent.
+
+    Examples
+    --------
+    >>> with CrazyflieSwarmLink(["udp://127.0.0.1:19850", "udp://127.0.0.1:19851"]) as link:
+    ...     link.preflight()
+    ...     link.takeoff(0.5, 2.0)
+    ...     for _ in range(800):                      # 10 s at 80 Hz
+    ...         link.send_extpos(mocap_positions)      # (2, 3) arrays
+    ...         link.send_setpoints(goal_positions)
+    ...         time.sleep(1 / 80)
+    ...     link.land()
+    """
+
+    def __init__(self, uris: Sequence[str], config: SwarmLinkConfig | None = None, *,
+                 on_link_lost: Callable[[LinkLostEvent], None] | None = None) -> None:
+        if not uris:
+            raise ValueError("give at least one URI")
+        if len(set(uris)) != len(uris):
+            raise ValueError(f"URIs must be distinct, got {list(uris)}")
+        self.uris: tuple[str, ...] = tuple(uris)
+        self.config = config or SwarmLinkConfig()
+        self._on_link_lost = on_link_lost
+        self._drones: list[DroneLink | None] = [None] * len(self.uris)
+        self._lock = threading.RLock()
+        self._watchdog: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._landing_timers: list[threading.Thread] = []
+        self.report: ConnectReport | None = None
+        self.lost_events: list[LinkLostEvent] = []
+        self._atexit = None
+
+    # ------------------------------------------------------------------------ connection
+    def connect(self) -> ConnectReport:
+        """Connect every drone in parallel, within ``config.connect_timeout_s``.
+
+        Returns
+        -------
+        ConnectReport
+            Which drones connected and, for the others, why not.
+
+        Raises
+        ------
+        SwarmConnectError
+            When a drone is missing and ``config.on_missing == "abort"`` (all links closed).
+        """
+        if self.report is not None:
+            raise SwarmLinkError("connect() was already called; make a new link to reconnect")
+        init_cflib_drivers()
+        cache = self.config.toc_cache_dir
+        cfs, report = connect_all(self.uris, self.config.connect_timeout_s,
+                                  lambda: Crazyflie(rw_cache=cache) if cache else Crazyflie())
+        self.report = report
+        if report.missing and self.config.on_missing == "abort":
+            close_quietly([cf for cf in cfs if cf is not None])
+            raise SwarmConnectError(report.summary() + "\nAll links closed (on_missing='abort'); "
+                                    "fix or remove the missing drones, or use "
+                                    "on_missing='continue'.", report)
+        if not report.connected:
+            raise SwarmConnectError(report.summary() + "\nNo drone connected.", report)
+        for k, cf in enumerate(cfs):
+            if cf is not None:
+                drone = DroneLink(k, self.uris[k], cf)
+                if self.config.telemetry_period_ms:
+                    drone.start_telemetry(self.config.telemetry_period_ms)
+                self._drones[k] = drone
+        self._stop.clear()
+        self._watchdog = threading.Thread(target=self._watch, name="swarm-link-watchdog",
+                                          daemon=True)
+        self._watchdog.start()
+        self._atexit = _register_exit_landing(self)
+        logger.info(report.summary())
+        return report
+
+    def __enter__(self) -> "CrazyflieSwarmLink":
+        if self.report is None:
+            self.connect()
+        return self
+
+    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: object) -> None:
+        if exc_type is not None:
+            logger.warning("leaving the swarm link on %s: landing every drone",
+                           exc_type.__name__)
+        try:
+            self.land_all(reason=f"exit ({exc_type.__name__})" if exc_type else "exit")
+        finally:
+            self.close()
+
+    @property
+    def drones(self) -> list[DroneLink]:
+        """The connected drones (lost ones included), in URI order."""
+        return [d for d in self._drones if d is not None]
+
+    def drone(self, index: int) -> DroneLink:
+        """The connected drone with URI index ``index``."""
+        d = self._drones[index] if 0 <= index < len(self._drones) else None
+        if d is None:
+            raise SwarmLinkError(f"drone {index} is not connected "
+                                 f"({self.uris[index] if 0 <= index < len(self.uris) else 'no such index'})")
+        return d
+
+    def _selected(self, indices: Sequence[int] | None) -> list[int]:
+        if indices is None:
+            return list(range(len(self.uris)))
+        bad = [i for i in indices if not 0 <= i < len(self.uris)]
+        if bad:
+            raise ValueError(f"drone indices {bad} out of range 0..{len(self.uris) - 1}")
+        return list(indices)
+
+    # -------------------------------------------------------------------------- preflight
+    def preflight(self, *, reset_estimator: bool = True, indices: Sequence[int] | None = None) -> None:
+        """Check every drone before takeoff, in parallel.
+
+        Parameters are readable, the high-level commander is enabled, the Kalman estimator is
+        selected and (if ``reset_estimator``) reset, and its position variance has settled.
+        With motion capture, stream :meth:`send_extpos` before calling this.
+
+        Raises
+        ------
+        PreflightError
+            Naming each drone that failed and why; nothing has taken off.
+        """
+        targets = [self._drones[i] for i in self._selected(indices)]
+        targets = [d for d in targets if d is not None and d.active]
+        if not targets:
+            raise PreflightError("no connected drone to check", {})
+        failures: dict[int, str] = {}
+
+        def check(drone: DroneLink) -> None:
+            try:
+                preflight_drone(drone.cf, self.config, reset_estimator=reset_estimator)
+            except PreflightFailed as exc:
+                failures[drone.index] = str(exc)
+            except Exception as exc:  # noqa: BLE001 - report, never leave a thread dying silently
+                failures[drone.index] = f"{type(exc).__name__}: {exc}"
+
+        with ThreadPoolExecutor(max_workers=len(targets)) as pool:
+            list(pool.map(check, targets))
+        if failures:
+            lines = [f"  drone {i} ({self.uris[i]}): {why}" for i, why in sorted(failures.items())]
+            raise PreflightError("preflight failed; do not take off:\n" + "\n".join(lines), failures)
+
+    # ------------------------------------------------------------------- high-level moves
+    def _active(self, indices: Sequence[int] | None) -> list[DroneLink]:
+        out = []
+        for i in self._selected(indices):
+            d = self._drones[i]
+            if d is not None and d.active and d.phase != EMERGENCY:
+                out.append(d)
+        return out
+
+    def takeoff(self, height_m: float = 0.5, duration_s: float = 2.0, *,
+                indices: Sequence[int] | None = None, wait: bool = True) -> None:
+        """Take off vertically to ``height_m`` with the high-level commander."""
+        _check_positive(duration_s=duration_s, height_m=height_m)
+        drones = [d for d in self._active(indices) if d.phase in (GROUNDED, AIRBORNE)]
+        for d in drones:
+            d.phase = AIRBORNE
+            d.streaming = False
+            hl = d.cf.high_level_commander
+            d.sender.post_command("takeoff", lambda hl=hl: hl.takeoff(height_m, duration_s))
+        if wait:
+            self._sleep(duration_s)
+
+    def go_to(self, positions_m: np.ndarray, duration_s: float, *, yaw_rad: float = 0.0,
+              relative: bool = False, linear: bool = False,
+              indices: Sequence[int] | None = None, wait: bool = True) -> None:
+        """Fly each drone to its row of ``positions_m`` with the high-level commander."""
+        _check_positive(duration_s=duration_s)
+        sel = self._selected(indices)
+        pos = _rows(positions_m, len(sel), "positions_m")
+        for row, i in enumerate(sel):
+            d = self._drones[i]
+            if d is None or not d.active or d.phase != AIRBORNE:
+                continue
+            self._hand_to_high_level(d)
+            x, y, z = (float(v) for v in pos[row])
+            hl = d.cf.high_level_commander
+            d.sender.post_command("go_to", lambda hl=hl, x=x, y=y, z=z: hl.go_to(
+                x, y, z, yaw_rad, duration_s, relative=relative, linear=linear))
+        if wait:
+            self._sleep(duration_s)
+
+    def _hand_to_high_level(self, d: DroneLink) -> None:
+        if d.streaming:
+            remain = self.config.notify_stop_remain_valid_ms
+            cmd = d.cf.commander
+            d.sender.post_command("notify_stop", lambda: cmd.send_notify_setpoint_stop(remain))
+            d.streaming = False
+
+    def _landing_duration(self, d: DroneLink, height_m: float) -> float:
+        z = d.telemetry().pos_m[2]
+        if not math.isfinite(z):
+            z = 1.0
+        return max((z - height_m) / self.config.landing_speed_mps, self.config.min_landing_duration_s)
+
+    def land(self, duration_s: float | None = None, height_m: float = 0.0, *,
+             indices: Sequence[int] | None = None, wait: bool = True) -> float:
+        """Land drones with the high-level commander, then stop their motors.
+
+        Streaming is handed back first (``send_notify_setpoint_stop``), and further setpoints
+        for these drones are ignored. ``duration_s=None`` derives it from each drone's height.
+
+        Returns
+        -------
+        float
+            The longest landing duration used.
+        """
+        drones = [d for d in self._active(indices)
+                  if d.phase == AIRBORNE or (d.phase == GROUNDED and d.streaming)]
+        longest = 0.0
+        for d in drones:
+            d.phase = LANDING
+            self._hand_to_high_level(d)
+            dur = duration_s if duration_s is not None else self._landing_duration(d, height_m)
+            longest = max(longest, dur)
+            hl = d.cf.high_level_commander
+            d.sender.post_command("land", lambda hl=hl, dur=dur: hl.land(height_m, dur))
+        if not drones:
+            return 0.0
+        finisher = threading.Thread(target=self._finish_landing, args=(drones, longest),
+                                    name="swarm-link-land", daemon=True)
+        self._landing_timers.append(finisher)
+        finisher.start()
+        if wait:
+            try:
+                finisher.join()
+            except KeyboardInterrupt:
+                logger.error("interrupted while landing: emergency stop")
+                self.emergency_stop([d.index for d in drones])
+                raise
+        return longest
+
+    def _finish_landing(self, drones: list[DroneLink], duration_s: float) -> None:
+        if self._stop.wait(duration_s + 0.3):
+            return
+        for d in drones:
+            if d.phase == LANDING:
+                hl = d.cf.high_level_commander
+                d.sender.post_command("hl_stop", hl.stop)
+                d.phase = GROUNDED
+        for d in drones:
+            d.sender.flush(1.0)
+
+    def land_all(self, *, wait: bool = True, reason: str = "") -> float:
+        """Land every drone that is in the air or streaming; see :meth:`land`."""
+        if reason:
+            logger.warning("landing all drones: %s", reason)
+        airborne = [d.index for d in self.drones if d.active and d.phase != LANDING and (
+            d.phase == AIRBORNE or d.streaming or _telemetry_says_flying(d.telemetry()))]
+        if not airborne:
+            return 0.0
+        return self.land(indices=airborne, wait=wait)
+
+    # ------------------------------------------------------------------------ streaming
+    def send_setpoints(self, positions_m: np.ndarray, *, yaw_deg: np.ndarray | float | None = None,
+                       velocities_mps: np.ndarray | None = None,
+                       accelerations_mps2: np.ndarray | None = None,
+                       indices: Sequence[int] | None = None) -> int:
+        """Stream one position setpoint per drone; never blocks on a link.
+
+        Plain position setpoints by default; with ``velocities_mps`` (and optionally
+        ``accelerations_mps2``) full-state setpoints carrying the feed-forward, which the
+        firmware's Mellinger/INDI controllers use (its default PID controller ignores it).
+
+        Returns
+        -------
+        int
+            How many drones the setpoint was queued for.
+        """
+        sel = self._selected(indices)
+        pos = _rows(positions_m, len(sel), "positions_m")
+        yaw = _per_drone(yaw_deg, len(sel), "yaw_deg")
+        vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
+        acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
+        posted = 0
+        for row, i in enumerate(sel):
+            d = self._drones[i]
+            if d is None or not d.active or not d.accepts_setpoints:
+                continue
+            d.streaming = True
+            d.phase = AIRBORNE
+            cmd = d.cf.commander
+            x, y, z = (float(v) for v in pos[row])
+            w = float(yaw[row])
+            if vel is None:
+                d.sender.post_stream("setpoint", lambda cmd=cmd, x=x, y=y, z=z, w=w:
+                                     cmd.send_position_setpoint(x, y, z, w))
+            else:
+                v = [float(c) for c in vel[row]]
+                a = [0.0, 0.0, 0.0] if acc is None else [float(c) for c in acc[row]]
+                q = _yaw_quaternion(w)
+                d.sender.post_stream("setpoint", lambda cmd=cmd, p=[x, y, z], v=v, a=a, q=q:
+                                     cmd.send_full_state_setpoint(p, v, a, q, 0.0, 0.0, 0.0))
+            posted += 1
+        return posted
+
+    def send_extpos(self, positions_m: np.ndarray, *, quaternions_xyzw: np.ndarray | None = None,
+                    indices: Sequence[int] | None = None) -> int:
+        """Stream each drone's measured position (and orientation) to its estimator.
+
+        Keeps going while drones land: the estimator needs it until they are down.
+
+        Returns
+        -------
+        int
+            How many drones the measurement was queued for.
+        """
+        sel = self._selected(indices)
+        pos = _rows(positions_m, len(sel), "positions_m")
+        quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel),
+                                                           "quaternions_xyzw", width=4)
+        posted = 0
+        for row, i in enumerate(sel):
+            d = self._drones[i]
+            if d is None or not d.active:
+                continue
+            ext = d.cf.extpos
+            x, y, z = (float(v) for v in pos[row])
+            if quat is None:
+                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z: ext.send_extpos(x, y, z))
+            else:
+                q = [float(c) for c in quat[row]]
+                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z, q=q:
+                                     ext.send_extpose(x, y, z, *q))
+            posted += 1
+        return posted
+
+    def stop_streaming(self, indices: Sequence[int] | None = None) -> None:
+        """Hand streamed drones back to the high-level commander (they hover briefly)."""
+        for d in self._active(indices):
+            self._hand_to_high_level(d)
+
+    # --------------------------------------------------------------------------- safety
+    def emergency_stop(self, indices: Sequence[int] | None = None) -> None:
+        """Cut the motors now (they fall). The firmware locks until the drone is rebooted."""
+        for i in self._selected(indices):
+            d = self._drones[i]
+            if d is None or d.phase == CLOSED:
+                continue
+            d.phase = EMERGENCY if d.phase != LOST else LOST
+            sup, cmd = d.cf.supervisor, d.cf.commander
+
+            def stop(sup=sup, cmd=cmd) -> None:
+                for _ in range(self.config.emergency_stop_repeats):
+                    sup.send_emergency_stop()
+                cmd.send_stop_setpoint()
+
+            d.sender.post_urgent("emergency_stop", stop)
+
+    def _watch(self) -> None:
+        period = self.config.watchdog_period_s
+        while not self._stop.wait(period):
+            now = time.monotonic()
+            for d in self.drones:
+                if not d.active:
+                    continue
+                silent = now - d.last_contact_s
+                if d.connection_lost.is_set():
+                    self._declare_lost(d, d.lost_reason or "cflib reported the link lost", silent)
+                elif silent > self.config.lost_link_timeout_s:
+                    self._declare_lost(d, f"nothing received for {silent:.2f} s "
+                                       f"(timeout {self.config.lost_link_timeout_s:.2f} s)", silent)
+
+    def _declare_lost(self, d: DroneLink, reason: str, silent_s: float) -> None:
+        with self._lock:
+            if d.phase in (LOST, CLOSED):
+                return
+            d.phase = LOST
+        event = LinkLostEvent(d.index, d.uri, reason, silent_s)
+        self.lost_events.append(event)
+        logger.error("drone %d (%s) lost: %s", d.index, d.uri, reason)
+        threading.Thread(target=self._react_to_loss, args=(event,), name="swarm-link-lost",
+                         daemon=True).start()
+
+    def _react_to_loss(self, event: LinkLostEvent) -> None:
+        if self.config.on_link_lost == "land_all":
+            self.land_all(wait=False, reason=f"drone {event.index} lost ({event.reason})")
+        if self._on_link_lost is not None:
+            try:
+                self._on_link_lost(event)
+            except Exception:  # noqa: BLE001 - a failing user callback must not stop the watchdog
+                logger.exception("on_link_lost callback failed")
+
+    # -------------------------------------------------------------------------- reading
+    def counters(self) -> list[DroneCounters]:
+        """Per-drone traffic counters of the connected drones."""
+        return [d.counters() for d in self.drones]
+
+    def telemetry(self) -> dict[int, Telemetry]:
+        """Latest telemetry per connected drone index."""
+        return {d.index: d.telemetry() for d in self.drones}
+
+    def flush(self, timeout_s: float = 1.0) -> bool:
+        """Wait until every drone's queued packets have been sent."""
+        deadline = time.monotonic() + timeout_s
+        return all(d.sender.flush(max(deadline - time.monotonic(), 0.0)) for d in self.drones)
+
+    # -------------------------------------------------------------------------- closing
+    def close(self) -> None:
+        """Land anything still flying, then close every link (idempotent)."""
+        if self.report is None or self._stop.is_set() and not self.drones:
+            return
+        if any(d.active and (d.phase == AIRBORNE or d.streaming) for d in self.drones):
+            self.land_all(reason="close() while flying")
+        for t in self._landing_timers:
+            t.join(timeout=5.0)
+        self._stop.set()
+        if self._watchdog is not None:
+            self._watchdog.join(timeout=1.0)
+        drones = self.drones
+        for d in drones:
+            d.sender.close()
+            d.phase = CLOSED
+        close_quietly([d.cf for d in drones])
+        self._drones = [None] * len(self.uris)
+        if self._atexit is not None:
+            atexit.unregister(self._atexit)
+            self._atexit = None
+
+    def _sleep(self, duration_s: float) -> None:
+        self._stop.wait(duration_s)
+
+
+def _telemetry_says_flying(t: Telemetry) -> bool:
+    return t.supervisor_bits is not None and bool(t.supervisor_bits & (1 << 4))
+
+
+def _check_positive(**values: float) -> None:
+    for name, v in values.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+
+
+def _rows(values: np.ndarray, n: int, name: str, width: int = 3) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (n, width):
+        raise ValueError(f"{name} must have shape ({n}, {width}) (one row per drone), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
+        raise ValueError(f"{name} has non-finite values in rows {bad}; nothing was sent")
+    return arr
+
+
+def _per_drone(value: np.ndarray | float | None, n: int, name: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(n)
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite values; nothing was sent")
+    return arr
+
+
+def _register_exit_landing(link: CrazyflieSwarmLink) -> Callable[[], None]:
+    ref = weakref.ref(link)
+
+    def land_at_exit() -> None:
+        live = ref()
+        if live is not None:
+            live.close()
+
+    atexit.register(land_at_exit)
+    return land_at_exit
