@@ -152,8 +152,9 @@ class EstimatorParams:
     true acceleration and pulled towards each measurement; without measurements it drifts
     with ``accel_bias_std_mps2``, like the real Kalman filter with a biased accelerometer.
 
-    The reported Kalman position variance grows by ``process_variance_m2_per_s`` per second and
-    shrinks with each measurement of variance ``measurement_std_m**2``; a reset
+    The reported Kalman position variance comes from a position/velocity covariance per axis
+    driven by acceleration noise ``accel_noise_psd``: without measurements it grows ever faster,
+    each measurement of variance ``measurement_std_m**2`` shrinks it, and a reset
     (``kalman.resetEstimation``) sets it back to ``initial_variance_m2``.
     """
 
@@ -161,8 +162,9 @@ class EstimatorParams:
     position_noise_std_m: float = 0.0
     measurement_rate_hz: float = 100.0
     measurement_std_m: float = 0.01
-    process_variance_m2_per_s: float = 1e-3
+    accel_noise_psd: float = 0.25
     initial_variance_m2: float = 1.0
+    initial_velocity_variance_m2ps2: float = 0.01
     extpos_gain: float = 0.25
     extpos_velocity_gain: float = 2.0
     accel_bias_std_mps2: float = 0.05

@@ -22,7 +22,10 @@ class Estimators:
         self.rng = rng
         self.pos_m = true_pos_m.copy()
         self.vel_mps = np.zeros((n, 3))
+        # Per-axis covariance of (position, velocity): var_m2, cov and vel_var.
         self.var_m2 = np.full((n, 3), params.initial_variance_m2)
+        self._cov = np.zeros((n, 3))
+        self._vel_var = np.full((n, 3), params.initial_velocity_variance_m2ps2)
         self.accel_bias_mps2 = rng.normal(0.0, params.accel_bias_std_mps2, (n, 3))
         self.extpos_m = np.full((n, 3), np.nan)
         self.extpos_time_s = np.full(n, -np.inf)
@@ -38,6 +41,8 @@ class Estimators:
         self.pos_m[i] = source
         self.vel_mps[i] = 0.0
         self.var_m2[i] = self.p.initial_variance_m2
+        self._cov[i] = 0.0
+        self._vel_var[i] = self.p.initial_velocity_variance_m2ps2
 
     def measure_extpos(self, i: int, pos_m: np.ndarray, t_s: float) -> None:
         """Record an external position (``extpos``/``extpose``) for the next update."""
@@ -46,15 +51,25 @@ class Estimators:
         self.extpos_count[i] += 1
         self._pending[i] = True
 
+    def _predict_covariance(self, dt_s: float) -> None:
+        q = self.p.accel_noise_psd
+        self.var_m2 += 2.0 * self._cov * dt_s + self._vel_var * dt_s ** 2 + q * dt_s ** 3 / 3.0
+        self._cov += self._vel_var * dt_s + q * dt_s ** 2 / 2.0
+        self._vel_var += q * dt_s
+
     def _shrink(self, mask: np.ndarray) -> None:
+        """Kalman covariance update for a position measurement on the masked drones."""
         r = self.p.measurement_std_m ** 2
-        v = self.var_m2[mask]
-        self.var_m2[mask] = v * r / (v + r)
+        pp, pv = self.var_m2[mask], self._cov[mask]
+        s = pp + r
+        self._vel_var[mask] -= pv * pv / s
+        self.var_m2[mask] = pp * r / s
+        self._cov[mask] = pv * r / s
 
     def update(self, dt_s: float, t_s: float, true_pos_m: np.ndarray, true_vel_mps: np.ndarray,
                true_acc_mps2: np.ndarray, on_ground: np.ndarray) -> None:
         """Advance the estimates by one control period."""
-        self.var_m2 += self.p.process_variance_m2_per_s * dt_s
+        self._predict_covariance(dt_s)
         if self.p.position_source == "onboard":
             noise = self.p.position_noise_std_m
             self.pos_m = true_pos_m + (self.rng.normal(0.0, noise, true_pos_m.shape) if noise else 0.0)

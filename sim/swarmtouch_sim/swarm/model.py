@@ -59,6 +59,7 @@ class SwarmModel:
         self.commander = Commander(n, config.commander.stabilize_timeout_s,
                                    config.commander.shutdown_timeout_s)
         self.planner = HighLevelPlanner(n)
+        self.planner.last_pos_m[:] = self.body.pos_m
         self.pid = PidCascade(n, ctl)
         self.gains = self.pid.gains
         self.batteries = Batteries(n, config.battery)

@@ -161,15 +161,14 @@ class SimulatedSwarm:
 
     def _step_once(self) -> None:
         with self._lock:
-            boundary = self._model.is_control_boundary()
+            if self._model.is_control_boundary():
+                # Log blocks are sampled on the 10 ms control grid, as the firmware's log task.
+                for i, fw in enumerate(self._firmware):
+                    if self._responding[i] and self._front.has_peer(i):
+                        packets = fw.due_log_packets()
+                        if packets:
+                            self._front.send(i, packets)
             self._model.step()
-            if not boundary:
-                return
-            for i, fw in enumerate(self._firmware):
-                if self._responding[i] and self._front.has_peer(i):
-                    packets = fw.due_log_packets()
-                    if packets:
-                        self._front.send(i, packets)
 
     def _run_realtime(self) -> None:
         dt = self._model.dt_s

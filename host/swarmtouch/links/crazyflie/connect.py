@@ -89,7 +89,9 @@ class _Progress:
         self.done.set()
 
     def _on_failed(self, _uri: str, message: str) -> None:
-        self.failure = str(message).strip().splitlines()[0] if message else "unknown error"
+        # cflib's messages are "what; Exception: why" followed by a traceback: keep the first two.
+        head = str(message).strip().split("\n\n")[0] if message else "unknown error"
+        self.failure = "; ".join(line.strip() for line in head.splitlines() if line.strip())
         self.finished_at = time.monotonic()
         self.done.set()
 
@@ -129,9 +131,11 @@ def _close_one(cf: Crazyflie) -> None:
         pass
 
 
-def connect_all(uris: Sequence[str], timeout_s: float,
-                make_crazyflie: Callable[[], Crazyflie]) -> tuple[list[Crazyflie | None], ConnectReport]:
+def connect_all(uris: Sequence[str], timeout_s: float, make_crazyflie: Callable[[], Crazyflie],
+                *, abort_on_missing: bool) -> tuple[list[Crazyflie | None], ConnectReport]:
     """Connect every URI in parallel and wait at most ``timeout_s`` for all of them.
+
+    With ``abort_on_missing``, one missing drone closes every link (all at once, in parallel).
 
     Returns
     -------
@@ -162,8 +166,11 @@ def connect_all(uris: Sequence[str], timeout_s: float,
         results.append(DroneConnectResult(k, uri, phase, message, elapsed))
         kept.append(None)
         to_close.append(cf)
-    close_quietly(to_close)
-    return kept, ConnectReport(tuple(results), time.monotonic() - start)
+    report = ConnectReport(tuple(results), time.monotonic() - start)
+    close_quietly(to_close + ([c for c in kept if c is not None] if abort_on_missing and to_close else []))
+    if abort_on_missing and to_close:
+        kept = [None] * len(kept)
+    return kept, report
 
 
 def _open_one(cf: Crazyflie, uri: str, progress: _Progress) -> None:

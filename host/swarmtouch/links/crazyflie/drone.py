@@ -110,7 +110,9 @@ class DroneLink:
         self.last_contact_s = time.monotonic()
 
     def _on_connection_lost(self, _uri: str, message: str) -> None:
-        self.lost_reason = f"cflib reported the link lost: {message.strip().splitlines()[0] if message else ''}"
+        head = str(message).strip().split("\n\n")[0] if message else ""
+        detail = "; ".join(line.strip() for line in head.splitlines() if line.strip())
+        self.lost_reason = f"cflib reported the link lost: {detail}"
         self.connection_lost.set()
 
     def _on_quality(self, quality: float) -> None:

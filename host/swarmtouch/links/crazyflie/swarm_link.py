@@ -131,11 +131,12 @@ class CrazyflieSwarmLink:
             raise SwarmLinkError("connect() was already called; make a new link to reconnect")
         init_cflib_drivers()
         cache = self.config.toc_cache_dir
+        abort = self.config.on_missing == "abort"
         cfs, report = connect_all(self.uris, self.config.connect_timeout_s,
-                                  lambda: Crazyflie(rw_cache=cache) if cache else Crazyflie())
+                                  lambda: Crazyflie(rw_cache=cache) if cache else Crazyflie(),
+                                  abort_on_missing=abort)
         self.report = report
-        if report.missing and self.config.on_missing == "abort":
-            close_quietly([cf for cf in cfs if cf is not None])
+        if report.missing and abort:
             raise SwarmConnectError(report.summary() + "\nAll links closed (on_missing='abort'); "
                                     "fix or remove the missing drones, or use "
                                     "on_missing='continue'.", report)
