@@ -7,6 +7,8 @@ user's, cfclient) can fly the drones with those URIs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import signal
 import sys
 import threading
@@ -32,6 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="standard deviation of the onboard position estimate noise, metres")
     parser.add_argument("--status-every", type=float, default=0.0, metavar="S",
                         help="print positions every S seconds (default: never)")
+    parser.add_argument("--counters-on-exit", action="store_true",
+                        help="print each drone's packet counters as JSON lines when stopping")
     parser.set_defaults(func=run)
 
 
@@ -68,5 +72,8 @@ def run(args: argparse.Namespace) -> int:
                 line = "  ".join(f"{i}:({p[0]:+.2f},{p[1]:+.2f},{p[2]:.2f})"
                                  for i, p in enumerate(st.pos_m))
                 print(f"t={st.t_s:7.2f}s {line}", flush=True)
+        if args.counters_on_exit:
+            for i in range(args.drones):
+                print(json.dumps({"drone": i, **dataclasses.asdict(swarm.counters(i))}), flush=True)
     print("simulated swarm stopped", flush=True)
     return 0

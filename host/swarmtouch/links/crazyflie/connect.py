@@ -126,6 +126,9 @@ def close_quietly(cfs: Sequence[Crazyflie], timeout_s: float = 3.0) -> None:
 
 def _close_one(cf: Crazyflie) -> None:
     try:
+        # Stop cflib's ping thread first: if it sends while the UDP socket closes, cflib's
+        # error path tries to join that thread from itself and dies with a traceback.
+        cf.link_statistics.stop()
         cf.close_link()
     except Exception:  # noqa: BLE001 - a link that is already broken may fail to close
         pass

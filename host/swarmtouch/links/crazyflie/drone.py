@@ -78,11 +78,11 @@ class DroneCounters:
 class DroneLink:
     """A connected drone as the swarm link manages it."""
 
-    def __init__(self, index: int, uri: str, cf: Crazyflie) -> None:
+    def __init__(self, index: int, uri: str, cf: Crazyflie, sender: DroneSender) -> None:
         self.index = index
         self.uri = uri
         self.cf = cf
-        self.sender = DroneSender(f"cf{index}")
+        self.sender = sender
         self.phase = GROUNDED
         self.streaming = False
         self.lost_reason: str | None = None

@@ -1,14 +1,18 @@
-"""One sending thread per drone, so that one slow link never delays the others.
+"""Sending threads between the control loop and cflib, so a slow link never delays the others.
 
-cflib's radio driver blocks a sender for up to 2 s when its one-packet queue is full, so the
-control loop must never call cflib directly. It posts instead:
+cflib's radio driver blocks a sender for up to 2 s when a link's one-packet queue is full, so
+the control loop never calls cflib itself; it posts to a per-drone :class:`DroneSender`:
 
 * stream packets (setpoints, external positions) are coalesced per kind: if the previous one of
-  the same kind has not gone out yet, it is replaced (and counted as superseded) - a stale
+  the same kind has not gone out yet it is replaced (and counted as superseded) - a stale
   setpoint is worth nothing;
 * commands (takeoff, land, notify-stop, ...) are queued in order and never dropped; a stream
   packet posted after a command goes out after it;
 * urgent packets (emergency stop) jump the queue and discard everything pending.
+
+A :class:`SendWorker` thread drains one or more senders, one packet from each in turn. Radio
+links get a worker each (isolation from a stuck link); UDP sends never block, so all UDP drones
+share one worker, which costs one thread wake-up per tick instead of one per drone.
 """
 
 from __future__ import annotations
@@ -31,21 +35,62 @@ class _Item:
     stream: bool
 
 
-class DroneSender:
-    """A worker thread that runs the send functions posted for one drone, in order."""
+class SendWorker:
+    """A thread that sends the packets posted to its senders, round-robin."""
 
     def __init__(self, name: str) -> None:
+        self.cond = threading.Condition()
+        self._senders: list[DroneSender] = []
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name=f"send-{name}", daemon=True)
+        self._thread.start()
+
+    def attach(self, sender: "DroneSender") -> None:
+        """Serve ``sender`` from now on."""
+        with self.cond:
+            self._senders.append(sender)
+
+    def _pending(self) -> bool:
+        return any(s._queue for s in self._senders)
+
+    def _run(self) -> None:
+        while True:
+            with self.cond:
+                self.cond.wait_for(lambda: self._closed or self._pending())
+                if self._closed:
+                    return
+                batch = [(s, s._take()) for s in self._senders if s._queue]
+            for sender, item in batch:
+                sender._send(item)
+            with self.cond:
+                for sender, _ in batch:
+                    sender._in_flight = False
+                self.cond.notify_all()
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop the thread (after what is queued, within ``timeout_s``)."""
+        with self.cond:
+            self.cond.wait_for(lambda: not self._pending(), timeout_s)
+            self._closed = True
+            self.cond.notify_all()
+        self._thread.join(timeout_s)
+
+
+class DroneSender:
+    """The send queue of one drone, served by a :class:`SendWorker`."""
+
+    def __init__(self, worker: SendWorker) -> None:
+        self._worker = worker
+        self._cond = worker.cond
         self._queue: deque[_Item] = deque()
         self._pending_stream: dict[str, _Item] = {}
-        self._cond = threading.Condition()
+        self._in_flight = False
         self._closed = False
-        self._busy = False
         self.sent: Counter[str] = Counter()
         self.superseded: Counter[str] = Counter()
         self.errors = 0
         self.last_error: str | None = None
-        self._thread = threading.Thread(target=self._run, name=f"send-{name}", daemon=True)
-        self._thread.start()
+        worker.attach(self)
 
     def post_stream(self, kind: str, send: Send) -> None:
         """Queue a stream packet, replacing an unsent one of the same kind."""
@@ -85,7 +130,7 @@ class DroneSender:
     def flush(self, timeout_s: float) -> bool:
         """Wait until everything posted so far has been sent; False on timeout."""
         with self._cond:
-            return self._cond.wait_for(lambda: not self._queue and not self._busy, timeout_s)
+            return self._cond.wait_for(lambda: not self._queue and not self._in_flight, timeout_s)
 
     @property
     def backlog(self) -> int:
@@ -93,32 +138,31 @@ class DroneSender:
         with self._cond:
             return len(self._queue)
 
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                self._cond.wait_for(lambda: self._queue or self._closed)
-                if not self._queue:
-                    return
-                item = self._queue.popleft()
-                if item.stream and self._pending_stream.get(item.kind) is item:
-                    del self._pending_stream[item.kind]
-                self._busy = True
-            try:
-                item.send()
-                self.sent[item.kind] += 1
-            except Exception as exc:  # noqa: BLE001 - a dead link must not kill the worker
-                self.errors += 1
-                self.last_error = f"{type(exc).__name__}: {exc}"
-                logger.debug("send %s failed: %s", item.kind, exc)
-            with self._cond:
-                self._busy = False
-                self._cond.notify_all()
+    def _take(self) -> _Item:
+        item = self._queue.popleft()
+        if item.stream and self._pending_stream.get(item.kind) is item:
+            del self._pending_stream[item.kind]
+        self._in_flight = True
+        return item
+
+    def _send(self, item: _Item) -> None:
+        try:
+            item.send()
+            self.sent[item.kind] += 1
+        except Exception as exc:  # noqa: BLE001 - a dead link must not kill the worker
+            self.errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            logger.debug("send %s failed: %s", item.kind, exc)
 
     def close(self, timeout_s: float = 1.0) -> None:
-        """Send what is queued (within ``timeout_s``), then stop the thread."""
+        """Send what is queued (within ``timeout_s``), then accept nothing more."""
         self.flush(timeout_s)
         with self._cond:
             self._closed = True
             self._queue.clear()
-            self._cond.notify_all()
-        self._thread.join(timeout_s)
+            self._pending_stream.clear()
+
+
+def worker_key(uri: str, index: int) -> str:
+    """Which worker serves a drone: all UDP drones share one, any other link gets its own."""
+    return "udp" if uri.startswith("udp://") else f"link{index}"

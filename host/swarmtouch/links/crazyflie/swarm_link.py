@@ -30,6 +30,7 @@ from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, con
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDING, LOST,
                                               DroneCounters, DroneLink, Telemetry)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
+from swarmtouch.links.crazyflie.sender import DroneSender, SendWorker, worker_key
 
 logger = logging.getLogger(__name__)
 
@@ -105,6 +106,7 @@ class CrazyflieSwarmLink:
         self.config = config or SwarmLinkConfig()
         self._on_link_lost = on_link_lost
         self._drones: list[DroneLink | None] = [None] * len(self.uris)
+        self._workers: dict[str, SendWorker] = {}
         self._lock = threading.RLock()
         self._watchdog: threading.Thread | None = None
         self._stop = threading.Event()
@@ -144,7 +146,10 @@ class CrazyflieSwarmLink:
             raise SwarmConnectError(report.summary() + "\nNo drone connected.", report)
         for k, cf in enumerate(cfs):
             if cf is not None:
-                drone = DroneLink(k, self.uris[k], cf)
+                key = worker_key(self.uris[k], k)
+                if key not in self._workers:
+                    self._workers[key] = SendWorker(key)
+                drone = DroneLink(k, self.uris[k], cf, DroneSender(self._workers[key]))
                 if self.config.telemetry_period_ms:
                     drone.start_telemetry(self.config.telemetry_period_ms)
                 self._drones[k] = drone
@@ -496,6 +501,9 @@ class CrazyflieSwarmLink:
         for d in drones:
             d.sender.close()
             d.phase = CLOSED
+        for worker in self._workers.values():
+            worker.close()
+        self._workers.clear()
         close_quietly([d.cf for d in drones])
         self._drones = [None] * len(self.uris)
         if self._atexit is not None:
