@@ -18,6 +18,13 @@ from swarmtouch_sim.swarm.commander import (AX_PITCH, AX_ROLL, AX_X, AX_Y, AX_YA
 from swarmtouch_sim.swarm.config import ControllerParams
 
 
+_MIN_VEL_LIMIT = np.array([0.0, 0.0, 0.5])  # the firmware keeps z >= 0.5 m/s for landing detectors
+
+
+def _clamp(x: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float) -> np.ndarray:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def cap_angle_deg(angle_deg: np.ndarray) -> np.ndarray:
     """Wrap degrees to ``[-180, 180)`` (the firmware's ``capAngle``)."""
     return (angle_deg + 180.0) % 360.0 - 180.0
@@ -95,39 +102,33 @@ class PidCascade:
         yaw = np.radians(yaw_deg)
         c, s = np.cos(yaw), np.sin(yaw)
 
-        def to_body(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return v[:, 0] * c + v[:, 1] * s, -v[:, 0] * s + v[:, 1] * c
+        def to_body(v: np.ndarray) -> np.ndarray:
+            out = v.copy()
+            out[:, 0] = v[:, 0] * c + v[:, 1] * s
+            out[:, 1] = v[:, 1] * c - v[:, 0] * s
+            return out
 
-        sp_bx, sp_by = to_body(sp.pos_m)
-        st_bx, st_by = to_body(pos_m)
-        gv_bx, gv_by = to_body(sp.vel_mps)
-        target_pos = np.stack([sp_bx, sp_by, sp.pos_m[:, 2]], axis=1)
-        measured_pos = np.stack([st_bx, st_by, pos_m[:, 2]], axis=1)
         pos_abs = sp.modes[:, :3] == MODE_ABS
-
-        err = target_pos - measured_pos
-        integ = np.clip(self.pos_integ + err * dt, -5000.0, 5000.0)
+        err = to_body(sp.pos_m - pos_m)  # the rotation is linear: R(a) - R(b) = R(a - b)
+        integ = _clamp(self.pos_integ + err * dt, -5000.0, 5000.0)
         self.pos_integ = np.where(pos_abs, integ, self.pos_integ)
-        limit = np.maximum(g.vel_max_mps, [0.0, 0.0, 0.5]) * 1.1
-        pid_vel = np.clip(g.pos_kp * err + g.pos_ki * self.pos_integ, -limit, limit)
-
-        body_vel = np.where(sp.velocity_body[:, None], sp.vel_mps,
-                            np.stack([gv_bx, gv_by, sp.vel_mps[:, 2]], axis=1))
+        limit = np.maximum(g.vel_max_mps, _MIN_VEL_LIMIT) * 1.1
+        pid_vel = _clamp(g.pos_kp * err + g.pos_ki * self.pos_integ, -limit, limit)
+        body_vel = np.where(sp.velocity_body[:, None], sp.vel_mps, to_body(sp.vel_mps))
         vel_cmd = np.where(pos_abs, pid_vel, body_vel)
         self.target_vel_mps = vel_cmd
 
-        st_bvx, st_bvy = to_body(vel_mps)
-        measured_vel = np.stack([st_bvx, st_bvy, vel_mps[:, 2]], axis=1)
-        verr = vel_cmd - measured_vel
-        self.vel_integ = np.clip(self.vel_integ + verr * dt, -5000.0, 5000.0)
+        verr = vel_cmd - to_body(vel_mps)
+        self.vel_integ = _clamp(self.vel_integ + verr * dt, -5000.0, 5000.0)
         out = g.vel_kp * verr + g.vel_ki * self.vel_integ
-        rp_limit = self.p.roll_pitch_limit_deg
-        out_xy = np.clip(out[:, :2], -rp_limit * 1.1, rp_limit * 1.1)
-        self.attitude_desired_deg[:, 1] = np.clip(-out_xy[:, 0], -rp_limit, rp_limit)
-        self.attitude_desired_deg[:, 0] = np.clip(-out_xy[:, 1], -rp_limit, rp_limit)
+        rp = self.p.roll_pitch_limit_deg
+        # The PID output limit (110 % of the tilt limit) applies first, then the tilt limit.
+        tilt = _clamp(-_clamp(out[:, :2], -rp * 1.1, rp * 1.1), -rp, rp)
+        self.attitude_desired_deg[:, 1] = tilt[:, 0]
+        self.attitude_desired_deg[:, 0] = tilt[:, 1]
         z_limit = self.p.vel_z.output_limit
-        thrust = np.clip(out[:, 2], -z_limit, z_limit) * self.p.thrust_scale + g.thrust_base_pwm
-        self.actuator_thrust_pwm = np.clip(np.maximum(thrust, g.thrust_min_pwm), 0.0, 65535.0)
+        thrust = _clamp(out[:, 2], -z_limit, z_limit) * self.p.thrust_scale + g.thrust_base_pwm
+        self.actuator_thrust_pwm = _clamp(np.maximum(thrust, g.thrust_min_pwm), 0.0, 65535.0)
 
     def prepare_attitude(self, sp: SetpointArrays) -> None:
         """Cache what the attitude loop needs from the setpoint until the next control tick.
@@ -166,7 +167,7 @@ class PidCascade:
 
         err = desired - att_deg
         err[:, 2] = cap_angle_deg(err[:, 2])
-        self.att_integ = np.minimum(np.maximum(self.att_integ + err * dt, -g.att_ilimit), g.att_ilimit)
+        self.att_integ = _clamp(self.att_integ + err * dt, -g.att_ilimit, g.att_ilimit)
         deriv = cap_angle_deg(self.att_prev_deg - att_deg) * (1.0 / dt)
         self.att_prev_deg = att_deg.copy()
         rate = g.att_kp * err + g.att_ki * self.att_integ + g.att_kd * deriv

@@ -274,6 +274,7 @@ class SwarmModel:
     def _control_tick(self) -> None:
         t, dt = self.t_s, self.dt_control_s
         body = self.body
+        body.att_deg[:, 2] = (body.att_deg[:, 2] + 180.0) % 360.0 - 180.0
         self.estimator.update(dt, t, body.pos_m, body.vel_mps, body.acc_mps2, body.on_ground)
         yaw_rad = np.radians(body.att_deg[:, 2])
         hl = self.planner.update(t, self.est_pos_m, self.est_vel_mps, yaw_rad)
@@ -305,14 +306,17 @@ class SwarmModel:
     def _detect_collisions(self, t: float) -> None:
         if self.n < 2:
             return
-        diff = self.body.pos_m[:, None, :] - self.body.pos_m[None, :, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        np.fill_diagonal(dist, np.inf)
-        self.min_distance_m = dist.min(axis=1)
-        close = dist < self.config.collision_distance_m
-        new_pairs = np.argwhere(np.triu(close & ~self._pair_close, k=1))
-        for a, b in new_pairs:
-            self.collision_events.append(CollisionEvent(t, int(a), int(b), float(dist[a, b])))
+        pos = self.body.pos_m
+        diff = pos[:, None, :] - pos[None, :, :]
+        d2 = (diff * diff).sum(axis=2)
+        np.fill_diagonal(d2, np.inf)
+        self.min_distance_m = np.sqrt(d2.min(axis=1))
+        close = d2 < self.config.collision_distance_m ** 2
+        if not (close.any() or self._pair_close.any()):
+            self.in_collision[:] = False
+            return
+        for a, b in np.argwhere(np.triu(close & ~self._pair_close, k=1)):
+            self.collision_events.append(CollisionEvent(t, int(a), int(b), float(np.sqrt(d2[a, b]))))
             self.collision_count[[a, b]] += 1
         self._pair_close = close
         self.in_collision = close.any(axis=1)

@@ -105,9 +105,11 @@ class RigidBodies:
         target_thrust = 4.0 * motor_thrust_n(np.minimum(thrust_cmd_pwm, max_pwm), af)
         self.thrust_n += (target_thrust - self.thrust_n) * alpha_motor
 
-        airborne = ~self.on_ground
-        self.att_deg += self.rate_dps * (dt_s * airborne)[:, None]
-        self.att_deg[:, 2] = (self.att_deg[:, 2] + 180.0) % 360.0 - 180.0
+        any_grounded = bool(self.on_ground.any())
+        if any_grounded:
+            self.att_deg += self.rate_dps * (dt_s * ~self.on_ground)[:, None]
+        else:
+            self.att_deg += self.rate_dps * dt_s
 
         force = thrust_direction(self.att_deg) * self.thrust_n[:, None] - self._drag * self.vel_mps
         if disturbance_n is not None:
@@ -115,11 +117,14 @@ class RigidBodies:
         acc = force * (1.0 / af.mass_kg)
         acc[:, 2] -= GRAVITY_MPS2
 
-        # Resting on the floor until the thrust lifts the drone.
-        stay_down = self.on_ground & (acc[:, 2] <= 0.0)
         self.vel_mps += acc * dt_s
         self.pos_m += self.vel_mps * dt_s
         below = self.pos_m[:, 2] <= 0.0
+        if not (any_grounded or below.any()):
+            self.acc_mps2 = acc
+            return StepResult(impact_speed_mps=np.zeros(self.thrust_n.shape), landed=below)
+        # Resting on the floor until the thrust lifts the drone.
+        stay_down = self.on_ground & (acc[:, 2] <= 0.0)
         touching = below & ~self.on_ground
         impact = np.where(touching, -self.vel_mps[:, 2], 0.0)
         down = below | stay_down

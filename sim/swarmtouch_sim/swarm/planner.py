@@ -86,7 +86,9 @@ class HighLevelPlanner:
 
     def __init__(self, n_drones: int) -> None:
         self.state = np.full(n_drones, IDLE, dtype=np.int8)
-        self.coef = np.zeros((n_drones, 4, _N_COEF))
+        # Per drone, rows 0-3: polynomial of x, y, z, yaw; rows 4-7 and 8-11: its first and
+        # second derivatives, so one product with the powers of time evaluates everything.
+        self.basis = np.zeros((n_drones, 12, _N_COEF))
         self.t_begin_s = np.zeros(n_drones)
         self.duration_s = np.ones(n_drones)
         self.group_mask = np.zeros(n_drones, dtype=np.uint8)
@@ -115,11 +117,15 @@ class HighLevelPlanner:
         start = np.append(self.last_pos_m[i], yaw0)
         goal = np.append(goal_m, yaw1)
         if linear:
-            self.coef[i] = linear_coefficients(start, goal, duration_s)
+            coef = linear_coefficients(start, goal, duration_s)
         else:
             vel = np.zeros(4) if from_rest else np.append(self.last_vel_mps[i], 0.0)
             acc = np.zeros(4) if from_rest else np.append(self.last_acc_mps2[i], 0.0)
-            self.coef[i] = seventh_order_coefficients(start, vel, acc, goal, duration_s)
+            coef = seventh_order_coefficients(start, vel, acc, goal, duration_s)
+        self.basis[i] = 0.0
+        self.basis[i, 0:4] = coef
+        self.basis[i, 4:8, :-1] = coef[:, 1:] * _POWERS[1:]
+        self.basis[i, 8:12, :-2] = coef[:, 2:] * (_POWERS[2:] * (_POWERS[2:] - 1))
         self.t_begin_s[i] = t_s
         self.duration_s[i] = duration_s
         self.state[i] = state
@@ -169,20 +175,13 @@ class HighLevelPlanner:
     def _tau_s(self, t_s: float) -> np.ndarray:
         return np.clip(t_s - self.t_begin_s, 0.0, self.duration_s)
 
-    def _evaluate(self, tau_s: np.ndarray, coef: np.ndarray) -> tuple[np.ndarray, ...]:
-        p = tau_s[:, None] ** _POWERS[None, :]
-        dp = np.zeros_like(p)
-        dp[:, 1:] = p[:, :-1] * _POWERS[None, 1:]
-        ddp = np.zeros_like(p)
-        ddp[:, 2:] = p[:, :-2] * (_POWERS[2:] * (_POWERS[2:] - 1))[None, :]
-        pos = np.einsum("ndk,nk->nd", coef, p)
-        vel = np.einsum("ndk,nk->nd", coef, dp)
-        acc = np.einsum("ndk,nk->nd", coef, ddp)
-        return pos, vel, acc
+    def _evaluate(self, tau_s: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, ...]:
+        out = np.matmul(basis, (tau_s[:, None] ** _POWERS)[:, :, None])[:, :, 0]
+        return out[:, 0:4], out[:, 4:8], out[:, 8:12]
 
     def _sample_into_last(self, i: int, t_s: float) -> None:
         tau = self._tau_s(t_s)[i:i + 1]
-        pos, vel, acc = self._evaluate(tau, self.coef[i:i + 1])
+        pos, vel, acc = self._evaluate(tau, self.basis[i:i + 1])
         self.last_pos_m[i], self.last_vel_mps[i], self.last_acc_mps2[i] = pos[0, :3], vel[0, :3], acc[0, :3]
         self.last_yaw_rad[i] = pos[0, 3]
 
@@ -193,20 +192,22 @@ class HighLevelPlanner:
         Drones that are idle or disabled track the state estimate as their "last setpoint", so a
         later plan starts where the drone is. A landing that has ended becomes idle.
         """
-        tau = self._tau_s(t_s)
-        done_landing = (self.state == LANDING) & (t_s - self.t_begin_s >= self.duration_s)
         planning = (self.state == FLYING) | (self.state == LANDING)
-        pos, vel, acc = self._evaluate(tau, self.coef)
-        self.state[done_landing] = IDLE
-        not_planning = ~planning
-        self.last_pos_m[not_planning] = est_pos_m[not_planning]
-        self.last_vel_mps[not_planning] = est_vel_mps[not_planning]
-        self.last_acc_mps2[not_planning] = 0.0
-        self.last_yaw_rad[not_planning] = est_yaw_rad[not_planning]
-        self.last_pos_m[planning] = pos[planning, :3]
-        self.last_vel_mps[planning] = vel[planning, :3]
-        self.last_acc_mps2[planning] = acc[planning, :3]
-        self.last_yaw_rad[planning] = pos[planning, 3]
+        if not planning.any():
+            self.last_pos_m, self.last_vel_mps = est_pos_m.copy(), est_vel_mps.copy()
+            self.last_acc_mps2[:] = 0.0
+            self.last_yaw_rad = est_yaw_rad.copy()
+            zeros = np.zeros_like(est_pos_m)
+            return PlannerOutput(active=planning, stopped=self.state == IDLE, pos_m=zeros,
+                                 vel_mps=zeros, acc_mps2=zeros, yaw_rad=np.zeros_like(est_yaw_rad))
+        elapsed = t_s - self.t_begin_s
+        pos, vel, acc = self._evaluate(np.clip(elapsed, 0.0, self.duration_s), self.basis)
+        self.state[(self.state == LANDING) & (elapsed >= self.duration_s)] = IDLE
+        pl = planning[:, None]
+        self.last_pos_m = np.where(pl, pos[:, :3], est_pos_m)
+        self.last_vel_mps = np.where(pl, vel[:, :3], est_vel_mps)
+        self.last_acc_mps2 = np.where(pl, acc[:, :3], 0.0)
+        self.last_yaw_rad = np.where(planning, pos[:, 3], est_yaw_rad)
         return PlannerOutput(active=planning, stopped=self.state == IDLE, pos_m=pos[:, :3],
                              vel_mps=vel[:, :3], acc_mps2=acc[:, :3], yaw_rad=pos[:, 3])
 
