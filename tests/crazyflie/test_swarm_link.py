@@ -105,6 +105,8 @@ def test_silent_drone_is_detected_within_the_timeout_and_the_others_land(make_sw
         for i in (0, 1, 3):
             assert st.on_ground[i] and not st.motors_on[i] and not st.crashed[i], st.drone(i)
         assert link.drone(2).phase == "lost"
+        # A loop that keeps streaming after the automatic landing must not lift them again.
+        assert link.send_setpoints(goals) == 0
     assert swarm.state(2).shut_down  # the silent drone's own watchdog stopped it
 
 
@@ -231,3 +233,32 @@ def test_config_rejects_unsafe_values():
         SwarmLinkConfig(on_missing="ignore")
     with pytest.raises(ValueError, match="ping period"):
         SwarmLinkConfig(lost_link_timeout_s=0.1)
+
+
+def test_second_interrupt_while_landing_cuts_the_motors(make_swarm):
+    import os
+    import signal
+
+    swarm = make_swarm(2)
+    with CrazyflieSwarmLink(swarm.uris, FAST) as link:
+        link.takeoff(0.6, 1.0)
+        threading.Timer(0.4, os.kill, args=(os.getpid(), signal.SIGINT)).start()
+        with pytest.raises(KeyboardInterrupt):
+            link.land(duration_s=3.0)
+        assert link.flush(1.0)
+        time.sleep(0.05)
+        assert swarm.states().locked.all() and not swarm.states().motors_on.any()
+
+
+def test_termination_signals_become_keyboard_interrupts():
+    import os
+    import signal
+
+    from swarmtouch.links.crazyflie import termination_signals_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        with termination_signals_interrupt():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)
+    assert signal.getsignal(signal.SIGTERM) is before

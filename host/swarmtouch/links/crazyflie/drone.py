@@ -16,7 +16,11 @@ from swarmtouch.links.crazyflie.sender import DroneSender
 logger = logging.getLogger(__name__)
 
 # What the link believes a drone is doing; decides which commands it still accepts.
+# GROUNDED: connected, never flown (streaming may take it off); LANDED: brought down by the
+# link, streaming refused until takeoff() - so a loop that keeps streaming after an automatic
+# landing cannot lift the drone again.
 GROUNDED = "grounded"
+LANDED = "landed"
 AIRBORNE = "airborne"
 LANDING = "landing"
 EMERGENCY = "emergency"

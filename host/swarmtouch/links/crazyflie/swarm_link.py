@@ -27,8 +27,8 @@ from cflib.crazyflie import Crazyflie
 from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError, SwarmLinkConfig,
                                                SwarmLinkError)
 from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, connect_all
-from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDING, LOST,
-                                              DroneCounters, DroneLink, Telemetry)
+from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED,
+                                              LANDING, LOST, DroneCounters, DroneLink, Telemetry)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
 from swarmtouch.links.crazyflie.sender import DroneSender, SendWorker, worker_key
 
@@ -240,9 +240,12 @@ class CrazyflieSwarmLink:
 
     def takeoff(self, height_m: float = 0.5, duration_s: float = 2.0, *,
                 indices: Sequence[int] | None = None, wait: bool = True) -> None:
-        """Take off vertically to ``height_m`` with the high-level commander."""
+        """Take off vertically to ``height_m`` with the high-level commander.
+
+        Also re-arms streaming for drones the link has landed.
+        """
         _check_positive(duration_s=duration_s, height_m=height_m)
-        drones = [d for d in self._active(indices) if d.phase in (GROUNDED, AIRBORNE)]
+        drones = [d for d in self._active(indices) if d.phase in (GROUNDED, LANDED, AIRBORNE)]
         for d in drones:
             d.phase = AIRBORNE
             d.streaming = False
@@ -327,7 +330,7 @@ class CrazyflieSwarmLink:
             if d.phase == LANDING:
                 hl = d.cf.high_level_commander
                 d.sender.post_command("hl_stop", hl.stop)
-                d.phase = GROUNDED
+                d.phase = LANDED
         for d in drones:
             d.sender.flush(1.0)
 
@@ -347,6 +350,9 @@ class CrazyflieSwarmLink:
                        accelerations_mps2: np.ndarray | None = None,
                        indices: Sequence[int] | None = None) -> int:
         """Stream one position setpoint per drone; never blocks on a link.
+
+        Drones that are landing, landed by the link (until :meth:`takeoff`), stopped or lost
+        are skipped.
 
         Plain position setpoints by default; with ``velocities_mps`` (and optionally
         ``accelerations_mps2``) full-state setpoints carrying the feed-forward, which the
