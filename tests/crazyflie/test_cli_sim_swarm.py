@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from swarmtouch.cli import build_parser
 from swarmtouch.links.crazyflie import CrazyflieSwarmLink, SwarmLinkConfig
 
@@ -38,6 +40,29 @@ def test_standalone_simulator_prints_uris_and_flies_with_the_link():
         out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0
     assert "simulated swarm stopped" in out
+
+
+def test_standalone_simulator_streams_its_truth_to_another_process():
+    import socket
+
+    from swarmtouch_sim.swarm import decode_truth
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(5.0)
+        port = rx.getsockname()[1]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "sim")]))
+        proc = subprocess.Popen([sys.executable, "-m", "swarmtouch", "sim", "swarm", "--drones", "3",
+                                 "--base-port", "0", "--truth-udp", f"127.0.0.1:{port}",
+                                 "--truth-rate", "50"], stdout=subprocess.PIPE, text=True, env=env)
+        try:
+            samples = [decode_truth(rx.recv(65536)) for _ in range(10)]
+        finally:
+            proc.send_signal(signal.SIGINT)
+            proc.communicate(timeout=10)
+    steps = np.diff([s.t_s for s in samples])
+    assert np.allclose(steps, 0.02, atol=1e-9)
+    assert samples[-1].pos_m.shape == (3, 3) and samples[-1].flags["on_ground"].all()
 
 
 def test_taken_ports_give_an_actionable_error():

@@ -304,3 +304,31 @@ def test_bad_configuration_is_rejected_with_a_clear_message():
         SwarmConfig(n_drones=2, initial_positions_m=((0.0, 0.0, 0.0),))
     with pytest.raises(ValueError, match="position_source"):
         SwarmConfig(estimator=EstimatorParams(position_source="gps"))
+
+
+def test_state_listener_samples_the_truth_at_exact_simulated_times(make_swarm):
+    swarm = make_swarm(2, clock="lockstep")
+    samples = []
+    remove = swarm.add_state_listener(samples.append, 0.01)
+    swarm.advance(0.5)
+    remove()
+    swarm.advance(0.1)
+    assert [round(s.t_s, 6) for s in samples] == [round(0.01 * k, 6) for k in range(1, 51)]
+    assert samples[-1].pos_m.shape == (2, 3)
+
+
+def test_truth_datagrams_round_trip_and_reject_foreign_data(make_swarm):
+    from swarmtouch_sim.swarm import decode_truth, encode_truth
+
+    swarm = make_swarm(3, clock="lockstep")
+    swarm.advance(0.1)
+    state = swarm.states()
+    sample = decode_truth(encode_truth(state))
+    assert sample.t_s == state.t_s
+    assert np.allclose(sample.pos_m, state.pos_m, atol=1e-6)
+    assert np.allclose(sample.quat_xyzw, state.quat_xyzw, atol=1e-6)
+    assert (sample.flags["on_ground"] == state.on_ground).all()
+    with pytest.raises(ValueError, match="not a version-1"):
+        decode_truth(b"XXXX" + bytes(12))
+    with pytest.raises(ValueError, match="has 20 bytes"):
+        decode_truth(encode_truth(state)[:20])

@@ -34,6 +34,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="standard deviation of the onboard position estimate noise, metres")
     parser.add_argument("--status-every", type=float, default=0.0, metavar="S",
                         help="print positions every S seconds (default: never)")
+    parser.add_argument("--truth-udp", metavar="HOST:PORT",
+                        help="also send the true states (swarmtouch_sim.swarm.truth_stream) there, "
+                             "for a motion-capture simulator in another process")
+    parser.add_argument("--truth-rate", type=float, default=100.0, metavar="HZ",
+                        help="rate of the truth stream in simulated time (default 100 Hz)")
     parser.add_argument("--counters-on-exit", action="store_true",
                         help="print each drone's packet counters as JSON lines when stopping")
     parser.set_defaults(func=run)
@@ -42,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from swarmtouch_sim.swarm import SimulatedSwarm, SwarmConfig
+    from swarmtouch_sim.swarm import SimulatedSwarm, SwarmConfig, TruthSender
     from swarmtouch_sim.swarm.config import EstimatorParams
 
     if args.drones < 1:
@@ -59,6 +64,16 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         print(f"cannot start the simulated swarm: {exc}", file=sys.stderr)
         return 1
+    truth = None
+    if args.truth_udp:
+        host, _, port = args.truth_udp.rpartition(":")
+        if not host or not port.isdigit() or args.truth_rate <= 0:
+            print("--truth-udp wants HOST:PORT and --truth-rate a positive rate, e.g. "
+                  "--truth-udp 127.0.0.1:19900 --truth-rate 100", file=sys.stderr)
+            swarm.close()
+            return 2
+        truth = TruthSender(host, int(port))
+        swarm.add_state_listener(truth, 1.0 / args.truth_rate)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -75,5 +90,7 @@ def run(args: argparse.Namespace) -> int:
         if args.counters_on_exit:
             for i in range(args.drones):
                 print(json.dumps({"drone": i, **dataclasses.asdict(swarm.counters(i))}), flush=True)
+    if truth is not None:
+        truth.close()
     print("simulated swarm stopped", flush=True)
     return 0

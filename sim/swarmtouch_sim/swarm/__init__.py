@@ -12,6 +12,8 @@ from swarmtouch_sim.swarm.config import CRAZYSIM_BASE_PORT, SwarmConfig
 from swarmtouch_sim.swarm.model import CollisionEvent
 from swarmtouch_sim.swarm.simulator import DroneCounters, SimulatedSwarm
 from swarmtouch_sim.swarm.state import DroneState, SwarmState
+from swarmtouch_sim.swarm.truth_stream import TruthSample, TruthSender, decode_truth, encode_truth
 
 __all__ = ["CRAZYSIM_BASE_PORT", "CollisionEvent", "DroneCounters", "DroneState",
-           "SimulatedSwarm", "SwarmConfig", "SwarmState"]
+           "SimulatedSwarm", "SwarmConfig", "SwarmState", "TruthSample", "TruthSender",
+           "decode_truth", "encode_truth"]

@@ -130,15 +130,19 @@ class HighLevelPlanner:
         self.duration_s[i] = duration_s
         self.state[i] = state
 
+    def _vertical(self, i: int, height_m: float, yaw_rad: float | None, duration_s: float,
+                  t_s: float, state: int) -> None:
+        goal = self.last_pos_m[i].copy()
+        goal[2] = height_m
+        hover_yaw = self.last_yaw_rad[i] if yaw_rad is None else yaw_rad
+        self._plan(i, goal, hover_yaw, duration_s, t_s, state, from_rest=True)
+
     def takeoff(self, i: int, height_m: float, yaw_rad: float | None, duration_s: float,
                 t_s: float) -> int:
         """Plan a vertical takeoff; returns the firmware's result code (1 = refused, not idle)."""
         if self.state[i] != IDLE:
             return 1
-        goal = self.last_pos_m[i].copy()
-        goal[2] = height_m
-        hover_yaw = self.last_yaw_rad[i] if yaw_rad is None else yaw_rad
-        self._plan(i, goal, hover_yaw, duration_s, t_s, FLYING, from_rest=True)
+        self._vertical(i, height_m, yaw_rad, duration_s, t_s, FLYING)
         return 0
 
     def land(self, i: int, height_m: float, yaw_rad: float | None, duration_s: float,
@@ -146,10 +150,7 @@ class HighLevelPlanner:
         """Plan a vertical landing; refused (1) while already landing."""
         if self.state[i] == LANDING:
             return 1
-        goal = self.last_pos_m[i].copy()
-        goal[2] = height_m
-        hover_yaw = self.last_yaw_rad[i] if yaw_rad is None else yaw_rad
-        self._plan(i, goal, hover_yaw, duration_s, t_s, LANDING, from_rest=True)
+        self._vertical(i, height_m, yaw_rad, duration_s, t_s, LANDING)
         return 0
 
     def go_to(self, i: int, goal_m: np.ndarray, yaw_rad: float, duration_s: float, t_s: float,

@@ -95,6 +95,7 @@ class SimulatedSwarm:
         self.base_port = self._front.base_port
         self.uris: tuple[str, ...] = tuple(f"udp://{self.config.host}:{self.base_port + i}"
                                            for i in range(n))
+        self._listeners: list[list] = []  # [callback, period_s, next_due_s]
         self._stop = threading.Event()
         self._physics: threading.Thread | None = None
         self._started = False
@@ -169,6 +170,47 @@ class SimulatedSwarm:
                         if packets:
                             self._front.send(i, packets)
             self._model.step()
+            if self._listeners:
+                self._notify_listeners()
+
+    def _notify_listeners(self) -> None:
+        now = self._model.t_s
+        due = [entry for entry in self._listeners if now + 1e-9 >= entry[2]]
+        if not due:
+            return
+        state = self.states()
+        for entry in due:
+            entry[2] += entry[1]
+            if entry[2] <= now:
+                entry[2] = now + entry[1]
+            try:
+                entry[0](state)
+            except Exception:  # noqa: BLE001 - a listener's bug must not stop the physics
+                logger.exception("state listener %r failed", entry[0])
+
+    def add_state_listener(self, callback: Callable[[SwarmState], None],
+                           period_s: float) -> Callable[[], None]:
+        """Call ``callback(states())`` every ``period_s`` of simulated time.
+
+        It runs on the physics thread (in lockstep: inside :meth:`advance`), at exact simulated
+        times, so keep it short. A simulated motion-capture system samples the truth this way.
+
+        Returns
+        -------
+        Callable[[], None]
+            Call it to remove the listener.
+        """
+        if not period_s > 0:
+            raise ValueError(f"period_s must be positive, got {period_s}")
+        with self._lock:
+            entry = [callback, float(period_s), self._model.t_s + period_s]
+            self._listeners.append(entry)
+
+        def remove() -> None:
+            with self._lock:
+                if entry in self._listeners:
+                    self._listeners.remove(entry)
+        return remove
 
     def _run_realtime(self) -> None:
         dt = self._model.dt_s

@@ -18,7 +18,7 @@ import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import cflib.crtp
 import numpy as np
@@ -369,10 +369,7 @@ class CrazyflieSwarmLink:
         vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
         acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
         posted = 0
-        for row, i in enumerate(sel):
-            d = self._drones[i]
-            if d is None or not d.active or not d.accepts_setpoints:
-                continue
+        for row, d in self._streamable(sel, setpoints=True):
             d.streaming = True
             d.phase = AIRBORNE
             cmd = d.cf.commander
@@ -406,10 +403,7 @@ class CrazyflieSwarmLink:
         quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel),
                                                            "quaternions_xyzw", width=4)
         posted = 0
-        for row, i in enumerate(sel):
-            d = self._drones[i]
-            if d is None or not d.active:
-                continue
+        for row, d in self._streamable(sel, setpoints=False):
             ext = d.cf.extpos
             x, y, z = (float(v) for v in pos[row])
             if quat is None:
@@ -420,6 +414,13 @@ class CrazyflieSwarmLink:
                                      ext.send_extpose(x, y, z, *q))
             posted += 1
         return posted
+
+    def _streamable(self, sel: list[int], *, setpoints: bool) -> Iterator[tuple[int, DroneLink]]:
+        """(row, drone) of the selected drones that take stream packets now."""
+        for row, i in enumerate(sel):
+            d = self._drones[i]
+            if d is not None and d.active and (d.accepts_setpoints or not setpoints):
+                yield row, d
 
     def stop_streaming(self, indices: Sequence[int] | None = None) -> None:
         """Hand streamed drones back to the high-level commander (they hover briefly)."""
