@@ -332,3 +332,16 @@ def test_truth_datagrams_round_trip_and_reject_foreign_data(make_swarm):
         decode_truth(b"XXXX" + bytes(12))
     with pytest.raises(ValueError, match="has 20 bytes"):
         decode_truth(encode_truth(state)[:20])
+
+
+def test_body_poses_feed_a_motion_capture_scene_by_name(make_swarm, packets_to):
+    swarm = make_swarm(2, clock="lockstep")
+    packets_to(swarm, 1).high_level_commander.takeoff(0.5, 1.0)
+    swarm.advance(3.0)
+    poses = swarm.body_poses()
+    assert set(poses) == {"cf1", "cf2"}
+    pos, quat = poses["cf2"]
+    assert pos[2] == pytest.approx(0.5, abs=0.05) and len(quat) == 4
+    assert set(swarm.body_poses(("a", "b"))) == {"a", "b"}
+    with pytest.raises(ValueError, match="1 names for 2 drones"):
+        swarm.body_poses(("a",))

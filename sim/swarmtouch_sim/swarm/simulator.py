@@ -286,6 +286,27 @@ class SimulatedSwarm:
         """True state of drone ``i`` now."""
         return self.states().drone(i)
 
+    def body_poses(self, names: tuple[str, ...] | None = None
+                   ) -> dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]]:
+        """True poses keyed by rigid-body name, as a motion-capture scene's body feed wants them.
+
+        Parameters
+        ----------
+        names
+            One name per drone; default ``cf1, cf2, ...``.
+
+        Returns
+        -------
+        dict
+            ``{name: (pos_m, quat_xyzw)}`` with plain float tuples (z up, metres).
+        """
+        st = self.states()
+        names = names or tuple(f"cf{i + 1}" for i in range(st.n_drones))
+        if len(names) != st.n_drones:
+            raise ValueError(f"{len(names)} names for {st.n_drones} drones")
+        return {name: (tuple(map(float, st.pos_m[i])), tuple(map(float, st.quat_xyzw[i])))
+                for i, name in enumerate(names)}
+
     def collision_events(self) -> list[CollisionEvent]:
         """Every approach closer than the collision distance so far."""
         with self._lock:
