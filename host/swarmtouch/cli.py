@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_mocap",
     "swarmtouch.commands.sim_glove_avr",
     "swarmtouch.commands.formation",
+    "swarmtouch.commands.sim_swarm",
 )
 
 GROUP_HELP = {
