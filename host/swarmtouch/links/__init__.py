@@ -1,0 +1,1 @@
+"""Links from the host to the things it talks to (drones, glove), one module or package each."""

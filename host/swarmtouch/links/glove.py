@@ -1,0 +1,807 @@
+"""The host's link to the vibrotactile glove: commands that never block the control loop.
+
+::
+
+    config = parse_glove_config({"transport": "serial", "port": "/dev/ttyACM0"})
+    with GloveLink(config, on_event=print, on_link_lost=warn, on_link_restored=ok) as link:
+        link.connect()                        # checks the glove's protocol; raises with the fix
+        handle = link.play("EI", repeat=1)    # returns at once; the worker thread sends it
+        result = handle.wait(0.5)             # optional: Ack, Nack(reason), timeout, link down...
+        status = link.status()                # queries block, with a timeout
+
+One worker thread owns the protocol: it is the only sender, and everything else reaches it
+through one inbox (commands from callers, bytes and failures from the transport). Commands go
+out one at a time (stop-and-wait: a retransmission can never overtake a newer command) and are
+retried on a missing reply; heartbeats keep the glove's watchdog fed; a Ping probes a quiet
+glove; a glove that stays silent for ``link_timeout_ms`` (or a transport that fails) makes the
+link lost, after which the worker reopens the transport and asks the glove who it is until it
+answers with our protocol. User callbacks run on their own thread, so a slow callback never
+delays the radio.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import logging
+import queue
+import random
+import threading
+import time
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping, Sequence
+
+from swarmtouch import protocol
+from swarmtouch.links.glove_commands import CommandHandle, CommandResult, Outcome
+from swarmtouch.links.glove_config import GloveLinkConfig
+from swarmtouch.links.glove_patterns import custom_pattern_id, pattern_id
+from swarmtouch.links.glove_transports import (
+    DeliveryReport,
+    GloveConnectError,
+    GloveLinkError,
+    GloveTransport,
+    Received,
+    TransportError,
+    TransportFailed,
+    Wake,
+    create_transport,
+)
+from swarmtouch.protocol import (
+    SCHEMA_HASH,
+    Calibration,
+    DefinePattern,
+    Dropped,
+    Event,
+    EventKind,
+    Frame,
+    FrameDecoder,
+    GetCalibration,
+    GetStatus,
+    Heartbeat,
+    Identify,
+    Identity,
+    Nack,
+    NackReason,
+    Ping,
+    Play,
+    Pong,
+    SetCalibration,
+    Status,
+    Step,
+    Stop,
+    TestMotor,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "GloveLink",
+    "GloveLinkError",
+    "GloveConnectError",
+    "GloveProtocolMismatch",
+    "GloveQueryError",
+    "LinkCounters",
+    "LinkState",
+    "CommandHandle",
+    "CommandResult",
+    "Outcome",
+]
+
+TransportFactory = Callable[..., GloveTransport]
+
+
+class GloveProtocolMismatch(GloveConnectError):
+    """The glove runs firmware built from another protocol spec; the message says ``make flash``.
+
+    Attributes
+    ----------
+    identity : Identity
+        What the glove said it is.
+    """
+
+    def __init__(self, message: str, identity: Identity) -> None:
+        super().__init__(message)
+        self.identity = identity
+
+
+class GloveQueryError(GloveLinkError):
+    """A query got no answer (timeout, link lost, link closed).
+
+    Attributes
+    ----------
+    result : CommandResult
+    """
+
+    def __init__(self, message: str, result: CommandResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+class LinkState(enum.Enum):
+    """Where the link is."""
+
+    IDLE = "idle"
+    """Not connected yet."""
+    CONNECTING = "connecting"
+    UP = "up"
+    DOWN = "down"
+    """Lost; the worker is re-establishing it."""
+    CLOSED = "closed"
+
+
+def _version(identity: Identity) -> str:
+    return f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}"
+
+
+def mismatch_message(identity: Identity) -> str | None:
+    """Why a glove that sent ``identity`` cannot be used, or None when it can."""
+    if identity.schema_hash == SCHEMA_HASH and identity.protocol_version == protocol.PROTOCOL_VERSION:
+        return None
+    return (f"glove firmware {_version(identity)} speaks protocol 0x{identity.schema_hash:08X} "
+            f"(v{identity.protocol_version}), this host 0x{SCHEMA_HASH:08X} (v{protocol.PROTOCOL_VERSION}): "
+            "run `make flash` to put this host's firmware on the glove")
+
+
+@dataclass(frozen=True)
+class LinkCounters:
+    """What the link has done since it was created (a snapshot).
+
+    Attributes
+    ----------
+    frames_sent, frames_received : Mapping[str, int]
+        Good frames by message name.
+    acks : int
+    nacks : Mapping[str, int]
+        Refusals by :class:`NackReason` name.
+    retries : int
+        Commands and queries sent again after a missing reply.
+    reply_timeouts : int
+        Commands and queries that got no reply after every attempt.
+    delivery_failures : int
+        Frames the transport reported it could not deliver (XBee, after its own retries).
+    drops : Mapping[str, int]
+        Frames and commands thrown away, by reason: the frame decoder's (``bad_crc``, ...),
+        ``unmatched_reply`` (a late reply), ``queue_full``, ``link_down``.
+    events : Mapping[str, int]
+        Glove events by :class:`EventKind` name.
+    link_losses, reconnects : int
+    callback_errors : int
+        Exceptions raised by user callbacks (logged, never propagated).
+    transport : Mapping[str, int]
+        The transport's own counters (XBee: retries, delivery failures by status, ...).
+    """
+
+    frames_sent: Mapping[str, int] = field(default_factory=dict)
+    frames_received: Mapping[str, int] = field(default_factory=dict)
+    acks: int = 0
+    nacks: Mapping[str, int] = field(default_factory=dict)
+    retries: int = 0
+    reply_timeouts: int = 0
+    delivery_failures: int = 0
+    drops: Mapping[str, int] = field(default_factory=dict)
+    events: Mapping[str, int] = field(default_factory=dict)
+    link_losses: int = 0
+    reconnects: int = 0
+    callback_errors: int = 0
+    transport: Mapping[str, int] = field(default_factory=dict)
+
+    @property
+    def frames_sent_total(self) -> int:
+        return sum(self.frames_sent.values())
+
+    @property
+    def frames_received_total(self) -> int:
+        return sum(self.frames_received.values())
+
+
+class _Stats:
+    """The worker's counters, readable from any thread."""
+
+    _GROUPS = ("frames_sent", "frames_received", "nacks", "drops", "events")
+    _SCALARS = ("acks", "retries", "reply_timeouts", "delivery_failures", "link_losses", "reconnects",
+                "callback_errors")
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._groups = {g: collections.Counter() for g in self._GROUPS}
+        self._scalars = dict.fromkeys(self._SCALARS, 0)
+
+    def add(self, name: str, key: str | None = None, n: int = 1) -> None:
+        with self._lock:
+            if key is None:
+                self._scalars[name] += n
+            else:
+                self._groups[name][key] += n
+
+    def snapshot(self, transport: Mapping[str, int]) -> LinkCounters:
+        with self._lock:
+            groups = {g: MappingProxyType(dict(c)) for g, c in self._groups.items()}
+            return LinkCounters(**groups, **self._scalars, transport=MappingProxyType(dict(transport)))
+
+
+@dataclass
+class _Exchange:
+    """A command or query: sent, waiting for its reply, retried."""
+
+    message: object
+    handle: CommandHandle
+    seq: int = -1
+    attempts: int = 0
+    deadline_s: float = 0.0
+    token: int | None = None
+
+    def expects(self, frame: Frame) -> bool:
+        reply = frame.message
+        sent = self.message
+        if isinstance(sent, Ping):
+            return isinstance(reply, Pong) and reply.nonce == sent.nonce
+        if isinstance(sent, GetStatus):
+            return isinstance(reply, Status)
+        if isinstance(sent, GetCalibration):
+            return isinstance(reply, Calibration)
+        if isinstance(sent, Identify):
+            return isinstance(reply, Identity)
+        return isinstance(reply, (protocol.Ack, Nack)) and reply.seq == self.seq and reply.msg_id == sent.MSG_ID
+
+
+@dataclass(frozen=True)
+class _Submit:
+    exchange: _Exchange
+
+
+@dataclass(frozen=True)
+class _CloseRequest:
+    pass
+
+
+class GloveLink:
+    """The glove, reached over the configured transport.
+
+    Parameters
+    ----------
+    config : GloveLinkConfig
+    on_event : callable, optional
+        ``on_event(event: protocol.Event)`` for every Event frame (STARTED, FINISHED, ...).
+    on_link_lost : callable, optional
+        ``on_link_lost(reason: str)`` when the link is lost (the glove's watchdog will stop its
+        motors within ``WATCHDOG_TIMEOUT_MS`` if it has not already).
+    on_link_restored : callable, optional
+        ``on_link_restored(identity: protocol.Identity)`` when it is back. Patterns are not
+        replayed: the caller decides what the glove should play now.
+    transport_factory : callable, optional
+        ``factory(transport_config, post) -> GloveTransport``; :func:`create_transport` by default.
+
+    Notes
+    -----
+    Callbacks run on the link's callback thread, one at a time; exceptions are logged and counted.
+    """
+
+    def __init__(self, config: GloveLinkConfig, *, on_event: Callable[[Event], None] | None = None,
+                 on_link_lost: Callable[[str], None] | None = None,
+                 on_link_restored: Callable[[Identity], None] | None = None,
+                 transport_factory: TransportFactory = create_transport) -> None:
+        self.config = config
+        self._on_event = on_event
+        self._on_link_lost = on_link_lost
+        self._on_link_restored = on_link_restored
+        self._transport_factory = transport_factory
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._callbacks: queue.SimpleQueue = queue.SimpleQueue()
+        self._stats = _Stats()
+        self._state = LinkState.IDLE
+        self._identity: Identity | None = None
+        self._down_reason = ""
+        self._transport: GloveTransport | None = None
+        self._transport_ok = False
+        self._worker: threading.Thread | None = None
+        self._callback_thread: threading.Thread | None = None
+        self._connected = threading.Event()
+        self._connect_error: GloveConnectError | None = None
+        # Worker-thread state from here on.
+        self._decoder = FrameDecoder()
+        self._queue: collections.deque[_Exchange] = collections.deque()
+        self._current: _Exchange | None = None
+        self._seq = 0
+        self._nonce = random.Random().getrandbits(31)  # nonces differ between sessions
+        self._last_tx_s = 0.0
+        self._last_rx_s = 0.0
+        self._probe_sent_s = 0.0
+        self._next_reconnect_s = 0.0
+        self._delivery_failures_in_a_row = 0
+        self._last_delivery_failure = ""
+        self._connect_deadline_s = 0.0
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def state(self) -> LinkState:
+        """Where the link is (read from any thread)."""
+        return self._state
+
+    @property
+    def is_up(self) -> bool:
+        return self._state is LinkState.UP
+
+    @property
+    def identity(self) -> Identity | None:
+        """What the glove said it is at the last (re)connect."""
+        return self._identity
+
+    @property
+    def transport(self) -> GloveTransport | None:
+        return self._transport
+
+    def connect(self, timeout_s: float | None = None) -> Identity:
+        """Open the transport, check the glove's protocol and start the link.
+
+        Parameters
+        ----------
+        timeout_s : float, optional
+            How long to wait for the glove; ``config.connect_timeout_ms`` by default.
+
+        Returns
+        -------
+        Identity
+            The glove's schema hash and firmware version.
+
+        Raises
+        ------
+        GloveProtocolMismatch
+            The glove speaks another protocol ("... run `make flash`").
+        GloveConnectError
+            The port cannot be opened, or the glove does not answer; says what to check.
+        """
+        if self._state is not LinkState.IDLE:
+            raise GloveLinkError(f"connect() was already called (the link is {self._state.value}); make a new GloveLink")
+        timeout_s = self.config.connect_timeout_ms / 1000.0 if timeout_s is None else timeout_s
+        self._transport = self._transport_factory(self.config.transport, self._inbox.put)
+        self._transport.open()
+        self._transport_ok = True
+        self._state = LinkState.CONNECTING
+        self._connect_deadline_s = time.monotonic() + timeout_s
+        self._callback_thread = threading.Thread(target=self._callback_loop, name="glove-link-callbacks", daemon=True)
+        self._callback_thread.start()
+        self._worker = threading.Thread(target=self._run, name="glove-link", daemon=True)
+        self._worker.start()
+        self._connected.wait(timeout_s + 1.0)
+        error = self._connect_error
+        if error is None and self._state is not LinkState.UP:
+            error = GloveConnectError(f"no answer from the glove through {self._transport.describe()}")
+        if error is not None:
+            self._shutdown()
+            raise error
+        assert self._identity is not None
+        if (self._identity.fw_major, self._identity.fw_minor, self._identity.fw_patch) != protocol.FIRMWARE_VERSION:
+            log.warning("glove firmware %s, this host ships %s (same protocol, so it works): `make flash` updates it",
+                        _version(self._identity), ".".join(map(str, protocol.FIRMWARE_VERSION)))
+        log.info("glove connected through %s: firmware %s, protocol 0x%08X", self._transport.describe(),
+                 _version(self._identity), self._identity.schema_hash)
+        return self._identity
+
+    def play(self, pattern: str | int, repeat: int = 1, priority: int = 0) -> CommandHandle:
+        """Play a built-in (``"EI"``) or custom (``"custom0"``, id 32+) pattern. Never blocks.
+
+        Parameters
+        ----------
+        pattern : str or int
+            Name or id (see :func:`pattern_id`).
+        repeat : int
+            Times to play; 0 loops until stopped or preempted.
+        priority : int
+            0..255; a pattern of lower priority than the playing one is refused (Nack LOWER_PRIORITY).
+
+        Raises
+        ------
+        ValueError, TypeError
+            On arguments out of range (before anything is queued).
+        """
+        return self._command(Play(pattern_id(pattern), repeat, priority))
+
+    def stop(self) -> CommandHandle:
+        """Stop whatever plays, whatever its priority, and turn every motor off. Never blocks."""
+        return self._command(Stop())
+
+    def define_pattern(self, slot: int, steps: Sequence[Step]) -> CommandHandle:
+        """Store a custom pattern in RAM slot ``slot`` (lost at power-off); play it as ``custom_pattern_id(slot)``."""
+        custom_pattern_id(slot)
+        return self._command(DefinePattern(slot, tuple(steps)))
+
+    def test_motor(self, motor: int, duty: int, duration_ms: int, priority: int = 255) -> CommandHandle:
+        """Drive motor ``motor`` (finger - 1) at raw PWM ``duty`` for ``duration_ms`` (calibration)."""
+        return self._command(TestMotor(motor, duty, duration_ms, priority))
+
+    def set_calibration(self, duty: Sequence[int], kick_ms: int = 0, save: bool = False) -> CommandHandle:
+        """Set every motor's duty per level (motor-major, ``duty[motor * 3 + level - 1]``), optionally saved to EEPROM."""
+        return self._command(SetCalibration(tuple(duty), kick_ms, 1 if save else 0))
+
+    def status(self, timeout_s: float | None = None) -> Status:
+        """The glove's Status (firmware, what plays, its frame counters). Blocks up to ``timeout_s``."""
+        return self._query(GetStatus(), timeout_s)
+
+    def get_calibration(self, timeout_s: float | None = None) -> Calibration:
+        """The glove's current duties and kick. Blocks up to ``timeout_s``."""
+        return self._query(GetCalibration(), timeout_s)
+
+    def ping(self, timeout_s: float | None = None) -> float:
+        """Round trip to the glove [s]. Blocks up to ``timeout_s``."""
+        start = time.monotonic()
+        self._query(Ping(self._next_nonce()), timeout_s)
+        return time.monotonic() - start
+
+    def counters(self) -> LinkCounters:
+        """A snapshot of the link's counters (any thread)."""
+        transport = self._transport
+        return self._stats.snapshot(transport.counters() if transport is not None else {})
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop the glove's motors (if the link is up), then stop the threads and close the port."""
+        if self._state is LinkState.UP:
+            result = self.stop().wait(timeout_s)
+            if result is None or not result.ok:
+                log.warning("could not stop the glove's motors before closing (%s); its watchdog stops them within "
+                            "%d ms", result.detail if result else "no answer", protocol.WATCHDOG_TIMEOUT_MS)
+        self._shutdown(timeout_s)
+
+    def __enter__(self) -> "GloveLink":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ caller side
+
+    def _command(self, message: object) -> CommandHandle:
+        protocol.encode_payload(message)  # bad arguments raise here, in the caller, before anything is queued
+        handle = CommandHandle(message)
+        if self._state in (LinkState.IDLE, LinkState.CLOSED):
+            handle._complete(Outcome.CLOSED, detail=f"the link is {self._state.value}: call connect() first")
+            return handle
+        self._inbox.put(_Submit(_Exchange(message, handle)))
+        return handle
+
+    def _query(self, message: object, timeout_s: float | None):
+        handle = self._command(message)
+        if timeout_s is None:
+            cfg = self.config
+            timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
+        result = handle.wait(timeout_s)
+        if result is None:
+            raise GloveQueryError(f"{type(message).__name__}: no answer within {timeout_s:.2f} s",
+                                  CommandResult(Outcome.TIMED_OUT, message))
+        if not result.ok:
+            raise GloveQueryError(f"{type(message).__name__} failed: {result.detail or result.outcome.value}", result)
+        return result.reply
+
+    def _next_nonce(self) -> int:
+        self._nonce = (self._nonce + 1) & 0xFFFFFFFF
+        return self._nonce
+
+    def _shutdown(self, timeout_s: float = 1.0) -> None:
+        worker = self._worker
+        if worker is not None and worker.is_alive():
+            self._inbox.put(_CloseRequest())
+            if worker is not threading.current_thread():
+                worker.join(timeout_s + 1.0)
+        elif self._transport is not None:
+            self._transport.close()
+        self._state = LinkState.CLOSED
+        callbacks = self._callback_thread
+        if callbacks is not None and callbacks.is_alive():
+            self._callbacks.put(None)
+            if callbacks is not threading.current_thread():
+                callbacks.join(timeout_s)
+
+    # ------------------------------------------------------------------ callbacks thread
+
+    def _callback_loop(self) -> None:
+        while True:
+            item = self._callbacks.get()
+            if item is None:
+                return
+            function, args = item
+            try:
+                function(*args)
+            except Exception:  # a user callback must never kill the link
+                self._stats.add("callback_errors")
+                log.exception("glove link callback %s raised", getattr(function, "__name__", function))
+
+    def _notify(self, function: Callable | None, *args) -> None:
+        if function is not None:
+            self._callbacks.put((function, args))
+
+    # ------------------------------------------------------------------ worker thread
+
+    def _run(self) -> None:
+        now = time.monotonic()
+        self._last_rx_s = self._last_tx_s = now
+        self._start_exchange(_Exchange(Identify(), CommandHandle(Identify())), now)
+        try:
+            while self._state is not LinkState.CLOSED:
+                now = time.monotonic()
+                try:
+                    item = self._inbox.get(timeout=max(0.0, self._next_deadline_s(now) - now))
+                except queue.Empty:
+                    item = None
+                while item is not None:
+                    self._handle(item)
+                    try:
+                        item = self._inbox.get_nowait()
+                    except queue.Empty:
+                        item = None
+                if self._state is not LinkState.CLOSED:
+                    self._service(time.monotonic())
+        except Exception as exc:  # a bug here must not leave the caller waiting forever
+            log.exception("glove link worker failed")
+            self._connect_error = self._connect_error or GloveConnectError(f"the glove link failed: {exc}")
+            self._finish_closing(f"the glove link failed: {exc}")
+        finally:
+            self._connected.set()
+
+    def _handle(self, item: object) -> None:
+        if isinstance(item, Received):
+            self._on_bytes(item)
+        elif isinstance(item, _Submit):
+            self._on_submit(item.exchange)
+        elif isinstance(item, TransportFailed):
+            self._on_transport_failed(item.reason)
+        elif isinstance(item, _CloseRequest):
+            self._finish_closing("the link was closed")
+        elif not isinstance(item, Wake):
+            log.error("glove link: unexpected inbox item %r", item)
+
+    def _next_deadline_s(self, now: float) -> float:
+        cfg = self.config
+        deadlines = [now + 1.0]  # wake at least once a second, whatever happens
+        if self._current is not None:
+            deadlines.append(self._current.deadline_s)
+        if self._state is LinkState.UP:
+            deadlines.append(self._last_tx_s + cfg.heartbeat_period_ms / 1000.0)
+            deadlines.append(self._last_rx_s + cfg.probe_period_ms / 1000.0)
+            deadlines.append(self._last_rx_s + cfg.link_timeout_ms / 1000.0)
+        elif self._state is LinkState.DOWN:
+            deadlines.append(self._next_reconnect_s)
+        elif self._state is LinkState.CONNECTING:
+            deadlines.append(self._connect_deadline_s)
+        transport_deadline = self._transport.next_deadline_s() if self._transport is not None else None
+        if transport_deadline is not None:
+            deadlines.append(transport_deadline)
+        return min(deadlines)
+
+    def _on_submit(self, exchange: _Exchange) -> None:
+        if self._state is not LinkState.UP:
+            outcome = Outcome.CLOSED if self._state is LinkState.CLOSED else Outcome.LINK_DOWN
+            self._stats.add("drops", "link_down")
+            exchange.handle._complete(outcome, detail=f"the glove link is {self._state.value}: {self._down_reason}")
+            return
+        if len(self._queue) >= self.config.max_queued_commands:
+            self._stats.add("drops", "queue_full")
+            exchange.handle._complete(Outcome.QUEUE_FULL, detail=f"{len(self._queue)} commands were already waiting")
+            return
+        self._queue.append(exchange)
+
+    def _service(self, now: float) -> None:
+        cfg = self.config
+        if self._transport is not None and self._transport_ok:
+            try:
+                reports = self._transport.poll(now)
+            except TransportError as exc:
+                self._on_transport_failed(str(exc))
+                reports = []
+            for report in reports:
+                self._on_delivery(report)
+        if self._state is LinkState.CONNECTING:
+            if now >= self._connect_deadline_s:
+                radio = f" (last report: {self._last_delivery_failure})" if self._last_delivery_failure else ""
+                self._fail_connect(GloveConnectError(f"no answer from the glove through {self._transport.describe()}"
+                                                     f"{radio}: {self._transport.no_answer_hint()}"))
+                return
+            if self._current is not None and now >= self._current.deadline_s:
+                self._send_exchange(self._current, now)  # keep asking until the connect deadline
+            return
+        if self._state is LinkState.DOWN:
+            if now >= self._next_reconnect_s:
+                self._try_reconnect(now)
+            return
+        if self._state is not LinkState.UP:
+            return
+        current = self._current
+        if current is not None and now >= current.deadline_s:
+            if current.attempts <= cfg.command_retries:
+                self._stats.add("retries")
+                self._send_exchange(current, now)
+            else:
+                self._stats.add("reply_timeouts")
+                self._finish_exchange(Outcome.TIMED_OUT, detail=f"no reply after {current.attempts} attempts "
+                                      f"of {cfg.reply_timeout_ms} ms")
+        if self._current is None and self._queue:
+            self._start_exchange(self._queue.popleft(), now)
+        if self._state is not LinkState.UP:
+            return
+        silent_s = now - self._last_rx_s
+        if silent_s >= cfg.link_timeout_ms / 1000.0:
+            self._lose_link(f"nothing from the glove for {silent_s * 1000:.0f} ms through {self._transport.describe()}",
+                            now)
+            return
+        if silent_s >= cfg.probe_period_ms / 1000.0 and now - self._probe_sent_s >= cfg.probe_period_ms / 1000.0:
+            self._probe_sent_s = now
+            self._send(Ping(self._next_nonce()), now)
+        if now - self._last_tx_s >= cfg.heartbeat_period_ms / 1000.0:
+            self._send(Heartbeat(), now)
+
+    def _start_exchange(self, exchange: _Exchange, now: float) -> None:
+        self._current = exchange
+        exchange.seq = self._take_seq()
+        self._send_exchange(exchange, now)
+
+    def _send_exchange(self, exchange: _Exchange, now: float) -> None:
+        exchange.attempts += 1
+        exchange.deadline_s = now + self.config.reply_timeout_ms / 1000.0
+        # The same seq on every attempt, so a late reply to an earlier attempt still matches.
+        exchange.token = self._send(exchange.message, now, exchange.seq)
+
+    def _finish_exchange(self, outcome: Outcome, **details) -> None:
+        exchange, self._current = self._current, None
+        if exchange is not None:
+            exchange.handle._complete(outcome, attempts=exchange.attempts, **details)
+
+    def _take_seq(self) -> int:
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFF
+        return seq
+
+    def _send(self, message: object, now: float, seq: int | None = None) -> int | None:
+        transport = self._transport
+        if transport is None or not self._transport_ok:
+            return None
+        frame = protocol.encode_frame(message, self._take_seq() if seq is None else seq)
+        try:
+            token = transport.send(frame)
+        except TransportError as exc:
+            self._on_transport_failed(str(exc))
+            return None
+        self._stats.add("frames_sent", type(message).__name__)
+        self._last_tx_s = now
+        return token
+
+    def _on_bytes(self, received: Received) -> None:
+        for item in self._decoder.feed(received.data):
+            if isinstance(item, Dropped):
+                self._stats.add("drops", item.reason.name.lower())
+                if item.reason is protocol.DropReason.BAD_SCHEMA and self._state is LinkState.UP:
+                    self._lose_link(f"the glove answers with protocol 0x{item.peer_schema_hash:08X}, this host speaks "
+                                    f"0x{SCHEMA_HASH:08X}: run `make flash`", received.t_s)
+                continue
+            self._on_frame(item, received.t_s)
+
+    def _on_frame(self, frame: Frame, now: float) -> None:
+        message = frame.message
+        self._stats.add("frames_received", type(message).__name__)
+        self._last_rx_s = max(self._last_rx_s, now)
+        if isinstance(message, Identity):
+            self._on_identity(message, now)
+            return
+        if isinstance(message, Event):
+            kind = EventKind(message.kind).name if message.kind in EventKind._value2member_map_ else str(message.kind)
+            self._stats.add("events", kind)
+            if message.kind == EventKind.WATCHDOG:
+                log.warning("the glove's watchdog stopped its motors: no frame reached it for %d ms",
+                            protocol.WATCHDOG_TIMEOUT_MS)
+            self._notify(self._on_event, message)
+            return
+        current = self._current
+        if current is None or not current.expects(frame):
+            if not isinstance(message, Pong):  # probe pongs are expected and need no match
+                self._stats.add("drops", "unmatched_reply")
+            return
+        if isinstance(message, Nack):
+            reason = NackReason(message.reason) if message.reason in NackReason._value2member_map_ else None
+            name = reason.name if reason is not None else str(message.reason)
+            self._stats.add("nacks", name)
+            self._finish_exchange(Outcome.NACKED, reply=message, nack_reason=reason,
+                                  detail=f"the glove refused it: {name}")
+            return
+        if isinstance(message, protocol.Ack):
+            self._stats.add("acks")
+        self._finish_exchange(Outcome.ACKED, reply=message)
+
+    def _on_identity(self, identity: Identity, now: float) -> None:
+        problem = mismatch_message(identity)
+        if self._state is LinkState.CONNECTING:
+            if problem is not None:
+                self._fail_connect(GloveProtocolMismatch(problem, identity))
+                return
+            self._identity = identity
+            self._finish_exchange(Outcome.ACKED, reply=identity)
+            self._state = LinkState.UP
+            self._connected.set()
+            return
+        if self._state is LinkState.DOWN:
+            if problem is not None:
+                if problem != self._down_reason:
+                    log.error("the glove came back with another protocol: %s", problem)
+                self._down_reason = problem
+                return
+            self._identity = identity
+            self._state = LinkState.UP
+            self._last_rx_s = now
+            self._delivery_failures_in_a_row = 0
+            self._stats.add("reconnects")
+            log.info("glove link restored through %s", self._transport.describe())
+            self._notify(self._on_link_restored, identity)
+            return
+        if self._state is LinkState.UP:
+            if problem is not None:  # the glove answers our frames as foreign: it was reflashed
+                self._lose_link(problem, now)
+            elif self._current is not None and isinstance(self._current.message, Identify):
+                self._finish_exchange(Outcome.ACKED, reply=identity)
+
+    def _on_delivery(self, report: DeliveryReport) -> None:
+        if report.delivered:
+            self._delivery_failures_in_a_row = 0
+            return
+        self._stats.add("delivery_failures")
+        self._delivery_failures_in_a_row += 1
+        self._last_delivery_failure = report.detail
+        current = self._current
+        if current is not None and current.token == report.token and self._state is LinkState.UP:
+            self._finish_exchange(Outcome.DELIVERY_FAILED, detail=report.detail)
+        if self._delivery_failures_in_a_row >= self.config.delivery_failures_for_loss and self._state is LinkState.UP:
+            self._lose_link(f"{self._delivery_failures_in_a_row} transmissions in a row were not delivered "
+                            f"({report.detail}): {self._transport.no_answer_hint()}", time.monotonic())
+
+    def _on_transport_failed(self, reason: str) -> None:
+        if not self._transport_ok:
+            return
+        self._transport_ok = False
+        if self._transport is not None:
+            self._transport.close()
+        if self._state is LinkState.CONNECTING:
+            self._fail_connect(GloveConnectError(f"the glove's transport failed while connecting: {reason}"))
+        elif self._state is LinkState.UP:
+            self._lose_link(reason, time.monotonic())
+        else:
+            self._down_reason = reason
+
+    def _lose_link(self, reason: str, now: float) -> None:
+        self._state = LinkState.DOWN
+        self._down_reason = reason
+        self._stats.add("link_losses")
+        self._fail_pending(Outcome.LINK_DOWN, f"the glove link was lost: {reason}")
+        self._next_reconnect_s = now + self.config.reconnect_period_ms / 1000.0
+        log.warning("glove link lost: %s", reason)
+        self._notify(self._on_link_lost, reason)
+
+    def _try_reconnect(self, now: float) -> None:
+        self._next_reconnect_s = now + self.config.reconnect_period_ms / 1000.0
+        transport = self._transport
+        if transport is None:
+            return
+        if not self._transport_ok:
+            try:
+                transport.open()
+            except GloveConnectError as exc:
+                log.debug("reopening the glove's transport: %s", exc)
+                return
+            self._transport_ok = True
+            self._decoder = FrameDecoder()
+        self._send(Identify(), now)
+
+    def _fail_pending(self, outcome: Outcome, detail: str) -> None:
+        self._finish_exchange(outcome, detail=detail)
+        while self._queue:
+            self._stats.add("drops", "link_down")
+            self._queue.popleft().handle._complete(outcome, detail=detail)
+
+    def _fail_connect(self, error: GloveConnectError) -> None:
+        self._connect_error = error
+        self._finish_closing(str(error))
+        self._connected.set()
+
+    def _finish_closing(self, reason: str) -> None:
+        self._down_reason = reason
+        self._fail_pending(Outcome.CLOSED, reason)
+        self._state = LinkState.CLOSED
+        if self._transport is not None:
+            self._transport.close()
+        self._transport_ok = False
