@@ -423,10 +423,13 @@ class GloveLink:
         """The glove's current duties and kick. Blocks up to ``timeout_s``."""
         return self._query(GetCalibration(), timeout_s)
 
-    def ping(self, timeout_s: float | None = None) -> float:
-        """Round trip to the glove [s]. Blocks up to ``timeout_s``."""
+    def ping(self, timeout_s: float | None = None, nonce: int | None = None) -> float:
+        """Round trip to the glove [s]. Blocks up to ``timeout_s``.
+
+        ``nonce`` (u32) is echoed by the glove; a fresh one by default.
+        """
         start = time.monotonic()
-        self._query(Ping(self._next_nonce()), timeout_s)
+        self._query(Ping(self._next_nonce() if nonce is None else nonce), timeout_s)
         return time.monotonic() - start
 
     def counters(self) -> LinkCounters:
@@ -573,6 +576,9 @@ class GloveLink:
             outcome = Outcome.CLOSED if self._state is LinkState.CLOSED else Outcome.LINK_DOWN
             self._stats.add("drops", "link_down")
             exchange.handle._complete(outcome, detail=f"the glove link is {self._state.value}: {self._down_reason}")
+            return
+        if self._current is None and not self._queue:
+            self._start_exchange(exchange, time.monotonic())  # at once: a command's latency is the caller's
             return
         if len(self._queue) >= self.config.max_queued_commands:
             self._stats.add("drops", "queue_full")

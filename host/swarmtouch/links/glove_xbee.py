@@ -43,10 +43,12 @@ from swarmtouch.links.xbee_serial_iface import UrlSerialInterface
 
 log = logging.getLogger(__name__)
 
-# AT commands during digi-xbee's open() wait this long each. A healthy module answers in
-# milliseconds; digi-xbee's lost wake-up (see the module docstring) costs a whole timeout.
-_AT_TIMEOUT_S = 2
-_READ_POLL_S = 0.2
+# AT commands during digi-xbee's open() wait this long each. A local module answers in
+# milliseconds, but digi-xbee's lost wake-up (see the module docstring) costs a whole timeout
+# even when the answer came: against an instantly answering module about one open() in ten
+# stalls once. Short, so a reconnect stays quick.
+_AT_TIMEOUT_S = 0.5
+_READ_POLL_S = 0.05
 _MAX_BACKLOG = 256
 
 

@@ -1,0 +1,82 @@
+"""Fixtures: the native glove emulator behind a pty, the XBee module emulator, a line proxy, links.
+
+Everything the host talks to is real: pyserial and digi-xbee on ptys, into the firmware's own
+core compiled natively. Timelines are checked on the emulator's stepped clock, which is exact;
+the few tests that need real time (watchdog, lost link) use generous margins.
+"""
+
+from __future__ import annotations
+
+from typing import Iterator
+
+import pytest
+
+from swarmtouch.links.glove import GloveLink
+from swarmtouch.links.glove_config import parse_glove_config
+from swarmtouch_sim.glove import GloveEmulator, emulator_binary
+from swarmtouch_sim.glove.line_proxy import SerialLineProxy
+from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
+
+
+@pytest.fixture(scope="session")
+def emulator_path():
+    return emulator_binary()
+
+
+@pytest.fixture
+def stepped_glove(emulator_path) -> Iterator[GloveEmulator]:
+    with GloveEmulator(clock="stepped", binary=emulator_path) as glove:
+        yield glove
+
+
+@pytest.fixture
+def real_glove(emulator_path) -> Iterator[GloveEmulator]:
+    with GloveEmulator(clock="real", binary=emulator_path) as glove:
+        yield glove
+
+
+@pytest.fixture
+def make_xbee():
+    """``make_xbee(glove, api_mode=2, **kwargs)``: an XBee pair in front of ``glove``."""
+    started: list[XBeeModuleEmulator] = []
+
+    def make(glove: GloveEmulator, api_mode: int = 2, **kwargs) -> XBeeModuleEmulator:
+        xbee = XBeeModuleEmulator(glove.port, api_mode=api_mode, **kwargs).start()
+        started.append(xbee)
+        return xbee
+
+    yield make
+    for xbee in started:
+        xbee.close()
+
+
+@pytest.fixture
+def make_proxy():
+    """``make_proxy(glove, **kwargs)``: a serial line proxy in front of ``glove``."""
+    started: list[SerialLineProxy] = []
+
+    def make(glove: GloveEmulator, **kwargs) -> SerialLineProxy:
+        proxy = SerialLineProxy(glove.port, **kwargs).start()
+        started.append(proxy)
+        return proxy
+
+    yield make
+    for proxy in started:
+        proxy.close()
+
+
+@pytest.fixture
+def make_link():
+    """``make_link(settings, connect=True, **callbacks)``: a GloveLink, closed after the test."""
+    links: list[GloveLink] = []
+
+    def make(settings: dict, connect: bool = True, **callbacks) -> GloveLink:
+        link = GloveLink(parse_glove_config(settings), **callbacks)
+        links.append(link)
+        if connect:
+            link.connect()
+        return link
+
+    yield make
+    for link in links:
+        link.close()
