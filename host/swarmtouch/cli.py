@@ -15,6 +15,8 @@ import sys
 COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.demo",
     "swarmtouch.commands.protocol_info",
+    "swarmtouch.commands.glove",
+    "swarmtouch.commands.sim_glove",
 )
 
 GROUP_HELP = {
