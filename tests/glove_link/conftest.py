@@ -36,33 +36,34 @@ def real_glove(emulator_path) -> Iterator[GloveEmulator]:
 
 
 @pytest.fixture
-def make_xbee():
-    """``make_xbee(glove, api_mode=2, **kwargs)``: an XBee pair in front of ``glove``."""
-    started: list[XBeeModuleEmulator] = []
-
-    def make(glove: GloveEmulator, api_mode: int = 2, **kwargs) -> XBeeModuleEmulator:
-        xbee = XBeeModuleEmulator(glove.port, api_mode=api_mode, **kwargs).start()
-        started.append(xbee)
-        return xbee
-
-    yield make
-    for xbee in started:
-        xbee.close()
+def bridges() -> Iterator[list]:
+    """XBee emulators and line proxies started by a test, closed after it."""
+    started: list = []
+    yield started
+    for bridge in started:
+        bridge.close()
 
 
 @pytest.fixture
-def make_proxy():
+def make_xbee(bridges):
+    """``make_xbee(glove, api_mode=2, **kwargs)``: an XBee pair in front of ``glove``."""
+
+    def make(glove: GloveEmulator, api_mode: int = 2, **kwargs) -> XBeeModuleEmulator:
+        bridges.append(XBeeModuleEmulator(glove.port, api_mode=api_mode, **kwargs).start())
+        return bridges[-1]
+
+    return make
+
+
+@pytest.fixture
+def make_proxy(bridges):
     """``make_proxy(glove, **kwargs)``: a serial line proxy in front of ``glove``."""
-    started: list[SerialLineProxy] = []
 
     def make(glove: GloveEmulator, **kwargs) -> SerialLineProxy:
-        proxy = SerialLineProxy(glove.port, **kwargs).start()
-        started.append(proxy)
-        return proxy
+        bridges.append(SerialLineProxy(glove.port, **kwargs).start())
+        return bridges[-1]
 
-    yield make
-    for proxy in started:
-        proxy.close()
+    return make
 
 
 @pytest.fixture

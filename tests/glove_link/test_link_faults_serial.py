@@ -98,7 +98,7 @@ def test_glove_with_another_protocol_gives_the_make_flash_error(stepped_glove, m
     with pytest.raises(GloveProtocolMismatch) as caught:
         link.connect()
     message = str(caught.value)
-    assert f"speaks protocol 0xDEADBEEF" in message and f"this host 0x{protocol.SCHEMA_HASH:08X}" in message
+    assert "speaks protocol 0xDEADBEEF" in message and f"this host 0x{protocol.SCHEMA_HASH:08X}" in message
     assert "run `make flash`" in message
     assert link.state is LinkState.CLOSED
 

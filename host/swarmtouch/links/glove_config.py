@@ -39,6 +39,11 @@ def _positive_int(value: Any, key: str) -> None:
              f"{key} = {value!r}: expected a positive integer")
 
 
+def _count(value: Any, key: str, most: int) -> None:
+    _require(isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= most,
+             f"{key} = {value!r}: expected 0..{most}")
+
+
 def parse_xbee_address(text: str, key: str = "remote") -> int:
     """Parse a 64-bit XBee address written as 16 hex digits (``0013A20040A1B2C3``).
 
@@ -133,9 +138,7 @@ class XBeeTransportConfig:
         _positive_int(self.max_payload_bytes, "max_payload_bytes")
         _require(self.max_payload_bytes <= 255, f"max_payload_bytes = {self.max_payload_bytes}: an XBee payload is at most 255 bytes")
         _positive_int(self.status_timeout_ms, "status_timeout_ms")
-        _require(isinstance(self.delivery_retries, int) and not isinstance(self.delivery_retries, bool)
-                 and 0 <= self.delivery_retries <= 10,
-                 f"delivery_retries = {self.delivery_retries!r}: expected 0..10")
+        _count(self.delivery_retries, "delivery_retries", 10)
         _positive_int(self.max_in_flight, "max_in_flight")
         _require(self.max_in_flight <= 128,
                  f"max_in_flight = {self.max_in_flight}: at most 128 (frame ids are 1..255 and must not repeat in flight)")
@@ -194,9 +197,7 @@ class GloveLinkConfig:
         for name in ("heartbeat_period_ms", "probe_period_ms", "link_timeout_ms", "reply_timeout_ms",
                      "reconnect_period_ms", "connect_timeout_ms", "delivery_failures_for_loss", "max_queued_commands"):
             _positive_int(getattr(self, name), name)
-        _require(isinstance(self.command_retries, int) and not isinstance(self.command_retries, bool)
-                 and 0 <= self.command_retries <= 10,
-                 f"command_retries = {self.command_retries!r}: expected 0..10")
+        _count(self.command_retries, "command_retries", 10)
         limit_ms = WATCHDOG_TIMEOUT_MS // 2
         _require(self.heartbeat_period_ms <= limit_ms,
                  f"heartbeat_period_ms = {self.heartbeat_period_ms}: the glove stops its motors after "

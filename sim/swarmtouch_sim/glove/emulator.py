@@ -119,6 +119,7 @@ class GloveEmulator:
             self.close()
             raise GloveEmulatorError(f"the glove emulator failed to start: {first.get('message', first)} {stderr}")
         self.ready = first
+        self.mark()  # the power-up motor-off changes are read before start() returns
         return self
 
     def close(self) -> None:
@@ -163,12 +164,19 @@ class GloveEmulator:
             return self._events[since:]
 
     def mark(self) -> int:
-        """The index the next motor event will have."""
+        """The index the next motor event will have.
+
+        Asks the emulator first, so every change it made before this call is counted, however
+        far behind the thread reading its output is.
+        """
+        if self.running:
+            self.now_ms()
         with self._lock:
             return len(self._events)
 
     def duties(self) -> tuple[int, ...]:
         """Every motor's current duty, as the events say."""
+        self.mark()  # read every change made so far
         duty = [0] * int(self.ready.get("motor_count", 5))
         for event in self.motor_events():
             duty[event.motor] = event.duty

@@ -9,9 +9,6 @@ generated code.
 
 from __future__ import annotations
 
-import collections
-import os
-import select
 import struct
 import threading
 from dataclasses import replace
@@ -19,7 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from swarmtouch import protocol
-from swarmtouch_sim.glove.pty_endpoint import PtyEndpoint, open_raw, write_all
+from swarmtouch_sim.glove.bridge import PtyBridge
 
 Rewrite = Callable[[bytes], bytes | None]
 """Takes one frame's COBS bytes (no delimiters); returns the bytes to forward, or None to drop it."""
@@ -102,7 +99,7 @@ class _Direction:
             out.append(0)
 
 
-class SerialLineProxy:
+class SerialLineProxy(PtyBridge):
     """Host pty <-> glove emulator UART, with faults.
 
     Parameters
@@ -117,44 +114,13 @@ class SerialLineProxy:
 
     def __init__(self, glove_port: str, *, link_path: str | Path | None = None, to_glove: Rewrite | None = None,
                  to_host: Rewrite | None = None) -> None:
-        self.glove_port = glove_port
-        self._host = PtyEndpoint(link_path)
+        super().__init__(glove_port, link_path)
         self._to_glove = _Direction(to_glove)
         self._to_host = _Direction(to_host)
-        self._glove_fd: int | None = None
         self._cut = threading.Event()
-        self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
-        self._counts: collections.Counter[str] = collections.Counter()
 
-    @property
-    def port(self) -> str:
-        return self._host.port
-
-    def start(self) -> "SerialLineProxy":
-        self._host.open()
-        self._glove_fd = open_raw(self.glove_port)
-        for target, name in ((self._host_loop, "proxy-host-rx"), (self._glove_loop, "proxy-glove-rx")):
-            thread = threading.Thread(target=target, name=name, daemon=True)
-            thread.start()
-            self._threads.append(thread)
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        for thread in self._threads:
-            thread.join(timeout=2.0)
-        self._threads.clear()
-        self._host.close()
-        if self._glove_fd is not None:
-            os.close(self._glove_fd)
-            self._glove_fd = None
-
-    def __enter__(self) -> "SerialLineProxy":
-        return self.start()
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()
+    def _workers(self):
+        return [(self._host_loop, "proxy-host-rx"), (self._glove_loop, "proxy-glove-rx")]
 
     def cut(self) -> None:
         """Lose every byte both ways (a broken wire; the port stays open)."""
@@ -163,24 +129,12 @@ class SerialLineProxy:
     def restore(self) -> None:
         self._cut.clear()
 
-    def unplug(self) -> None:
-        """The host's port disappears, as when the USB cable is pulled."""
-        self._host.unplug()
-
-    def replug(self) -> None:
-        self._host.replug()
-
     def inject_to_glove(self, data: bytes) -> None:
         """Raw bytes on the glove's UART, between the host's frames."""
         self._write_glove(data)
 
     def counters(self) -> dict[str, int]:
         return dict(self._counts)
-
-    def _write_glove(self, data: bytes) -> None:
-        fd = self._glove_fd
-        if fd is not None and data:
-            self._counts["bytes_to_glove"] += write_all(fd, data)
 
     def _host_loop(self) -> None:
         while not self._stop.is_set():
@@ -194,17 +148,11 @@ class SerialLineProxy:
 
     def _glove_loop(self) -> None:
         while not self._stop.is_set():
-            fd = self._glove_fd
-            if fd is None:
+            data = self._read_glove(0.05)
+            if data is None:
                 return
-            try:
-                if not select.select([fd], [], [], 0.05)[0]:
-                    continue
-                data = os.read(fd, 4096)
-            except BlockingIOError:
+            if not data:
                 continue
-            except (OSError, ValueError):
-                return
             if self._cut.is_set():
                 self._counts["bytes_cut"] += len(data)
                 continue

@@ -18,15 +18,13 @@ from __future__ import annotations
 import collections
 import heapq
 import itertools
-import os
 import random
-import select
 import threading
 import time
 from pathlib import Path
 from typing import Callable
 
-from swarmtouch_sim.glove.pty_endpoint import PtyEndpoint, open_raw, write_all
+from swarmtouch_sim.glove.bridge import PtyBridge
 from swarmtouch_sim.glove.xbee_api import FrameReader, encode_frame
 
 # Frame types (Digi's API reference).
@@ -58,7 +56,7 @@ BAUD_INDEX = {1200: 0, 2400: 1, 4800: 2, 9600: 3, 19200: 4, 38400: 5, 57600: 6, 
 FAILURE_REPORT_S = 0.02
 
 
-class XBeeModuleEmulator:
+class XBeeModuleEmulator(PtyBridge):
     """The host's XBee (API mode) and the glove's (transparent), with a radio between them.
 
     Parameters
@@ -91,7 +89,7 @@ class XBeeModuleEmulator:
                  packetization_chars: int = 3, seed: int = 0, link_path: str | Path | None = None) -> None:
         if api_mode not in (1, 2):
             raise ValueError(f"api_mode = {api_mode!r}: the host module runs API mode 1 or 2")
-        self.glove_port = glove_port
+        super().__init__(glove_port, link_path)
         self.local_address = local_address
         self.glove_address = glove_address
         self.glove_address16 = glove_address16
@@ -113,12 +111,8 @@ class XBeeModuleEmulator:
             "RO": bytes((packetization_chars,)),
         }
         self._ro_s = packetization_chars * 10.0 / glove_baud
-        self._host = PtyEndpoint(link_path)
         self._reader = FrameReader(escaped=api_mode == 2)
         self._rng = random.Random(seed)
-        self._glove_fd: int | None = None
-        self._threads: list[threading.Thread] = []
-        self._stop = threading.Event()
         self._faults_lock = threading.Lock()
         self._latency_s = 0.0
         self._loss = 0.0
@@ -127,7 +121,6 @@ class XBeeModuleEmulator:
         self._schedule: list[tuple[float, int, Callable[[], None]]] = []
         self._schedule_cv = threading.Condition()
         self._order = itertools.count()
-        self._counts: collections.Counter[str] = collections.Counter()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -135,38 +128,15 @@ class XBeeModuleEmulator:
     def api_mode(self) -> int:
         return self._params["AP"][0]
 
-    @property
-    def port(self) -> str:
-        """The host module's serial port (a pty)."""
-        return self._host.port
-
-    def start(self) -> "XBeeModuleEmulator":
-        self._host.open()
-        self._glove_fd = open_raw(self.glove_port)
-        for target, name in ((self._host_loop, "xbee-host-rx"), (self._glove_loop, "xbee-glove-rx"),
-                             (self._schedule_loop, "xbee-radio")):
-            thread = threading.Thread(target=target, name=name, daemon=True)
-            thread.start()
-            self._threads.append(thread)
-        return self
+    def _workers(self):
+        return [(self._host_loop, "xbee-host-rx"), (self._glove_loop, "xbee-glove-rx"),
+                (self._schedule_loop, "xbee-radio")]
 
     def close(self) -> None:
         self._stop.set()
         with self._schedule_cv:
             self._schedule_cv.notify_all()
-        for thread in self._threads:
-            thread.join(timeout=2.0)
-        self._threads.clear()
-        self._host.close()
-        if self._glove_fd is not None:
-            os.close(self._glove_fd)
-            self._glove_fd = None
-
-    def __enter__(self) -> "XBeeModuleEmulator":
-        return self.start()
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()
+        super().close()
 
     # ------------------------------------------------------------------ faults
 
@@ -192,15 +162,7 @@ class XBeeModuleEmulator:
 
     def inject_to_glove(self, data: bytes) -> None:
         """Raw bytes on the glove's UART, as if the radio had delivered them."""
-        self._at(self._latency(), lambda: self._to_glove(data))
-
-    def unplug(self) -> None:
-        """Pull the host module's USB cable."""
-        self._host.unplug()
-
-    def replug(self) -> None:
-        """Plug it in again (same symlink, a new pty)."""
-        self._host.replug()
+        self._at(self._latency(), lambda: self._write_glove(data))
 
     def counters(self) -> dict[str, int]:
         """What crossed the emulator: AT commands, transmit requests, deliveries, escapes, ..."""
@@ -272,7 +234,7 @@ class XBeeModuleEmulator:
                          NETWORK_ACK_FAILURE if forced is None else forced, self.glove_address16)
             return
         self._counts["delivered_to_glove"] += 1
-        self._at(latency, lambda: self._to_glove(data))
+        self._at(latency, lambda: self._write_glove(data))
         self._report(frame_id, 2 * latency, DELIVERED, self.glove_address16)  # the remote's ack comes back
 
     def _report(self, frame_id: int, delay_s: float, status: int, address16: int) -> None:
@@ -288,29 +250,14 @@ class XBeeModuleEmulator:
 
     # ------------------------------------------------------------------ glove side
 
-    def _to_glove(self, data: bytes) -> None:
-        fd = self._glove_fd
-        if fd is not None:
-            self._counts["bytes_to_glove"] += write_all(fd, data)
-
     def _glove_loop(self) -> None:
         pending = bytearray()
         while not self._stop.is_set():
-            fd = self._glove_fd
-            if fd is None:
+            data = self._read_glove(self._ro_s if pending else 0.05)
+            if data is None:
                 return
-            timeout = self._ro_s if pending else 0.05
-            try:
-                ready = select.select([fd], [], [], timeout)[0]
-            except (OSError, ValueError):
-                return
-            if ready:
-                try:
-                    pending += os.read(fd, 4096)
-                except BlockingIOError:
-                    continue
-                except OSError:
-                    return
+            if data:
+                pending += data
                 # A full packet goes at once; the rest waits for RO of silence.
                 while len(pending) >= self.max_payload_bytes:
                     self._from_glove(bytes(pending[: self.max_payload_bytes]))
