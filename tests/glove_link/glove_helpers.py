@@ -12,6 +12,12 @@ from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
 # Fast enough that a lost link is noticed in well under a second, slow enough for a busy CI box.
 FAST_LINK = {"probe_period_ms": 150, "link_timeout_ms": 600, "reconnect_period_ms": 100}
 
+# One frame of each kind of line damage the glove counts.
+_PLAY_EI_WRONG_CRC = protocol.encode_frame(protocol.Play(protocol.PatternId.EI, 1, 0), 0)[1:-1]
+GARBAGE = (b"\x00" + bytes(range(1, 200)) + b"\x00"   # longer than any frame: OVERSIZE
+           + b"\x05\x01\x00"                           # a COBS block that runs past its frame: BAD_COBS
+           + protocol.cobs_encode(protocol.cobs_decode(_PLAY_EI_WRONG_CRC)[:-1] + b"\x55") + b"\x00")  # BAD_CRC
+
 
 def serial_settings(port: str, **link) -> dict:
     return {"transport": "serial", "port": port, **link}

@@ -183,3 +183,18 @@ def test_sim_glove_serial_prints_its_port_and_motor_changes(capsys):
         assert swarmtouch("glove", "stop", "--port", port) == 0
     finally:
         assert _stop_sim(process) == 0
+
+
+def test_ctrl_c_ends_a_looping_play_and_stops_the_motors(real_glove):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "sim")]))
+    process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "glove", "play", "EC", "--repeat", "0",
+                                "--port", real_glove.port], stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    try:
+        assert "until Ctrl-C" in process.stdout.readline() + process.stdout.readline()
+        real_glove.wait_for(lambda events: any(e.duty for e in events), timeout_s=5.0)
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=10) == 0
+    finally:
+        process.stdout.close()
+    assert real_glove.duties() == (0,) * protocol.MOTOR_COUNT
+    assert real_glove.counters()["watchdog_stops"] == 0  # stopped by the host's Stop, not by the watchdog

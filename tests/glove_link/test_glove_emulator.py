@@ -3,6 +3,8 @@ board runs it (watchdog, garbage counting, clock wraparound, EEPROM, UART pacing
 
 from __future__ import annotations
 
+import json
+import socket
 import subprocess
 import time
 
@@ -136,3 +138,25 @@ def test_stepped_clock_commands_are_refused_on_a_real_clock(real_glove):
 def test_bad_command_line_says_what_is_wrong(emulator_path):
     result = subprocess.run([str(emulator_path), "--clock", "fast"], capture_output=True, text=True, timeout=10)
     assert result.returncode == 2 and "--clock must be real or stepped" in result.stderr
+
+
+def test_uart_on_an_inherited_fd_answers_like_the_pty(emulator_path):
+    host_end, glove_end = socket.socketpair()
+    process = subprocess.Popen([str(emulator_path), "--clock", "stepped", "--uart-fd", str(glove_end.fileno())],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, pass_fds=[glove_end.fileno()])
+    glove_end.close()
+    try:
+        ready = json.loads(process.stdout.readline())
+        assert ready["type"] == "ready" and ready["port"].startswith("fd:")
+        host_end.sendall(protocol.encode_frame(protocol.Identify(), 0))
+        host_end.settimeout(5.0)
+        decoder = protocol.FrameDecoder()
+        frames: list = []
+        while not frames:
+            frames = decoder.feed(host_end.recv(256))
+        assert frames[0].message.schema_hash == protocol.SCHEMA_HASH
+    finally:
+        process.stdin.close()
+        assert process.wait(timeout=5) == 0
+        process.stdout.close()
+        host_end.close()

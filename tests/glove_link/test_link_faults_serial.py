@@ -13,13 +13,7 @@ from swarmtouch.links.glove import GloveConnectError, GloveProtocolMismatch, Lin
 from swarmtouch.links.glove_commands import Outcome
 from swarmtouch_sim.glove.line_proxy import foreign_glove_rewrites
 
-from glove_helpers import FAST_LINK, expected_timeline, run_fed, serial_settings, timeline, wait_until
-
-_PLAY_EI_WRONG_CRC = protocol.encode_frame(protocol.Play(protocol.PatternId.EI, 1, 0), 0)[1:-1]
-GARBAGE = (b"\x00" + bytes(range(1, 200)) + b"\x00"   # longer than any frame: OVERSIZE
-           + b"\x05\x01\x00"                           # a COBS block that runs past its frame: BAD_COBS
-           + protocol.cobs_encode(protocol.cobs_decode(_PLAY_EI_WRONG_CRC)[:-1] + b"\x55") + b"\x00")  # BAD_CRC
-
+from glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until
 
 def test_garbage_on_the_line_is_counted_by_the_glove_and_the_next_frame_plays(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)

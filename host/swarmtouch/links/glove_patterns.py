@@ -19,7 +19,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 from swarmtouch.protocol import (
     BUILTIN_PATTERNS,
@@ -214,7 +214,3 @@ def load_custom_patterns(path: str | Path) -> list[CustomPattern]:
         raise PatternFileError(f"{path} is not valid TOML: {exc}") from None
     return parse_custom_patterns(document, str(path))
 
-
-def builtin_steps() -> Iterable[tuple[str, tuple[Step, ...]]]:
-    """(name, steps) of every built-in pattern, in id order."""
-    return ((p.name, p.steps) for p in sorted(BUILTIN_PATTERNS.values(), key=lambda p: p.id))
