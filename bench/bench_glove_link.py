@@ -6,6 +6,11 @@ firmware's core, real-time clock) and the XBee module emulator, all on this mach
 
     /work/venv/bin/python bench/bench_glove_link.py            # full run (a couple of minutes)
     /work/venv/bin/python bench/bench_glove_link.py --quick    # fewer samples
+    /work/venv/bin/python bench/bench_glove_link.py --contention 2   # XBee section with 2 busy CPUs
+
+digi-xbee's synchronous calls lose their wake-up when the sender thread is descheduled between
+sending and waiting, so its stalls show on a loaded machine: ``--contention N`` runs N busy-loop
+processes during the XBee send section only (bounded, killed after it).
 
 The emulator stamps each motor change with CLOCK_MONOTONIC, the clock time.monotonic() reads,
 so play() -> motor latency needs no pipe in between. The machine is shared: compare the rows of
@@ -15,6 +20,8 @@ one run, not runs of different days.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import multiprocessing
 import statistics
 import sys
 import time
@@ -119,6 +126,26 @@ def digi_sync_send(xbee: XBeeModuleEmulator, sends: int, timeout_s: float) -> li
     return durations
 
 
+def _spin(seconds: float) -> None:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        pass
+
+
+@contextlib.contextmanager
+def cpu_contention(processes: int, limit_s: float = 300.0):
+    """``processes`` busy loops for the duration of the block (each ends by itself after ``limit_s``)."""
+    hogs = [multiprocessing.Process(target=_spin, args=(limit_s,), daemon=True) for _ in range(processes)]
+    for hog in hogs:
+        hog.start()
+    try:
+        yield
+    finally:
+        for hog in hogs:
+            hog.terminate()
+            hog.join()
+
+
 def row(label: str, values: list[float]) -> str:
     return (f"  {label:<44} p50 {ms(statistics.median(values))} ms  p99 {ms(percentile(values, 99))} ms  "
             f"max {ms(max(values))} ms  (n={len(values)})")
@@ -127,6 +154,8 @@ def row(label: str, values: list[float]) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer samples (a smoke run)")
+    parser.add_argument("--contention", type=int, default=0, metavar="N",
+                        help="busy-loop processes during the XBee send section (default 0)")
     args = parser.parse_args()
     samples = 60 if args.quick else 300
     rate_commands = 300 if args.quick else 2000
@@ -158,9 +187,11 @@ def main() -> int:
                     if xbee is not None:
                         xbee.close()
 
-    print(f"\n{xbee_sends} commands through digi-xbee (API 2, unpaced), one at a time, each a Transmit Request "
-          "+ Status + the glove's Ack:")
-    with GloveEmulator(clock="real") as glove, XBeeModuleEmulator(glove.port, api_mode=2) as xbee:
+    load = f", {args.contention} busy CPU loops running" if args.contention else ""
+    print(f"\n{xbee_sends} commands through digi-xbee (API 2, unpaced{load}), one at a time, each a Transmit "
+          "Request + Status + the glove's Ack:")
+    with GloveEmulator(clock="real") as glove, XBeeModuleEmulator(glove.port, api_mode=2) as xbee, \
+            cpu_contention(args.contention):
         with GloveLink(parse_glove_config(settings("xbee", glove, xbee))) as link:
             link.connect()
             latencies, blocked = stop_and_wait_latency(link, xbee_sends)
