@@ -19,6 +19,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_glove_avr",
     "swarmtouch.commands.formation",
     "swarmtouch.commands.sim_swarm",
+    "swarmtouch.commands.glove",
+    "swarmtouch.commands.sim_glove",
 )
 
 GROUP_HELP = {
