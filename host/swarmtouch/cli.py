@@ -21,6 +21,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_swarm",
     "swarmtouch.commands.glove",
     "swarmtouch.commands.sim_glove",
+    "swarmtouch.commands.run",
+    "swarmtouch.commands.plot",
 )
 
 GROUP_HELP = {

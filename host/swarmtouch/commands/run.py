@@ -1,0 +1,36 @@
+"""``swarmtouch run --config FILE``: the runtime on real hardware (or anything the config names)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from swarmtouch.paramsets import ConfigError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("run", help="fly the swarm with the hand and the glove (config file)")
+    parser.add_argument("--config", type=Path, required=True, help="runtime config (see swarmtouch/configs/paper_lab.toml)")
+    parser.add_argument("--dry-run", action="store_true", help="connect and run the preflight, but do not take off")
+    parser.add_argument("--no-plots", action="store_true", help="do not draw the figures at the end")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from swarmtouch.runtime.config import load_runtime_config
+    from swarmtouch.runtime.runner import Runtime
+    from swarmtouch.runtime.summary import describe
+
+    try:
+        config = load_runtime_config(args.config)
+    except ConfigError as exc:
+        print(f"config error: {exc}")
+        return 2
+    result = Runtime(config, dry_run=args.dry_run).run()
+    print(describe(result.summary))
+    if not args.no_plots and result.summary.get("guidance_s"):
+        from swarmtouch.runtime.plots import plot_run
+
+        plot_run(result.run_dir)
+    print(f"run directory: {result.run_dir}")
+    return 0 if result.ok else 1

@@ -1,0 +1,297 @@
+"""The runtime's configuration: one TOML file, validated whole before anything connects.
+
+Sections (see ``swarmtouch/configs/paper_lab.toml`` for a complete example):
+
+- ``[run]``: ``name`` (run directory suffix), ``log_dir``;
+- ``[loop]``: control rate and fault timings (:class:`LoopParams`);
+- ``[flight]``: takeoff, approach and landing (:class:`FlightParams`);
+- ``[mocap]``: the motion-capture source (``swarmtouch.mocap``) plus ``hand_body``;
+- ``[[drones]]``: ``name`` (as in the formation), ``uri``, ``body`` (mocap rigid body);
+- ``[formation]``, ``[controller]``: the impedance formation controller;
+- ``[swarm_link]``: how the Crazyflie links connect and watch (``SwarmLinkConfig``);
+- ``[glove]``: the glove link (``swarmtouch.links.glove_config``), ``required``, ``priority``;
+  leave it out to fly without a glove.
+
+Every error names the dotted key and says how to fix it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Mapping
+
+from swarmtouch.controller import ControllerParams, load_controller_config
+from swarmtouch.formation import Formation
+from swarmtouch.links.crazyflie.config import SwarmLinkConfig
+from swarmtouch.mocap import parse_source_config
+from swarmtouch.paramsets import (ConfigError, ParamSet, check_non_negative, check_positive, from_mapping,
+                                  reject_unknown_keys, require_mapping)
+
+SECTIONS = ("run", "loop", "flight", "mocap", "drones", "formation", "controller", "swarm_link", "glove")
+
+
+@dataclass(frozen=True)
+class LoopParams(ParamSet):
+    """The control loop (``[loop]``).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Control rate [Hz] (paper 80); setpoints and extpos go out once per tick.
+    guidance_s : float
+        Length of the guidance phase [s]; 0 = until Ctrl-C (or the e-stop key).
+    hand_lost_hold_s : float
+        Hand not tracked for longer than this [s] -> the formation holds position until it is back.
+    drone_lost_s : float
+        A drone not tracked for longer than this [s] is landed; the others hold.
+    mocap_wait_s : float
+        Preflight: how long every body may take to appear in the motion capture [s].
+    status_period_s : float
+        Progress line period [s]; 0 = quiet.
+    sync_to_mocap : bool
+        Start each tick when a new motion-capture frame arrives (the paper runs both at 80 Hz),
+        so a frame waits for no timer: latency is the tick's own work. Ticks never come closer
+        than 0.75 periods (faster streams are thinned) nor further than 1.5 periods (a stalled
+        stream does not stall the setpoints). False: a fixed-rate timer reads the newest frame.
+    """
+
+    config_path: ClassVar[str] = "loop"
+    rate_hz: float = 80.0
+    guidance_s: float = 0.0
+    hand_lost_hold_s: float = 0.5
+    drone_lost_s: float = 0.5
+    mocap_wait_s: float = 5.0
+    status_period_s: float = 1.0
+    sync_to_mocap: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("rate_hz", self.rate_hz)
+        if self.rate_hz > 500:
+            raise ValueError(f"rate_hz: {self.rate_hz} Hz is more than cflib can stream; use 20-250 (paper 80)")
+        for name in ("guidance_s", "status_period_s"):
+            check_non_negative(name, getattr(self, name))
+        for name in ("hand_lost_hold_s", "drone_lost_s", "mocap_wait_s"):
+            check_positive(name, getattr(self, name))
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class FlightParams(ParamSet):
+    """Takeoff, approach to the formation, and landing (``[flight]``).
+
+    Attributes
+    ----------
+    takeoff_height_m : float
+        Height of the high-level takeoff before the drones move to their formation places [m].
+    takeoff_s : float
+        Duration of the takeoff [s].
+    approach_s : float
+        Duration of the high-level go_to from takeoff to the formation [s].
+    arrive_tolerance_m : float
+        Every drone within this of its formation place -> guidance starts [m].
+    arrive_timeout_s : float
+        Longest wait for the formation after the approach [s]; then the run lands.
+    landed_height_m : float
+        A drone below this is landed [m].
+    land_timeout_s : float
+        Longest wait for every drone to land [s].
+    max_speed_mps : float
+        Fastest a goal may move [m/s]; becomes the controller's per-tick goal step.
+    """
+
+    config_path: ClassVar[str] = "flight"
+    takeoff_height_m: float = 0.5
+    takeoff_s: float = 2.0
+    approach_s: float = 2.5
+    arrive_tolerance_m: float = 0.15
+    arrive_timeout_s: float = 6.0
+    landed_height_m: float = 0.1
+    land_timeout_s: float = 8.0
+    max_speed_mps: float = 2.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class DroneConfig:
+    """One drone: its formation name, its link URI and its motion-capture rigid body."""
+
+    name: str
+    uri: str
+    body: str
+
+
+@dataclass(frozen=True)
+class GloveSettings:
+    """The glove as the runtime uses it: the link config, whether flight needs it, its priority."""
+
+    link: Any  # swarmtouch.links.glove_config.GloveLinkConfig
+    required: bool = True
+    priority: int = 1
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Everything a run needs, validated."""
+
+    name: str
+    log_dir: Path
+    loop: LoopParams
+    flight: FlightParams
+    mocap: Any  # a swarmtouch.mocap source config
+    hand_body: str
+    drones: tuple[DroneConfig, ...]
+    formation: Formation
+    controller: ControllerParams
+    swarm_link: SwarmLinkConfig
+    glove: GloveSettings | None
+    text: str = field(default="", repr=False)
+
+    @property
+    def uris(self) -> list[str]:
+        return [d.uri for d in self.drones]
+
+    @property
+    def bodies(self) -> list[str]:
+        return [d.body for d in self.drones]
+
+
+def _as_config_error(exc: Exception, section: str) -> ConfigError:
+    message = str(exc)
+    return ConfigError(message if message.startswith(section) else f"{section}: {message}")
+
+
+def _drones(raw: Any, formation: Formation) -> tuple[DroneConfig, ...]:
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError('drones: missing; add one [[drones]] table per drone with name = "cf1", uri = "radio://..." '
+                          "and body = <its motion-capture rigid body>")
+    drones = []
+    for i, table in enumerate(raw):
+        where = f"drones[{i}]"
+        table = require_mapping(table, where)
+        reject_unknown_keys(table, ("name", "uri", "body"), where)
+        for key in ("name", "uri"):
+            if not isinstance(table.get(key), str) or not table[key]:
+                raise ConfigError(f"{where}.{key}: missing; every drone needs a name (as in the formation) and a uri")
+        name = table["name"]
+        if name not in formation.index:
+            raise ConfigError(f"{where}.name: '{name}' is not a drone of formation '{formation.name}' "
+                              f"(its drones: {', '.join(formation.drones)})")
+        drones.append(DroneConfig(name, table["uri"], str(table.get("body", name))))
+    names = [d.name for d in drones]
+    missing = [n for n in formation.drones if n not in names]
+    if missing:
+        raise ConfigError(f"drones: formation '{formation.name}' needs {', '.join(missing)} too; add a [[drones]] "
+                          "table for each")
+    for attr in ("name", "uri", "body"):
+        values = [getattr(d, attr) for d in drones]
+        dup = sorted({v for v in values if values.count(v) > 1})
+        if dup:
+            raise ConfigError(f"drones: {attr} {', '.join(dup)} is used twice; every drone needs its own")
+    # Rows follow the formation's order, whatever order the file lists them in.
+    return tuple(sorted(drones, key=lambda d: formation.index[d.name]))
+
+
+def _glove(raw: Any) -> GloveSettings | None:
+    if raw is None:
+        return None
+    from swarmtouch.links.glove_config import parse_glove_config
+
+    table = dict(require_mapping(raw, "glove"))
+    required = table.pop("required", True)
+    priority = table.pop("priority", 1)
+    if not isinstance(required, bool):
+        raise ConfigError("glove.required: must be true (no takeoff without the glove) or false")
+    if not isinstance(priority, int) or not 0 <= priority <= 255:
+        raise ConfigError("glove.priority: must be an integer 0..255 (the priority of the runtime's patterns)")
+    try:
+        link = parse_glove_config(table)
+    except ValueError as exc:
+        raise _as_config_error(exc, "glove") from None
+    return GloveSettings(link, required, priority)
+
+
+def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | None = None) -> RuntimeConfig:
+    """Parse and validate a runtime config.
+
+    Parameters
+    ----------
+    source : path or mapping
+        A TOML file, or an already parsed document.
+    text : str, optional
+        The document's text (stored in the run directory); read from the file when a path is given.
+
+    Raises
+    ------
+    ConfigError
+        The first problem found, with its dotted key and the fix.
+    """
+    if isinstance(source, (str, Path)):
+        path = Path(source)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read the config ({exc.strerror}); check the path") from None
+        try:
+            document = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    else:
+        document = dict(source)
+    reject_unknown_keys(document, SECTIONS, "")
+
+    run = dict(require_mapping(document.get("run", {}), "run"))
+    reject_unknown_keys(run, ("name", "log_dir"), "run")
+    name = str(run.get("name", "run"))
+    if not name.replace("-", "").replace("_", "").isalnum():
+        raise ConfigError(f"run.name: '{name}' must be letters, digits, - and _ (it names the run directory)")
+
+    loop = from_mapping(LoopParams, document.get("loop", {}), "loop")
+    flight = from_mapping(FlightParams, document.get("flight", {}), "flight")
+
+    if "mocap" not in document:
+        raise ConfigError('mocap: missing; add a [mocap] table (type = "natnet", server_ip = ...; see README)')
+    mocap_table = dict(require_mapping(document["mocap"], "mocap"))
+    hand_body = mocap_table.pop("hand_body", "hand")
+    try:
+        mocap = parse_source_config(mocap_table)
+    except ValueError as exc:
+        raise _as_config_error(exc, "mocap") from None
+
+    formation, controller = load_controller_config(document)
+    # The controller's goal step limit follows the flight's top speed at this loop rate.
+    max_step_m = flight.max_speed_mps / loop.rate_hz
+    controller = dataclasses.replace(
+        controller, tick_s=loop.period_s,
+        safety=dataclasses.replace(controller.safety, max_goal_step_m=min(controller.safety.max_goal_step_m, max_step_m)),
+    )
+    drones = _drones(document.get("drones"), formation)
+    if hand_body in {d.body for d in drones}:
+        raise ConfigError(f"mocap.hand_body: '{hand_body}' is also a drone's body; the hand needs its own rigid body")
+
+    swarm_table = dict(require_mapping(document.get("swarm_link", {}), "swarm_link"))
+    # A lost drone must not land the others: the runtime lands it and holds the rest.
+    swarm_table.setdefault("on_link_lost", "continue")
+    try:
+        swarm_link = from_mapping(SwarmLinkConfig, swarm_table, "swarm_link")
+    except ValueError as exc:
+        raise _as_config_error(exc, "swarm_link") from None
+
+    lo, hi = controller.safety.geofence_min_m, controller.safety.geofence_max_m
+    if not lo[2] <= flight.takeoff_height_m <= hi[2]:
+        raise ConfigError(f"flight.takeoff_height_m: {flight.takeoff_height_m} m is outside the geofence's height "
+                          f"{lo[2]}..{hi[2]} m (controller.safety); raise it or widen the geofence")
+
+    return RuntimeConfig(
+        name=name, log_dir=Path(run.get("log_dir", "runs")), loop=loop, flight=flight, mocap=mocap,
+        hand_body=str(hand_body), drones=drones, formation=formation, controller=controller,
+        swarm_link=swarm_link, glove=_glove(document.get("glove")), text=text or "",
+    )

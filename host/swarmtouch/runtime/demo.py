@@ -1,0 +1,105 @@
+"""``swarmtouch demo``: the whole system in simulation, through the real client libraries.
+
+The simulated world (swarm behind UDP, fake Motive server, glove emulator behind an XBee
+emulator) runs in a child process; this process runs the real runtime against it through cflib,
+natnet and digi-xbee, exactly as it would fly a lab's hardware.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Callable
+
+from swarmtouch.runtime.config import load_runtime_config
+from swarmtouch.runtime.runner import Phase, RunResult, Runtime
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return json.dumps(str(value))
+
+
+def _table(name: str, values: dict) -> str:
+    return f"[{name}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items() if v is not None)
+
+
+def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> str:
+    """The runtime config (TOML) that reaches the simulated world described by ``info``."""
+    parts = [
+        "# Written by `swarmtouch demo` for the simulated world it started.\n",
+        _table("run", {"name": name}),
+        _table("loop", {"rate_hz": 80.0, "guidance_s": float(guidance_s)}),
+        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5}),
+        _table("mocap", {**info["mocap"], "hand_body": "hand"}),
+    ]
+    for drone, uri in zip(info["drones"], info["uris"]):
+        parts.append(f"[[drones]]\nname = \"{drone}\"\nuri = \"{uri}\"\nbody = \"{drone}\"\n")
+    parts.append(_table("formation", {"builtin": "rhombus"}))
+    parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}))
+    if info.get("glove"):
+        parts.append(_table("glove", info["glove"]))
+    return "\n".join(parts)
+
+
+def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
+             run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
+             world_actions: Callable | None = None) -> tuple[RunResult, str]:
+    """Start the simulated world, run the runtime against it, stop the world.
+
+    Parameters
+    ----------
+    guidance_s : float
+        Length of the guidance phase [s].
+    hand : str
+        ``"sweep"`` (the paper's right-to-left sweep, back and forth), ``figure8``, ``hold``, or
+        the path of a recorded hand CSV.
+    peak_speed_mps : float
+        Peak speed of synthetic hands [m/s].
+    glove : bool
+        Run the glove emulator behind the XBee emulator.
+    run_root : Path
+        Where the run directory goes.
+    console : callable, optional
+        Progress lines.
+    world_actions : callable, optional
+        ``world_actions(runtime, world, phase)`` on every phase change (fault tests use it).
+
+    Returns
+    -------
+    (RunResult, str)
+        The run, and the world's stderr.
+    """
+    from swarmtouch_sim.world_process import WorldProcess
+
+    out_dir = run_root / ".world"
+    world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none")
+    stderr = ""
+    try:
+        cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)
+        cache.mkdir(parents=True, exist_ok=True)
+        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s)
+        config = load_runtime_config(__import__("tomllib").loads(text), text=text)
+        runtime: Runtime | None = None
+
+        def on_phase(phase: Phase) -> None:
+            if phase == Phase.GUIDANCE:
+                world.command("hand")
+            if world_actions is not None:
+                world_actions(runtime, world, phase)
+
+        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root)
+        result = runtime.run()
+    finally:
+        stderr = world.close()
+    # The world's own record (truth, glove motors) belongs with the run.
+    if out_dir.exists():
+        for item in out_dir.iterdir():
+            item.rename(result.run_dir / f"world_{item.name}")
+        out_dir.rmdir()
+    return result, stderr

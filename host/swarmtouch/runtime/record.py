@@ -1,0 +1,85 @@
+"""The per-tick record of a run: which columns, in which order, filled from one tick's state.
+
+Column names carry their units (``_m``, ``_mps``, ``_ms``) so a CSV is readable on its own:
+
+- ``t_s``, ``phase``;
+- ``hand_x_m`` .. ``hand_z_m`` (measured), ``hand_tracked``, ``hand_vx_mps`` .. (estimated);
+- per link ``imp_<child>_<parent>_{x,y,z}_m`` (the impedance term x_imp);
+- per drone ``goal_<name>_{x,y,z}_m``, ``pos_<name>_{x,y,z}_m`` (measured), ``flags_<name>``
+  (safety bits);
+- ``metric_m``, ``deviation_pct``, ``shape``, ``trend``, ``pattern`` (sent this tick, by name);
+- ``latency_ms`` (mocap arrival to last setpoint sent), ``period_ms``, ``overrun``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmtouch.controller import ControllerTick
+from swarmtouch.formation import Formation
+
+AXES = ("x", "y", "z")
+NAN3 = (math.nan, math.nan, math.nan)
+
+
+def link_name(child: str, parent: str) -> str:
+    return f"{child}_{parent}"
+
+
+def columns(formation: Formation) -> list[str]:
+    """Tick columns for ``formation``."""
+    cols = ["t_s", "phase"]
+    cols += [f"hand_{a}_m" for a in AXES] + ["hand_tracked"] + [f"hand_v{a}_mps" for a in AXES]
+    for link in formation.links:
+        cols += [f"imp_{link_name(link.child, link.parent)}_{a}_m" for a in AXES]
+    for name in formation.drones:
+        cols += [f"goal_{name}_{a}_m" for a in AXES]
+    for name in formation.drones:
+        cols += [f"pos_{name}_{a}_m" for a in AXES]
+    cols += [f"flags_{name}" for name in formation.drones]
+    cols += ["metric_m", "deviation_pct", "shape", "trend", "pattern", "latency_ms", "period_ms", "overrun"]
+    return cols
+
+
+@dataclass
+class TickState:
+    """What one tick of the runtime knew and did (the inputs of :func:`row`)."""
+
+    t_s: float
+    phase: str
+    hand_pos_m: np.ndarray | None
+    drone_pos_m: np.ndarray
+    goals_m: np.ndarray | None
+    controller: ControllerTick | None
+    pattern_sent: str
+    latency_ms: float
+    period_ms: float
+    overrun: bool
+
+
+def _round(values, digits: int = 5) -> list:
+    return [round(float(v), digits) if math.isfinite(v) else math.nan for v in values]
+
+
+def row(state: TickState, formation: Formation) -> list:
+    """The tick's values, in the order of :func:`columns`."""
+    n, n_links = formation.n_drones, formation.n_links
+    tick = state.controller
+    hand = state.hand_pos_m if state.hand_pos_m is not None else NAN3
+    values: list = [round(state.t_s, 6), state.phase]
+    values += _round(hand) + [int(state.hand_pos_m is not None)]
+    values += _round(tick.hand.vel_mps) if tick is not None else list(NAN3)
+    values += _round(tick.links.pos_m.ravel()) if tick is not None else [math.nan] * (3 * n_links)
+    values += _round(state.goals_m.ravel()) if state.goals_m is not None else [math.nan] * (3 * n)
+    values += _round(state.drone_pos_m.ravel())
+    values += [int(b) for b in tick.safety.bits] if tick is not None else [0] * n
+    if tick is not None:
+        f = tick.formation
+        values += [round(f.metric_m, 5), round(f.deviation_pct, 3), f.shape.value, f.trend.value]
+    else:
+        values += [math.nan, math.nan, "", ""]
+    values += [state.pattern_sent, round(state.latency_ms, 4), round(state.period_ms, 4), int(state.overrun)]
+    return values

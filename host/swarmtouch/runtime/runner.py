@@ -1,0 +1,536 @@
+"""The SwarmTouch runtime: motion capture in, formation out, tactile feedback, everything logged.
+
+One loop at the configured rate (80 Hz) runs every phase::
+
+    PREFLIGHT -> TAKEOFF -> GUIDANCE (-> HOLD) -> LANDING -> DONE
+
+Each tick: newest mocap frame -> extpos to every tracked drone -> the phase's work (in
+GUIDANCE: hand velocity -> impedance -> goals -> safety, then setpoints to every drone and the
+pattern to the glove when the formation state changes) -> the tick's row in the run log.
+
+Faults: Ctrl-C (or SIGTERM) lands everything, a second Ctrl-C cuts the motors; the hand lost for
+longer than ``loop.hand_lost_hold_s`` holds the formation where it is until the hand is back; a
+drone lost in the motion capture or on its link is landed (if it can still hear us) and the
+others hold; a lost glove is reported and the flight goes on.
+
+Callbacks from the links' threads only queue notes; the loop thread alone touches the log and
+the phase, so nothing needs a lock and nothing is lost.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from swarmtouch.controller import ControllerTick, FormationController
+from swarmtouch.hand_velocity import HandPose
+from swarmtouch.links.glove_patterns import pattern_name
+from swarmtouch.runlog import RunLogWriter, new_run_dir
+from swarmtouch.runtime import record
+from swarmtouch.runtime.config import RuntimeConfig
+from swarmtouch.runtime.summary import summarize
+from swarmtouch.runtime.timing import TickTimer
+
+
+class Phase(str, enum.Enum):
+    """Where a run is."""
+
+    PREFLIGHT = "preflight"
+    TAKEOFF = "takeoff"
+    GUIDANCE = "guidance"
+    HOLD = "hold"
+    LANDING = "landing"
+    DONE = "done"
+
+
+class RuntimeError_(RuntimeError):
+    """The run could not start or had to stop; the message says why and what to do."""
+
+
+@dataclass
+class RunResult:
+    """What a finished run left behind."""
+
+    run_dir: Path
+    summary: dict[str, Any]
+    ok: bool
+
+
+@dataclass
+class _Note:
+    """Something a link thread told the loop."""
+
+    kind: str
+    fields: dict[str, Any] = field(default_factory=dict)
+
+
+def _glove_link(*args, **kwargs):
+    from swarmtouch.links.glove import GloveLink
+
+    return GloveLink(*args, **kwargs)
+
+
+def _default_factories() -> dict[str, Callable]:
+    from swarmtouch.links.crazyflie import CrazyflieSwarmLink
+    from swarmtouch.mocap import create_source
+
+    return {"mocap": create_source, "swarm": CrazyflieSwarmLink, "glove": _glove_link}
+
+
+class Runtime:
+    """One run of the system.
+
+    Parameters
+    ----------
+    config : RuntimeConfig
+        A validated config (:func:`swarmtouch.runtime.config.load_runtime_config`).
+    dry_run : bool
+        Do everything but take off: connect, check every body and the glove, run the preflight.
+    console : callable, optional
+        Where progress lines go (``print`` by default; ``None`` is quiet).
+    on_phase : callable, optional
+        ``on_phase(phase)`` when a phase starts (the demo starts its hand then).
+    run_root : Path, optional
+        Directory for the run directory (``config.log_dir`` by default).
+    factories : dict, optional
+        ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
+    """
+
+    def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
+                 on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
+                 factories: dict[str, Callable] | None = None) -> None:
+        self.config = config
+        self.dry_run = dry_run
+        self._console = console
+        self._on_phase = on_phase
+        self._run_root = Path(run_root) if run_root is not None else config.log_dir
+        self._factories = {**_default_factories(), **(factories or {})}
+        self._notes: collections.deque[_Note] = collections.deque()
+        self._interrupts = 0
+        self._phase = Phase.PREFLIGHT
+        self._phase_started_s = 0.0
+        self._t0 = 0.0
+        n = len(config.drones)
+        self._drone_pos = np.full((n, 3), np.nan)
+        self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        self._drone_seen_s = np.full(n, -math.inf)
+        self._hand_seen_s = -math.inf
+        self._hand_pose: HandPose | None = None
+        self._active = np.ones(n, dtype=bool)  # drones still flying with the formation
+        self._goals: np.ndarray | None = None
+        self._controller: FormationController | None = None
+        self._last_tick: ControllerTick | None = None
+        self._hand_held = False
+        self._preflight_thread: threading.Thread | None = None
+        self._preflight_error: BaseException | None = None
+        self._formation_goals: np.ndarray | None = None
+        self._guidance_started_s = math.inf
+        self._last_received = None
+        self._emergency = False
+        self._faults: list[str] = []
+        self._patterns_sent: list[tuple[float, str]] = []
+        self.mocap = self.swarm = self.glove = None
+        self.log: RunLogWriter | None = None
+
+    # ------------------------------------------------------------------ helpers
+
+    def _say(self, text: str) -> None:
+        if self._console is not None:
+            self._console(text)
+
+    def _now(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _event(self, kind: str, **fields: Any) -> None:
+        if self.log is not None:
+            self.log.event(self._now(), kind, **fields)
+
+    def _enter(self, phase: Phase) -> None:
+        self._phase = phase
+        self._phase_started_s = self._now()
+        self._event("phase", name=phase.value)
+        self._say(f"[{self._now():6.2f} s] {phase.value}")
+        if self._on_phase is not None:
+            self._on_phase(phase)
+
+    def _fault(self, text: str, **fields: Any) -> None:
+        self._faults.append(text)
+        self._event("fault", text=text, **fields)
+        self._say(f"[{self._now():6.2f} s] warning: {text}")
+
+    # ------------------------------------------------------------------ link callbacks (other threads)
+
+    def _on_drone_link_lost(self, event: Any) -> None:
+        self._notes.append(_Note("drone_link_lost", {"index": getattr(event, "index", None), "reason": str(event)}))
+
+    def _on_glove_event(self, event: Any) -> None:
+        self._notes.append(_Note("glove_event", {"event": event}))
+
+    def _on_glove_lost(self, reason: str) -> None:
+        self._notes.append(_Note("glove_lost", {"reason": reason}))
+
+    def _on_glove_restored(self, identity: Any) -> None:
+        self._notes.append(_Note("glove_restored", {}))
+
+    def _handle_notes(self) -> None:
+        while self._notes:
+            note = self._notes.popleft()
+            if note.kind == "glove_event":
+                from swarmtouch.protocol import EventKind
+
+                e = note.fields["event"]
+                self._event("glove_event", event=EventKind(e.kind).name, pattern=pattern_name(e.pattern),
+                            glove_uptime_ms=e.uptime_ms)
+            elif note.kind == "glove_lost":
+                self._fault(f"glove link lost ({note.fields['reason']}); flight goes on without feedback")
+            elif note.kind == "glove_restored":
+                self._event("glove_restored")
+                self._say(f"[{self._now():6.2f} s] glove link is back")
+            elif note.kind == "drone_link_lost":
+                i = note.fields["index"]
+                if i is not None and self._active[i]:
+                    self._drone_lost(i, f"link lost: {note.fields['reason']}")
+
+    # ------------------------------------------------------------------ opening and closing
+
+    def _open(self) -> None:
+        cfg = self.config
+        self._say(f"SwarmTouch run '{cfg.name}': {len(cfg.drones)} drones in formation '{cfg.formation.name}'")
+        self.mocap = self._factories["mocap"](cfg.mocap).start()
+        self._say(f"  motion capture: {self.mocap.describe()}")
+        self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost)
+        report = self.swarm.connect()
+        self._say(f"  drones: {report.summary()}")
+        if cfg.glove is not None:
+            self.glove = self._factories["glove"](cfg.glove.link, on_event=self._on_glove_event,
+                                                  on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored)
+            try:
+                identity = self.glove.connect()
+                self._say(f"  glove: schema 0x{identity.schema_hash:08X}, firmware "
+                          f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}")
+            except Exception as exc:
+                if cfg.glove.required:
+                    raise
+                self._fault(f"glove not connected ({exc}); flying without feedback (glove.required = false)")
+
+    def _close(self) -> None:
+        for name in ("glove", "swarm", "mocap"):
+            part = getattr(self, name)
+            if part is None:
+                continue
+            try:
+                part.close()
+            except Exception as exc:  # closing must reach every part
+                self._say(f"  closing {name}: {exc}")
+
+    # ------------------------------------------------------------------ per tick
+
+    def _measure(self) -> tuple[float | None, bool]:
+        """Read the newest frame; returns its arrival time and whether it is new."""
+        received = self.mocap.latest()
+        if received is None:
+            return None, False
+        frame = received.frame
+        now = self._now()
+        arrival = received.arrival_s - self._t0
+        hand = frame.tracked(self.config.hand_body)
+        if hand is not None:
+            self._hand_pose = HandPose(np.asarray(hand.pos_m, float), np.asarray(hand.quat_xyzw, float), frame.timestamp_s)
+            self._hand_seen_s = arrival
+        for i, body in enumerate(self.config.bodies):
+            pose = frame.tracked(body)
+            if pose is not None:
+                self._drone_pos[i] = pose.pos_m
+                self._drone_quat[i] = pose.quat_xyzw
+                self._drone_seen_s[i] = arrival
+            elif now - self._drone_seen_s[i] > self.config.loop.drone_lost_s:
+                self._drone_pos[i] = np.nan
+        return arrival, True
+
+    def _tracked(self) -> np.ndarray:
+        return (self._now() - self._drone_seen_s) <= self.config.loop.drone_lost_s
+
+    def _send_extpos(self) -> None:
+        rows = np.flatnonzero(self._tracked())
+        if rows.size:
+            self.swarm.send_extpos(self._drone_pos[rows], indices=rows.tolist())
+
+    def _drone_lost(self, i: int, why: str) -> None:
+        name = self.config.drones[i].name
+        self._active[i] = False
+        self._fault(f"drone {name} lost ({why}): landing it; the others hold", drone=name)
+        try:
+            self.swarm.land(indices=[i], wait=False)
+        except Exception as exc:
+            self._say(f"  could not land {name}: {exc}")
+        if self._phase in (Phase.TAKEOFF, Phase.GUIDANCE):
+            self._enter(Phase.HOLD)
+
+    def _send_pattern(self, pattern: int) -> str:
+        name = pattern_name(pattern)
+        self._patterns_sent.append((self._now(), name))
+        self._event("pattern", pattern=name)
+        if self.glove is not None:
+            self.glove.play(pattern, repeat=1, priority=self.config.glove.priority)
+        return name
+
+    def _guidance(self) -> str:
+        """One guidance tick: the controller's goals, or the held ones while the hand is lost."""
+        now = self._now()
+        hand_lost = now - self._hand_seen_s > self.config.loop.hand_lost_hold_s
+        if hand_lost != self._hand_held:
+            self._hand_held = hand_lost
+            if hand_lost:
+                self._fault(f"hand not tracked for {self.config.loop.hand_lost_hold_s} s: formation holds position")
+            else:
+                self._event("hand_found")
+                self._say(f"[{now:6.2f} s] hand tracked again: guidance resumes")
+        if hand_lost:
+            self._last_tick = None
+            return ""
+        hand = self._hand_pose if now - self._hand_seen_s <= 1.5 * self.config.loop.period_s + 0.1 else None
+        tick = self._controller.step(now, hand, self._drone_pos)
+        self._last_tick = tick
+        self._goals = tick.goals_m
+        return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
+
+    def _step_phase(self) -> str:
+        """The current phase's work for this tick; returns the pattern sent (by name) or ''."""
+        cfg, now = self.config, self._now()
+        in_phase = now - self._phase_started_s
+        if self._interrupts and self._phase not in (Phase.LANDING, Phase.DONE):
+            self._event("stop_requested", by="interrupt")
+            self._land()
+            return ""
+        if self._phase == Phase.PREFLIGHT:
+            self._preflight_tick(in_phase)
+        elif self._phase == Phase.TAKEOFF:
+            self._takeoff_tick(in_phase)
+        elif self._phase == Phase.GUIDANCE:
+            lost = np.flatnonzero(self._active & ~self._tracked())
+            for i in lost:
+                self._drone_lost(int(i), f"not tracked for {cfg.loop.drone_lost_s} s")
+            if self._phase == Phase.GUIDANCE:
+                pattern = self._guidance()
+                if cfg.loop.guidance_s and in_phase >= cfg.loop.guidance_s:
+                    self._event("stop_requested", by="guidance_s")
+                    self._land()
+                return pattern
+        elif self._phase == Phase.HOLD:
+            if cfg.loop.guidance_s and now - self._guidance_started_s >= cfg.loop.guidance_s:
+                self._land()
+        elif self._phase == Phase.LANDING:
+            self._landing_tick(in_phase)
+        return ""
+
+    def _preflight_tick(self, in_phase: float) -> None:
+        cfg = self.config
+        if self._preflight_thread is None:
+            missing = [b for b, seen in zip(cfg.bodies, self._tracked()) if not seen]
+            if self._now() - self._hand_seen_s > cfg.loop.drone_lost_s:
+                missing.insert(0, cfg.hand_body)
+            if missing:
+                if in_phase > cfg.loop.mocap_wait_s:
+                    raise RuntimeError_(f"preflight: motion capture does not track {', '.join(missing)} after "
+                                        f"{cfg.loop.mocap_wait_s} s; check the rigid bodies' names and that they "
+                                        "are visible, then run again")
+                return
+            self._event("preflight", step="all bodies tracked")
+            self._preflight_thread = threading.Thread(target=self._run_preflight, name="preflight", daemon=True)
+            self._preflight_thread.start()
+            return
+        if self._preflight_thread.is_alive():
+            return
+        if self._preflight_error is not None:
+            raise RuntimeError_(f"preflight failed: {self._preflight_error}")
+        self._event("preflight", step="estimators settled")
+        if self.dry_run:
+            self._say("dry run: preflight passed; not taking off")
+            self._enter(Phase.DONE)
+        else:
+            self._enter(Phase.TAKEOFF)
+            self.swarm.takeoff(self.config.flight.takeoff_height_m, self.config.flight.takeoff_s, wait=False)
+
+    def _run_preflight(self) -> None:
+        try:
+            self.swarm.preflight()
+        except BaseException as exc:  # reported by the loop thread
+            self._preflight_error = exc
+
+    def _formation_places(self) -> np.ndarray:
+        """Where the formation wants the drones, from the hand's position, inside the geofence."""
+        safety = self.config.controller.safety
+        places = np.asarray(self._hand_pose.pos_m, float) + self.config.formation.nominal_m
+        return np.clip(places, safety.geofence_min_m, safety.geofence_max_m)
+
+    def _takeoff_tick(self, in_phase: float) -> None:
+        flight = self.config.flight
+        if self._formation_goals is None:
+            if in_phase >= flight.takeoff_s:
+                self._formation_goals = self._formation_places()
+                self.swarm.go_to(self._formation_goals, flight.approach_s, wait=False)
+                self._event("approach", goals_m=self._formation_goals.round(3).tolist())
+            return
+        error = np.linalg.norm(self._drone_pos - self._formation_goals, axis=1)
+        arrived = np.all(error[self._active] <= flight.arrive_tolerance_m)
+        if arrived and in_phase >= flight.takeoff_s + flight.approach_s:
+            self._goals = self._formation_goals.copy()
+            self._controller = FormationController(self.config.formation, self.config.controller,
+                                                   initial_goals_m=self._goals)
+            self._guidance_started_s = self._now()
+            self._enter(Phase.GUIDANCE)
+        elif in_phase > flight.takeoff_s + flight.approach_s + flight.arrive_timeout_s:
+            worst = self.config.drones[int(np.nanargmax(error))].name
+            self._fault(f"formation not reached after {flight.arrive_timeout_s} s (worst {worst}, "
+                        f"{np.nanmax(error):.2f} m off): landing")
+            self._land()
+
+    def _land(self) -> None:
+        self._enter(Phase.LANDING)
+        self._goals = None
+        try:
+            self.swarm.land_all(wait=False, reason="run ended")
+        except Exception as exc:
+            self._fault(f"landing command failed: {exc}")
+        if self.glove is not None:
+            self.glove.stop()
+
+    def _landing_tick(self, in_phase: float) -> None:
+        flight = self.config.flight
+        heights = self._drone_pos[:, 2]
+        tracked = self._tracked()
+        landed = np.all(~tracked | (heights <= flight.landed_height_m))
+        if landed and in_phase > 0.5:
+            self._enter(Phase.DONE)
+        elif in_phase > flight.land_timeout_s:
+            up = [d.name for d, h, t in zip(self.config.drones, heights, tracked) if t and h > flight.landed_height_m]
+            self._fault(f"landing took longer than {flight.land_timeout_s} s ({', '.join(up)} still up)")
+            self._enter(Phase.DONE)
+
+    # ------------------------------------------------------------------ signals
+
+    def _interrupt(self, signum, frame) -> None:
+        self._interrupts += 1
+        if self._interrupts == 1:
+            self._notes.append(_Note("interrupt"))
+            self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
+        elif self.swarm is not None:
+            self._emergency = True
+            self._say("\nCtrl-C again: emergency stop, motors cut")
+            self.swarm.emergency_stop()
+
+    def request_stop(self) -> None:
+        """Land and end the run, as the first Ctrl-C does (callable from any thread)."""
+        self._interrupts = max(self._interrupts, 1)
+
+    # ------------------------------------------------------------------ the loop
+
+    def run(self) -> RunResult:
+        """Run every phase; always lands and closes what it opened, and writes the run directory."""
+        cfg = self.config
+        self._t0 = time.monotonic()
+        run_dir = new_run_dir(self._run_root, cfg.name)
+        self.log = RunLogWriter(run_dir, record.columns(cfg.formation), cfg.text)
+        # Run times are seconds since this instant of CLOCK_MONOTONIC (shared by every process
+        # on the machine, so the simulators' records line up with the run's).
+        self._event("start", monotonic_s=self._t0)
+        timer = TickTimer(cfg.loop.period_s)
+        previous = {}
+        in_main = threading.current_thread() is threading.main_thread()
+        if in_main:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, self._interrupt)
+        ok = False
+        try:
+            self._open()
+            self._enter(Phase.PREFLIGHT)
+            ok = self._loop(timer)
+        except Exception as exc:
+            self._fault(f"run stopped: {exc}", error=type(exc).__name__)
+            self._say(f"error: {exc}")
+            if self.swarm is not None and self._phase not in (Phase.PREFLIGHT, Phase.DONE):
+                try:
+                    self.swarm.land_all(wait=True, reason=str(exc))
+                except Exception:
+                    pass
+        finally:
+            self._close()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=ok)
+            self.log.close(summary)
+        return RunResult(run_dir, summary, ok and not self._emergency)
+
+    def _wait_for_tick(self, last_start: float, next_tick: float) -> float:
+        """Block until this tick should start; returns the next fixed-rate deadline."""
+        period = self.config.loop.period_s
+        if self.config.loop.sync_to_mocap:
+            deadline = last_start + 1.5 * period
+            while True:
+                received = self.mocap.wait_for_frame(max(0.0, deadline - time.monotonic()), after=self._last_received)
+                if received is None:
+                    break  # no frame in time: tick anyway, so setpoints keep flowing
+                self._last_received = received
+                if time.monotonic() - last_start >= 0.75 * period:
+                    break  # frames faster than the loop rate are thinned
+            return time.monotonic() + period
+        delay = next_tick - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -period:  # far behind (a stall): start a new schedule rather than rush
+            next_tick = time.monotonic()
+        return next_tick + period
+
+    def _loop(self, timer: TickTimer) -> bool:
+        cfg = self.config
+        next_tick = time.monotonic()
+        last_start = -math.inf
+        next_status = 0.0
+        while self._phase != Phase.DONE and not self._emergency:
+            next_tick = self._wait_for_tick(last_start, next_tick)
+            start = last_start = time.monotonic()
+            self._handle_notes()
+            arrival, _ = self._measure()
+            self._send_extpos()
+            pattern = self._step_phase()
+            flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
+            if flying:
+                rows = np.flatnonzero(self._active)
+                self.swarm.send_setpoints(self._goals[rows], indices=rows.tolist())
+            end = time.monotonic()
+            latency_ms, period_ms, overrun = timer.record(start - self._t0, end - self._t0,
+                                                          arrival if flying else None)
+            self.log.tick(record.row(record.TickState(
+                t_s=start - self._t0, phase=self._phase.value,
+                hand_pos_m=self._hand_pose.pos_m if self._hand_pose is not None else None,
+                drone_pos_m=self._drone_pos, goals_m=self._goals if flying else None,
+                controller=self._last_tick if self._phase == Phase.GUIDANCE else None,
+                pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
+            ), cfg.formation))
+            if cfg.loop.status_period_s and start - self._t0 >= next_status:
+                next_status = start - self._t0 + cfg.loop.status_period_s
+                self._status_line()
+        return self._phase == Phase.DONE
+
+    def _status_line(self) -> None:
+        tick = self._last_tick
+        parts = [f"[{self._now():6.2f} s] {self._phase.value:9s}"]
+        if tick is not None:
+            speed = float(np.linalg.norm(tick.hand.vel_mps))
+            f = tick.formation
+            parts.append(f"hand {speed:4.2f} m/s  stretch {f.deviation_pct:+5.1f} %  {f.shape.value}/{f.trend.value}")
+        if self._patterns_sent:
+            parts.append(f"last pattern {self._patterns_sent[-1][1]}")
+        tracked = int(self._tracked().sum())
+        parts.append(f"tracked {tracked}/{len(self.config.drones)}")
+        self._say("  ".join(parts))

@@ -1,0 +1,75 @@
+"""The end-of-run summary: how well the drones followed, how far the formation stretched, what
+the glove played, and how the loop kept time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmtouch.runlog import load_run
+from swarmtouch.runtime.timing import TimingSummary
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    return values[np.isfinite(values)]
+
+
+def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *, completed: bool) -> dict[str, Any]:
+    """Summary of a run from its (flushed) tick log.
+
+    Returns a JSON-ready dict: ``tracking_error_m`` (goal vs measured, RMS and max over guidance
+    ticks, per drone), ``max_stretch_pct`` and ``min_stretch_pct`` (formation metric vs nominal),
+    ``patterns`` (time and name of every pattern sent), ``glove_events``, ``timing``, ``faults``,
+    ``phases`` and ``completed``.
+    """
+    run = load_run(run_dir)
+    phase = run.ticks.get("phase", np.array([], dtype=object))
+    guidance = phase == "guidance"
+    tracking: dict[str, Any] = {}
+    for drone in config.formation.drones:
+        goal = np.stack([run.ticks[f"goal_{drone}_{a}_m"] for a in "xyz"], axis=1)[guidance]
+        pos = np.stack([run.ticks[f"pos_{drone}_{a}_m"] for a in "xyz"], axis=1)[guidance]
+        err = _finite(np.linalg.norm(goal - pos, axis=1))
+        tracking[drone] = {"rms": round(float(np.sqrt(np.mean(err ** 2))), 4) if err.size else None,
+                           "max": round(float(err.max()), 4) if err.size else None}
+    deviation = _finite(run.ticks.get("deviation_pct", np.array([]))[guidance]) if guidance.any() else np.array([])
+    return {
+        "run": config.name,
+        "completed": completed,
+        "phases": [e["name"] for e in run.events_of("phase")],
+        "guidance_s": round(float(guidance.sum() * config.loop.period_s), 3),
+        "tracking_error_m": tracking,
+        "max_stretch_pct": round(float(deviation.max()), 2) if deviation.size else None,
+        "min_stretch_pct": round(float(deviation.min()), 2) if deviation.size else None,
+        "patterns": [{"t_s": e["t_s"], "pattern": e["pattern"]} for e in run.events_of("pattern")],
+        "glove_events": [{"t_s": e["t_s"], "event": e["event"], "pattern": e["pattern"]} for e in run.events_of("glove_event")],
+        "timing": {k: (None if isinstance(v, float) and math.isnan(v) else (round(v, 4) if isinstance(v, float) else v))
+                   for k, v in asdict(timing).items()},
+        "faults": list(faults),
+    }
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """The summary as a few lines for the console."""
+    lines = [f"run '{summary['run']}': {'completed' if summary['completed'] else 'did NOT complete'} "
+             f"({' -> '.join(summary['phases'])}); {summary['guidance_s']} s of guidance"]
+    errors = [v["rms"] for v in summary["tracking_error_m"].values() if v["rms"] is not None]
+    if errors:
+        lines.append(f"  tracking error (goal vs measured): RMS {np.mean(errors) * 100:.1f} cm mean over drones, "
+                     f"worst max {max(v['max'] or 0 for v in summary['tracking_error_m'].values()) * 100:.1f} cm")
+    if summary["max_stretch_pct"] is not None:
+        lines.append(f"  formation: stretched up to {summary['max_stretch_pct']:+.1f} %, "
+                     f"contracted down to {summary['min_stretch_pct']:+.1f} % of nominal")
+    patterns = ", ".join(f"{p['pattern']}@{p['t_s']:.1f}s" for p in summary["patterns"]) or "none"
+    lines.append(f"  patterns sent: {patterns}")
+    t = summary["timing"]
+    if t["ticks"]:
+        lines.append(f"  loop: latency p50 {t['latency_p50_ms']} ms, p99 {t['latency_p99_ms']} ms; "
+                     f"jitter p99 {t['jitter_p99_ms']} ms; overruns {t['overruns']} of {t['ticks']} ticks")
+    for fault in summary["faults"]:
+        lines.append(f"  fault: {fault}")
+    return "\n".join(lines)

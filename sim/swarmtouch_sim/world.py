@@ -1,0 +1,254 @@
+"""The simulated world of the demo: a Crazyflie swarm behind UDP, a fake Motive server streaming
+the hand and the drones' true poses, and (optionally) the glove behind an XBee emulator.
+
+The world runs in its own process (``python -m swarmtouch_sim.world``) so the runtime under test
+shares nothing with it but sockets and ptys, exactly as with real hardware. It prints one JSON
+line saying how to reach everything, then takes commands on stdin, one per line:
+
+- ``hand``: start the hand's motion (until then it holds its start pose);
+- ``lose-hand SECONDS``: the hand is untracked for that long (fault tests);
+- ``kill-drone I``: drone I stops answering its link (fault tests);
+- ``kill-glove``: the XBee emulator stops delivering (fault tests);
+- ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from swarmtouch.formation import formation_from_mapping
+from swarmtouch.mocap.trajectory import Looped, Pose, SweepTrajectory, hand_trajectory
+from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig
+from swarmtouch_sim.mocap.server import FakeMotiveConfig, FakeMotiveServer
+from swarmtouch_sim.swarm.config import SwarmConfig
+from swarmtouch_sim.swarm.simulator import SimulatedSwarm
+
+#: Where the demo's hand starts [m; world]: drones trail behind it along -x.
+HAND_START_M = (1.0, 0.6, 1.0)
+
+
+def demo_sweep(peak_speed_mps: float = 1.5) -> Looped:
+    """The paper's right-to-left sweep at ``peak_speed_mps``, then back slower, over and over."""
+    left = (HAND_START_M[0], -HAND_START_M[1], HAND_START_M[2])
+    out = SweepTrajectory(HAND_START_M, left, peak_speed_mps=peak_speed_mps, hold_start_s=1.0, hold_end_s=3.0)
+    back = SweepTrajectory(left, HAND_START_M, peak_speed_mps=0.6 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    return Looped(_Sequence((out, back)))
+
+
+@dataclass(frozen=True)
+class _Sequence:
+    """Trajectories one after the other."""
+
+    parts: tuple
+
+    @property
+    def duration_s(self) -> float:
+        return sum(p.duration_s for p in self.parts)
+
+    def pose(self, t_s: float) -> Pose:
+        for part in self.parts[:-1]:
+            if t_s < part.duration_s:
+                return part.pose(t_s)
+            t_s -= part.duration_s
+        return self.parts[-1].pose(t_s)
+
+
+class TriggeredTrajectory:
+    """Holds the trajectory's first pose until :meth:`trigger`, then plays it from there.
+
+    The scene calls :meth:`pose` with its own clock; the trigger takes effect at the next call.
+    """
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self._start_s: float | None = None
+        self._armed = False
+        self._lost_until_s = -math.inf
+        self._lose_s = 0.0
+        self._last_t_s = 0.0
+
+    @property
+    def duration_s(self) -> float:
+        return math.inf
+
+    def trigger(self) -> None:
+        self._armed = True
+
+    def lose(self, seconds: float) -> None:
+        """Untrack the hand for ``seconds`` from the next frame on."""
+        self._lose_s = seconds
+
+    def pose(self, t_s: float) -> Pose:
+        self._last_t_s = t_s
+        if self._armed and self._start_s is None:
+            self._start_s = t_s
+        if self._lose_s:
+            self._lost_until_s, self._lose_s = t_s + self._lose_s, 0.0
+        pose = self.inner.pose(0.0 if self._start_s is None else t_s - self._start_s)
+        if t_s < self._lost_until_s:
+            return Pose(pose.pos_m, pose.quat_xyzw, tracking_valid=False)
+        return pose
+
+
+class SimGlove:
+    """The glove emulator (the firmware's core, natively) at the real baud rate, behind an XBee
+    pair (``"xbee"``: the host's module in API mode 2) or a bare pty (``"serial"``)."""
+
+    def __init__(self, kind: str) -> None:
+        from swarmtouch import protocol
+        from swarmtouch_sim.glove import GloveEmulator
+        from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
+
+        self.emulator = GloveEmulator(clock="real", baud=protocol.UART_BAUD).start()
+        self.xbee = None
+        if kind == "xbee":
+            self.xbee = XBeeModuleEmulator(self.emulator.port, api_mode=2).start()
+            self.settings = {"transport": "xbee", "port": self.xbee.port, "baud": protocol.UART_BAUD,
+                             "remote": f"{self.xbee.glove_address:016X}", "api_mode": 2}
+        else:
+            self.settings = {"transport": "serial", "port": self.emulator.port, "baud": protocol.UART_BAUD}
+
+    def kill(self) -> None:
+        """The radio goes out of range: nothing reaches the glove any more."""
+        if self.xbee is None:
+            raise ValueError("kill-glove needs the XBee glove (--glove xbee)")
+        self.xbee.set_link_down(True)
+
+    def close(self, out: Path | None) -> None:
+        if out is not None:
+            with open(out / "glove_motors.jsonl", "w") as f:
+                for e in self.emulator.motor_events():
+                    f.write(json.dumps({"t_ms": e.t_ms, "mono_s": e.mono_s, "motor": e.motor, "duty": e.duty}) + "\n")
+        if self.xbee is not None:
+            self.xbee.close()
+        self.emulator.close()
+
+
+class SimWorld:
+    """The swarm simulator, the fake Motive server and the glove emulators, wired together.
+
+    Parameters
+    ----------
+    formation : str
+        Built-in formation the drones start under (their ground positions).
+    hand : str
+        ``"sweep"`` (the demo's sweep), another profile of :func:`hand_trajectory`, or a CSV path.
+    peak_speed_mps : float
+        Peak hand speed of synthetic profiles.
+    mocap_rate_hz : float
+        Fake Motive frame rate.
+    natnet_version : tuple
+        NatNet version streamed.
+    glove : str or None
+        ``"xbee"`` (glove emulator behind the XBee emulator), ``"serial"`` or None.
+    noise_m : float
+        Motion-capture position noise (standard deviation) [m].
+    """
+
+    def __init__(self, *, formation: str = "rhombus", hand: str = "sweep", peak_speed_mps: float = 1.5,
+                 mocap_rate_hz: float = 80.0, natnet_version: tuple[int, int] = (4, 1), glove: str | None = "xbee",
+                 noise_m: float = 0.0) -> None:
+        self.formation = formation_from_mapping({"builtin": formation}, "formation")
+        inner = demo_sweep(peak_speed_mps) if hand == "sweep" else hand_trajectory(
+            hand, peak_speed_mps=peak_speed_mps, center_m=HAND_START_M, loop=True)
+        self.hand = TriggeredTrajectory(inner)
+        start = np.asarray(self.hand.pose(0.0).pos_m) + self.formation.nominal_m
+        start[:, 2] = 0.0
+        self.swarm = SimulatedSwarm(SwarmConfig(n_drones=self.formation.n_drones, base_port=0,
+                                                initial_positions_m=tuple(map(tuple, start.tolist()))))
+        self.scene = MocapScene(self.hand, extra_bodies=self.swarm.body_poses,
+                                config=SceneConfig(position_noise_m=noise_m) if noise_m else None)
+        self.server = FakeMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz))
+        self.glove_kind = glove
+        self.glove = None
+        self._truth: list[list[float]] = []
+        self._truth_lock = threading.Lock()
+
+    def start(self) -> dict:
+        """Start everything; returns how to reach it (URIs, ``[mocap]`` settings, ``[glove]`` settings)."""
+        self.swarm.start()
+        self.swarm.add_state_listener(self._record_truth, 0.02)
+        self.server.start()
+        info = {"uris": list(self.swarm.uris), "mocap": self.server.natnet_source_settings(),
+                "drones": list(self.formation.drones), "glove": None}
+        if self.glove_kind is not None:
+            self.glove = SimGlove(self.glove_kind)
+            info["glove"] = self.glove.settings
+        return info
+
+    def _record_truth(self, state) -> None:
+        with self._truth_lock:
+            self._truth.append([state.t_s, *np.asarray(state.pos_m).ravel().tolist(),
+                                *np.asarray(state.crashed, float).tolist()])
+
+    def command(self, line: str) -> str:
+        """Carry out one stdin command; returns a reply line."""
+        words = line.split()
+        if not words:
+            return "ok"
+        if words[0] == "hand":
+            self.hand.trigger()
+        elif words[0] == "lose-hand":
+            self.hand.lose(float(words[1]))
+        elif words[0] == "kill-drone":
+            self.swarm.set_responding(int(words[1]), False)
+        elif words[0] == "kill-glove" and self.glove is not None:
+            self.glove.kill()
+        else:
+            return f"error: unknown command {line.strip()!r}"
+        return "ok"
+
+    def close(self, out: Path | None = None) -> None:
+        """Stop everything; with ``out``, write the true states (and glove motor events) there."""
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            names = self.formation.drones
+            header = ["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
+            with self._truth_lock:
+                rows = list(self._truth)
+            with open(out / "truth.csv", "w") as f:
+                f.write(",".join(header) + "\n")
+                f.writelines(",".join(f"{v:.5f}" for v in r) + "\n" for r in rows)
+        if self.glove is not None:
+            self.glove.close(out)
+        self.server.close()
+        self.swarm.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--formation", default="rhombus")
+    parser.add_argument("--hand", default="sweep", help="sweep, figure8, hold, or a CSV of a recorded hand")
+    parser.add_argument("--peak-speed", type=float, default=1.5, help="peak hand speed of synthetic profiles [m/s]")
+    parser.add_argument("--mocap-rate", type=float, default=80.0, help="fake Motive frame rate [Hz] (paper: 80)")
+    parser.add_argument("--natnet", default="4.1", help="NatNet version to stream (3.0, 3.1, 4.0, 4.1)")
+    parser.add_argument("--glove", choices=("xbee", "serial", "none"), default="xbee")
+    parser.add_argument("--noise", type=float, default=0.0, help="mocap position noise [m]")
+    parser.add_argument("--out", type=Path, help="where to write truth.csv and the glove's motor events on quit")
+    args = parser.parse_args(argv)
+    major, minor = (int(p) for p in args.natnet.split("."))
+    world = SimWorld(formation=args.formation, hand=args.hand, peak_speed_mps=args.peak_speed,
+                     mocap_rate_hz=args.mocap_rate, natnet_version=(major, minor),
+                     glove=None if args.glove == "none" else args.glove, noise_m=args.noise)
+    try:
+        print(json.dumps(world.start()), flush=True)
+        for line in sys.stdin:
+            if line.strip() == "quit":
+                break
+            print(world.command(line), flush=True)
+    finally:
+        world.close(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
