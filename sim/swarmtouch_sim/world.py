@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 import threading
 import time
@@ -235,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", type=float, default=0.0, help="mocap position noise [m]")
     parser.add_argument("--out", type=Path, help="where to write truth.csv and the glove's motor events on quit")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the world ends on "quit" (or its stdin closing)
     major, minor = (int(p) for p in args.natnet.split("."))
     world = SimWorld(formation=args.formation, hand=args.hand, peak_speed_mps=args.peak_speed,
                      mocap_rate_hz=args.mocap_rate, natnet_version=(major, minor),

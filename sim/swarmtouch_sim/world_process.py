@@ -36,8 +36,10 @@ class WorldProcess:
             args += ["--out", str(out)]
         src = [str(Path(swarmtouch_sim.__file__).resolve().parents[1]), str(Path(__file__).resolve().parents[2] / "host")]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(src + [os.environ.get("PYTHONPATH", "")])}
+        # Its own session: a Ctrl-C in the terminal is for the runtime (which lands the drones),
+        # not for the world they fly in.
         self._process = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                         text=True, env=env)
+                                         text=True, env=env, start_new_session=True)
         self._stderr: list[str] = []
         threading.Thread(target=self._drain_stderr, daemon=True).start()
         self._lock = threading.Lock()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import enum
+import gc
 import math
 import signal
 import sys
@@ -223,6 +224,19 @@ class Runtime:
                     raise
                 self._fault(f"glove not connected ({exc}); flying without feedback (glove.required = false)")
 
+    def _prepare_controller(self) -> None:
+        """Build the controller before the loop runs, and warm up a scratch copy.
+
+        Building it (discretisation, neighbour index) and its first steps (lazy imports, caches)
+        take far longer than a tick; doing that here keeps the first guidance tick on time.
+        """
+        cfg = self.config
+        scratch = FormationController(cfg.formation, cfg.controller)
+        nominal = np.asarray(cfg.formation.nominal_m) + (0.0, 0.0, 1.0)
+        for k in range(3):
+            scratch.step(k * cfg.loop.period_s, HandPose(np.array([0.0, 0.0, 1.0]), stamp_s=k * cfg.loop.period_s), nominal)
+        self._controller = FormationController(cfg.formation, cfg.controller)
+
     def _close(self) -> None:
         for name in ("glove", "swarm", "mocap"):
             part = getattr(self, name)
@@ -384,9 +398,8 @@ class Runtime:
         error = np.linalg.norm(self._drone_pos - self._formation_goals, axis=1)
         arrived = np.all(error[self._active] <= flight.arrive_tolerance_m)
         if arrived and in_phase >= flight.takeoff_s + flight.approach_s:
+            # The controller's goals start where the drones are, and move on from there.
             self._goals = self._formation_goals.copy()
-            self._controller = FormationController(self.config.formation, self.config.controller,
-                                                   initial_goals_m=self._goals)
             self._guidance_started_s = self._now()
             self._enter(Phase.GUIDANCE)
         elif in_phase > flight.takeoff_s + flight.approach_s + flight.arrive_timeout_s:
@@ -451,10 +464,20 @@ class Runtime:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, self._interrupt)
         ok = False
+        switch_interval = sys.getswitchinterval()
         try:
             self._open()
+            self._prepare_controller()
+            # The loop shares the GIL with cflib's, natnet's and the glove link's threads: a 1 ms
+            # switch interval (Python's default is 5 ms) bounds how long a frame's wake-up waits.
+            # Objects made while connecting (TOCs, parameter tables) are frozen out of the cyclic
+            # collector, so its full collections stay short during flight.
+            sys.setswitchinterval(0.001)
+            gc.freeze()
             self._enter(Phase.PREFLIGHT)
             ok = self._loop(timer)
+            if self._emergency:
+                self._fault("emergency stop: motors cut by a second Ctrl-C")
         except Exception as exc:
             self._fault(f"run stopped: {exc}", error=type(exc).__name__)
             self._say(f"error: {exc}")
@@ -464,6 +487,8 @@ class Runtime:
                 except Exception:
                     pass
         finally:
+            sys.setswitchinterval(switch_interval)
+            gc.unfreeze()
             self._close()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

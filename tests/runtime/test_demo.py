@@ -1,0 +1,99 @@
+"""The demo end to end: the real runtime flies the simulated world through cflib, natnet and
+digi-xbee, and the world's own records say what really happened."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from runtime_testkit import DRONES, demo, duties_just_after, first_step_duties
+
+GUIDANCE_S = 12.0
+
+
+@pytest.fixture(scope="module")
+def nominal(tmp_path_factory):
+    """One demo run with the paper's sweep, shared by the tests below."""
+    return demo(tmp_path_factory.mktemp("demo"), guidance_s=GUIDANCE_S)
+
+
+def test_the_run_goes_through_every_phase_and_completes(nominal):
+    assert nominal.result.ok, nominal.summary()["faults"]
+    assert nominal.summary()["phases"] == ["preflight", "takeoff", "guidance", "landing", "done"]
+    assert nominal.summary()["faults"] == []
+    assert nominal.summary()["guidance_s"] == pytest.approx(GUIDANCE_S, abs=0.5)
+
+
+def test_all_four_drones_took_off_and_landed_without_crashing(nominal):
+    for drone in DRONES:
+        z = nominal.truth_z(drone)
+        assert z.max() > 0.8, f"{drone} never flew (max height {z.max():.2f} m)"
+        assert z[-1] < 0.05, f"{drone} did not land ({z[-1]:.2f} m at the end)"
+        assert not nominal.truth[f"{drone}_crashed"].any()
+
+
+def _sweep_window(run):
+    """Ticks of guidance, and indices just before the fastest sweep and once the hand rested after it."""
+    guidance = run.column("phase") == "guidance"
+    t = run.column("t_s")[guidance]
+    speed = np.abs(run.column("hand_vy_mps")[guidance])
+    peak = int(np.nanargmax(speed))
+    before = int(np.searchsorted(t, t[peak] - 1.0))
+    resting = (speed < 0.02) & (t > t[peak])
+    rested = np.flatnonzero(resting & (t > t[peak] + 1.0))
+    assert rested.size, "the hand never rested after the sweep"
+    end = int(rested[0])
+    while end + 1 < len(t) and resting[end + 1]:
+        end += 1  # the last tick of that rest: the formation has had all of it to settle
+    return guidance, before, end
+
+
+def test_the_drones_followed_the_hand(nominal):
+    run = nominal.run
+    guidance, before, rested = _sweep_window(run)
+    hand_y = run.column("hand_y_m")[guidance]
+    hand_move = hand_y[rested] - hand_y[before]
+    assert abs(hand_move) > 0.8
+    for drone in DRONES:
+        pos_y = run.column(f"pos_{drone}_y_m")[guidance]
+        goal_y = run.column(f"goal_{drone}_y_m")[guidance]
+        move = pos_y[rested] - pos_y[before]
+        assert np.sign(move) == np.sign(hand_move) and abs(move) > 0.7 * abs(hand_move), \
+            f"{drone} moved {move:+.2f} m while the hand moved {hand_move:+.2f} m"
+        # Goals lag the hand (impedance) and drones lag their goals (the firmware's PID), but
+        # once the hand rests every drone settles on its goal.
+        assert abs(pos_y[rested] - goal_y[rested]) < 0.1
+        assert np.sqrt(np.mean((pos_y - goal_y) ** 2)) < 0.35
+    assert nominal.summary()["tracking_error_m"]["cf1"]["rms"] < 0.35
+
+
+def test_the_formation_stretched_along_the_fast_sweep_and_contracted_after(nominal):
+    run = nominal.run
+    guidance, before, rested = _sweep_window(run)
+    deviation = run.column("deviation_pct")[guidance]
+    speed = np.abs(run.column("hand_vy_mps")[guidance])
+    assert np.nanmax(speed) > 1.0  # the paper's fast right-to-left sweep
+    assert np.nanmax(deviation[before:rested]) > 20.0, "no stretch along the sweep"
+    # Once the hand has rested the formation is back to nominal.
+    assert abs(deviation[rested]) < 5.0
+
+
+def test_the_glove_played_the_patterns_the_classifier_chose_in_order(nominal):
+    sent = [e["pattern"] for e in nominal.run.events_of("pattern")]
+    played = [e["pattern"] for e in nominal.run.events_of("glove_event") if e["event"] == "STARTED"]
+    assert [p for p in sent if p != "none"] == played
+    assert "EI" in played or "ED" in played  # the sweep extends the formation
+    # The glove's motors, as the emulated firmware drove them, start each pattern's first step.
+    t0 = nominal.run.events_of("start")[0]["monotonic_s"]
+    for e in nominal.run.events_of("pattern"):
+        if e["pattern"] != "none":
+            assert duties_just_after(nominal.motors, t0 + e["t_s"], 0.1) == first_step_duties(e["pattern"])
+
+
+def test_the_loop_kept_time_and_the_log_lost_no_tick(nominal):
+    timing = nominal.summary()["timing"]
+    assert timing["overruns"] == 0
+    assert timing["latency_p50_ms"] < 5.0
+    t = nominal.run.column("t_s")
+    assert np.all(np.diff(t) < 0.1), "a gap in the tick log"
+    assert len(t) == timing["ticks"]
