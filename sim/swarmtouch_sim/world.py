@@ -37,6 +37,20 @@ from swarmtouch_sim.swarm.simulator import SimulatedSwarm
 HAND_START_M = (1.0, 0.6, 1.0)
 
 
+def formation_table(spec: str) -> dict:
+    """A ``[formation]`` table from a short name: ``rhombus``, ``triangle``, ``line:N`` or
+    ``grid:RxC`` (lines and grids 0.3 m apart, so large swarms fit a lab)."""
+    kind, _, size = spec.partition(":")
+    if kind == "line" and size.isdigit():
+        return {"builtin": "line", "n": int(size), "spacing_m": 0.3}
+    if kind == "grid" and "x" in size:
+        rows, cols = (int(v) for v in size.split("x"))
+        return {"builtin": "grid", "rows": rows, "cols": cols, "spacing_m": 0.3}
+    if size:
+        raise ValueError(f"formation {spec!r}: use rhombus, triangle, line:N or grid:RxC")
+    return {"builtin": kind}
+
+
 def demo_sweep(peak_speed_mps: float = 1.5) -> Looped:
     """The paper's right-to-left sweep at ``peak_speed_mps``, then back slower, over and over."""
     left = (HAND_START_M[0], -HAND_START_M[1], HAND_START_M[2])
@@ -158,17 +172,21 @@ class SimWorld:
     def __init__(self, *, formation: str = "rhombus", hand: str = "sweep", peak_speed_mps: float = 1.5,
                  mocap_rate_hz: float = 80.0, natnet_version: tuple[int, int] = (4, 1), glove: str | None = "xbee",
                  noise_m: float = 0.0) -> None:
-        self.formation = formation_from_mapping({"builtin": formation}, "formation")
+        self.formation = formation_from_mapping(formation_table(formation), "formation")
         inner = demo_sweep(peak_speed_mps) if hand == "sweep" else hand_trajectory(
             hand, peak_speed_mps=peak_speed_mps, center_m=HAND_START_M, loop=True)
         self.hand = TriggeredTrajectory(inner)
+        self.formation_spec = formation
         start = np.asarray(self.hand.pose(0.0).pos_m) + self.formation.nominal_m
         start[:, 2] = 0.0
         self.swarm = SimulatedSwarm(SwarmConfig(n_drones=self.formation.n_drones, base_port=0,
                                                 initial_positions_m=tuple(map(tuple, start.tolist()))))
         self.scene = MocapScene(self.hand, extra_bodies=self.swarm.body_poses,
                                 config=SceneConfig(position_noise_m=noise_m) if noise_m else None)
-        self.server = FakeMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz))
+        # No marker stream: the runtime reads rigid bodies only, and (as the README advises for
+        # Motive) markers would quadruple the natnet decode cost of a large swarm.
+        self.server = FakeMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz,
+                                                                    stream_markers=False))
         self.glove_kind = glove
         self.glove = None
         self._truth: list[list[float]] = []
@@ -180,7 +198,7 @@ class SimWorld:
         self.swarm.add_state_listener(self._record_truth, 0.02)
         self.server.start()
         info = {"uris": list(self.swarm.uris), "mocap": self.server.natnet_source_settings(),
-                "drones": list(self.formation.drones), "glove": None}
+                "drones": list(self.formation.drones), "formation": self.formation_spec, "glove": None}
         if self.glove_kind is not None:
             self.glove = SimGlove(self.glove_kind)
             info["glove"] = self.glove.settings
@@ -227,7 +245,7 @@ class SimWorld:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--formation", default="rhombus")
+    parser.add_argument("--formation", default="rhombus", help="rhombus, triangle, line:N or grid:RxC")
     parser.add_argument("--hand", default="sweep", help="sweep, figure8, hold, or a CSV of a recorded hand")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak hand speed of synthetic profiles [m/s]")
     parser.add_argument("--mocap-rate", type=float, default=80.0, help="fake Motive frame rate [Hz] (paper: 80)")

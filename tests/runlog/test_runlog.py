@@ -20,6 +20,8 @@ def _write(path, ticks: int, close: bool = True) -> RunLogWriter:
     log.event(0.05, "phase", name="landing")
     if close:
         log.close({"ticks": ticks})
+    else:
+        log.flush()  # what the writer thread does on its own within a few ticks
     return log
 
 
@@ -57,6 +59,16 @@ def test_a_crashed_run_loses_no_flushed_tick_or_event(tmp_path):
     assert len(run.column("t_s")) == 40
     assert len(run.events) == 1
     assert run.summary == {}
+
+
+def test_ticks_are_written_by_a_background_thread_without_waiting_for_the_disk(tmp_path):
+    log = RunLogWriter(new_run_dir(tmp_path, "bg"), COLUMNS, "")
+    for i in range(2000):
+        log.tick([i / 80, 0.0, "guidance"])
+    log.close()
+    run = load_run(log.path)
+    assert len(run.column("t_s")) == 2000
+    assert run.column("t_s")[-1] == 1999 / 80
 
 
 def test_new_run_dirs_never_collide(tmp_path):

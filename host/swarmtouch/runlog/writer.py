@@ -4,13 +4,17 @@ Layout of ``runs/<stamp>-<name>/``:
 
 - ``config.toml``: the configuration the run used, verbatim;
 - ``versions.json``: SwarmTouch, protocol schema, Python and library versions;
-- ``ticks.csv``: one row per control tick (columns named with units, e.g. ``hand_vx_mps``),
-  flushed every tick;
+- ``ticks.csv``: one row per control tick (columns named with units, e.g. ``hand_vx_mps``);
 - ``events.jsonl``: phase changes, faults, patterns sent, glove events, one JSON object a line,
   flushed every event;
 - ``run.mcap``: the same ticks and events for Foxglove / PlotJuggler (JSON-encoded messages on
   ``/swarmtouch/tick`` and ``/swarmtouch/event``), finalised on close;
 - ``summary.json``: written on close.
+
+Writing happens on a background thread, so the control loop only hands a row over; the thread
+writes and flushes whatever has queued up (every few ticks at most), and ``close()`` drains the
+queue. An exception or Ctrl-C therefore loses nothing; a hard kill loses at most the last
+fraction of a second.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import csv
 import json
 import math
 import platform
+import queue
+import threading
 import time
 from datetime import datetime, timezone
 from importlib import metadata
@@ -105,43 +111,87 @@ class RunLogWriter:
         self.ticks_written = 0
         self.events_written = 0
         self._closed = False
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._write_loop, name="runlog-writer", daemon=True)
+        self._thread.start()
 
     def _channel(self, topic: str, name: str, schema: dict) -> int:
         schema_id = self._mcap.register_schema(name, "jsonschema", json.dumps(schema).encode())
         return self._mcap.register_channel(topic, "json", schema_id)
 
-    def _publish(self, channel: int, record: Mapping[str, Any]) -> None:
-        now = self._clock_ns()
+    def _publish(self, channel: int, log_time_ns: int, record: Mapping[str, Any]) -> None:
         self._sequence += 1
-        self._mcap.add_message(channel, now, json.dumps(record).encode(), now, self._sequence)
+        self._mcap.add_message(channel, log_time_ns, json.dumps(record).encode(), log_time_ns, self._sequence)
 
     def tick(self, values: Sequence[Any]) -> None:
-        """Append one tick; ``values`` in the order of :attr:`columns`."""
+        """Queue one tick; ``values`` in the order of :attr:`columns` (never blocks on I/O)."""
         if len(values) != len(self.columns):
             raise ValueError(f"tick has {len(values)} values for {len(self.columns)} columns")
-        self._ticks.writerow(values)
-        self._ticks_file.flush()
-        self._publish(self._tick_channel, {c: _json_value(v) for c, v in zip(self.columns, values)})
-        self.ticks_written += 1
+        self._check()
+        self._queue.put(("tick", self._clock_ns(), values))
 
     def event(self, t_s: float, kind: str, **fields: Any) -> None:
-        """Append one event (``kind`` like ``"phase"``, ``"pattern"``, ``"fault"``)."""
+        """Queue one event (``kind`` like ``"phase"``, ``"pattern"``, ``"fault"``)."""
+        self._check()
         record = {"t_s": round(t_s, 6), "kind": kind, **{k: _json_value(v) for k, v in fields.items()}}
-        self._events_file.write(json.dumps(record) + "\n")
-        self._events_file.flush()
-        self._publish(self._event_channel, record)
-        self.events_written += 1
+        self._queue.put(("event", self._clock_ns(), record))
+
+    def flush(self) -> None:
+        """Wait until everything queued so far is on disk."""
+        done = threading.Event()
+        self._queue.put(("flush", 0, done))
+        done.wait()
+        self._check()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"run log {self.path}: writing failed: {self._error}") from self._error
+
+    def _write_loop(self) -> None:
+        while True:
+            batch = [self._queue.get()]
+            while True:  # everything that queued up meanwhile, then one flush
+                try:
+                    batch.append(self._queue.get_nowait())
+                except queue.Empty:
+                    break
+            stop = False
+            try:
+                for kind, stamp, item in batch:
+                    if kind == "tick":
+                        self._ticks.writerow(item)
+                        self._publish(self._tick_channel, stamp, {c: _json_value(v) for c, v in zip(self.columns, item)})
+                        self.ticks_written += 1
+                    elif kind == "event":
+                        self._events_file.write(json.dumps(item) + "\n")
+                        self._publish(self._event_channel, stamp, item)
+                        self.events_written += 1
+                    elif kind == "stop":
+                        stop = True
+                self._ticks_file.flush()
+                self._events_file.flush()
+            except BaseException as exc:  # reported to the writer's caller, never lost silently
+                self._error = exc
+            for kind, _, item in batch:
+                if kind == "flush":
+                    item.set()
+            if stop:
+                return
 
     def close(self, summary: Mapping[str, Any] | None = None) -> None:
-        """Write ``summary.json`` and finalise the files (safe to call twice)."""
+        """Drain the queue, write ``summary.json`` and finalise the files (safe to call twice)."""
         if self._closed:
             return
         self._closed = True
+        self._queue.put(("stop", 0, None))
+        self._thread.join()
         if summary is not None:
             (self.path / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
         self._mcap.finish()
         for f in (self._mcap_file, self._ticks_file, self._events_file):
             f.close()
+        self._check()
 
     def __enter__(self) -> "RunLogWriter":
         return self

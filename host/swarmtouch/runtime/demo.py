@@ -40,7 +40,9 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> st
     ]
     for drone, uri in zip(info["drones"], info["uris"]):
         parts.append(f"[[drones]]\nname = \"{drone}\"\nuri = \"{uri}\"\nbody = \"{drone}\"\n")
-    parts.append(_table("formation", {"builtin": "rhombus"}))
+    from swarmtouch_sim.world import formation_table
+
+    parts.append(_table("formation", formation_table(info.get("formation", "rhombus"))))
     parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}))
     if info.get("glove"):
         parts.append(_table("glove", info["glove"]))
@@ -48,6 +50,7 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> st
 
 
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
+             formation: str = "rhombus",
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
@@ -63,6 +66,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Peak speed of synthetic hands [m/s].
     glove : bool
         Run the glove emulator behind the XBee emulator.
+    formation : str
+        ``rhombus`` (the paper's four drones), ``triangle``, ``line:N`` or ``grid:RxC``.
     run_root : Path
         Where the run directory goes.
     console : callable, optional
@@ -78,7 +83,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
     from swarmtouch_sim.world_process import WorldProcess
 
     out_dir = run_root / ".world"
-    world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none")
+    world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
+                         formation=formation)
     stderr = ""
     try:
         cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)

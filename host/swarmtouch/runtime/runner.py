@@ -492,6 +492,7 @@ class Runtime:
             self._close()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            self.log.flush()
             summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=ok)
             self.log.close(summary)
         return RunResult(run_dir, summary, ok and not self._emergency)
@@ -526,14 +527,16 @@ class Runtime:
             start = last_start = time.monotonic()
             self._handle_notes()
             arrival, _ = self._measure()
-            self._send_extpos()
             pattern = self._step_phase()
             flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
             if flying:
                 rows = np.flatnonzero(self._active)
                 self.swarm.send_setpoints(self._goals[rows], indices=rows.tolist())
+            sent = time.monotonic()
+            # After the setpoints: the estimators can take the measurement a millisecond later.
+            self._send_extpos()
             end = time.monotonic()
-            latency_ms, period_ms, overrun = timer.record(start - self._t0, end - self._t0,
+            latency_ms, period_ms, overrun = timer.record(start - self._t0, sent - self._t0, end - self._t0,
                                                           arrival if flying else None)
             self.log.tick(record.row(record.TickState(
                 t_s=start - self._t0, phase=self._phase.value,

@@ -62,10 +62,13 @@ class TickTimer:
         self._last_start: float | None = None
         self.overruns = 0
 
-    def record(self, start_s: float, end_s: float, mocap_arrival_s: float | None) -> tuple[float, float, bool]:
-        """Record one tick; returns (latency_ms, period_ms, overrun) for the log (NaN if unknown)."""
+    def record(self, start_s: float, sent_s: float, end_s: float,
+               mocap_arrival_s: float | None) -> tuple[float, float, bool]:
+        """Record one tick: it started at ``start_s``, handed its last setpoint over at ``sent_s``
+        and finished at ``end_s``, using a frame that arrived at ``mocap_arrival_s`` (None when it
+        sent no setpoints). Returns (latency_ms, period_ms, overrun) for the log (NaN if unknown)."""
         i = self._n % len(self._latency)
-        latency_ms = (end_s - mocap_arrival_s) * 1e3 if mocap_arrival_s is not None else float("nan")
+        latency_ms = (sent_s - mocap_arrival_s) * 1e3 if mocap_arrival_s is not None else float("nan")
         period_ms = (start_s - self._last_start) * 1e3 if self._last_start is not None else float("nan")
         work_s = end_s - start_s
         overrun = work_s > self.period_s
