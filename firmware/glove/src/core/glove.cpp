@@ -18,14 +18,67 @@ Glove::Glove(MotorOutput& motors, ByteSink& out, Storage& storage)
       now_ms_(0),
       last_valid_ms_(0),
       link_alive_(false),
-      tx_seq_(0) {
+      tx_seq_(0),
+      last_command_ms_(0),
+      last_command_crc_(0),
+      last_command_seq_(0),
+      last_command_id_(0),
+      last_command_nack_(0) {
   memset(&counters_, 0, sizeof counters_);
 }
+
+namespace {
+
+/// A retry of a command arrives within the host's retry window; later, the same bytes are a new
+/// command (sequence numbers wrap every 256 frames).
+constexpr uint32_t RETRY_WINDOW_MS = 2000;
+
+bool isCommand(const FrameView& f) {
+  if (f.schema_hash != proto::SCHEMA_HASH) return false;
+  switch (f.msg_id) {
+    case proto::Play::ID:
+    case proto::Stop::ID:
+    case proto::DefinePattern::ID:
+    case proto::TestMotor::ID:
+    case proto::SetCalibration::ID:
+      return true;
+    default:
+      return false;
+  }
+}
+
+}  // namespace
 
 void Glove::begin(uint32_t now_ms) {
   now_ms_ = now_ms;
   loadCalibration(storage_, calibration_);
   player_.stop();
+  // Announce the (re)start: a host that was talking to us learns that custom patterns and any
+  // unsaved calibration are gone.
+  sendIdentity();
+}
+
+bool Glove::answeredAlready(const FrameView& f) {
+  if (last_command_id_ == 0 || !isCommand(f) || f.msg_id != last_command_id_ || f.seq != last_command_seq_ ||
+      static_cast<uint32_t>(now_ms_ - last_command_ms_) >= RETRY_WINDOW_MS ||
+      proto::crc16(f.payload, f.payload_len) != last_command_crc_) {
+    return false;
+  }
+  if (last_command_nack_) {
+    nack(f, static_cast<NackReason>(last_command_nack_));
+  } else {
+    ack(f);
+  }
+  return true;
+}
+
+void Glove::rememberReply(const FrameView& f, uint8_t nack_reason) {
+  if (!isCommand(f)) return;
+  last_command_id_ = f.msg_id;
+  last_command_seq_ = f.seq;
+  last_command_crc_ = proto::crc16(f.payload, f.payload_len);
+  last_command_ms_ = now_ms_;
+  last_command_nack_ = nack_reason;
 }
 
 void Glove::onByte(uint8_t byte, uint32_t now_ms) {
@@ -45,6 +98,12 @@ void Glove::onByte(uint8_t byte, uint32_t now_ms) {
 }
 
 void Glove::handleFrame(const FrameView& f) {
+  if (answeredAlready(f)) {
+    ++counters_.frames_ok;
+    last_valid_ms_ = now_ms_;
+    link_alive_ = true;
+    return;
+  }
   const DropReason reason = proto::dispatch_to_glove(f, *this);
   if (reason == DropReason::NONE) {
     ++counters_.frames_ok;
@@ -203,6 +262,7 @@ void Glove::on(const FrameView&, const proto::GetCalibration&) {
 }
 
 void Glove::ack(const FrameView& f) {
+  rememberReply(f, 0);
   proto::Ack a;
   a.seq = f.seq;
   a.msg_id = f.msg_id;
@@ -210,6 +270,7 @@ void Glove::ack(const FrameView& f) {
 }
 
 void Glove::nack(const FrameView& f, NackReason reason) {
+  rememberReply(f, static_cast<uint8_t>(reason));
   ++counters_.nacks;
   proto::Nack n;
   n.seq = f.seq;

@@ -51,6 +51,10 @@ class Glove {
 
  private:
   void handleFrame(const proto::FrameView& f);
+  /// Whether @p f repeats the last command (the host retried after losing our reply); if so
+  /// the reply is sent again and the command is not run twice.
+  bool answeredAlready(const proto::FrameView& f);
+  void rememberReply(const proto::FrameView& f, uint8_t nack_reason);
   void countDrop(proto::DropReason reason);
   /// Whether a command of @p priority may replace what is playing; nacks it if not.
   bool mayPreempt(const proto::FrameView& f, uint8_t priority);
@@ -74,6 +78,12 @@ class Glove {
   uint32_t last_valid_ms_;
   bool link_alive_;  // a valid frame arrived and the watchdog has not tripped since
   uint8_t tx_seq_;
+  // The last command answered, to recognise the host's retries of it.
+  uint32_t last_command_ms_;
+  uint16_t last_command_crc_;
+  uint8_t last_command_seq_;
+  uint8_t last_command_id_;  // 0 = none
+  uint8_t last_command_nack_;  // 0 = acked
 };
 
 }  // namespace glove

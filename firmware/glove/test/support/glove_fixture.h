@@ -134,7 +134,17 @@ struct GloveFixture {
 
   explicit GloveFixture(uint32_t start_ms = 1000) : now(start_ms), motors(now), glove(motors, replies, storage), seq(0) {
     glove.begin(now);
+    REQUIRE(replies.identities.size() == 1);  // the boot announcement
     motors.changes.clear();
+    replies.clear();
+  }
+
+  /// The wire bytes of @p m as the host sends it, with sequence number @p s.
+  template <class Message>
+  std::vector<uint8_t> frame(const Message& m, uint8_t s) {
+    uint8_t wire[proto::MAX_WIRE_FRAME_BYTES];
+    const size_t n = proto::encode_frame(m, s, wire);
+    return std::vector<uint8_t>(wire, wire + n);
   }
 
   /// Feed raw bytes at the current time.

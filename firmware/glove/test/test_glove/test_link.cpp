@@ -159,3 +159,55 @@ TEST_CASE("garbage on the line is counted and the next frame still plays") {
   REQUIRE(!g.motors.changes.empty());
   CHECK(g.motors.changes.back() == (DutyChange{t0, 2, proto::LEVEL_DEFAULT_DUTY[proto::LEVEL_LOW]}));
 }
+
+TEST_CASE("a restarted glove announces itself with its identity") {
+  uint32_t now = 0;
+  RecordingMotors motors(now);
+  Replies replies;
+  MemoryStorage storage;
+  Glove glove(motors, replies, storage);
+  glove.begin(now);
+  REQUIRE(replies.identities.size() == 1);
+  CHECK(replies.identities[0].schema_hash == proto::SCHEMA_HASH);
+  CHECK(replies.identities[0].fw_major == proto::FIRMWARE_VERSION_MAJOR);
+}
+
+TEST_CASE("a retried command is answered again but not run twice") {
+  GloveFixture g;
+  const std::vector<uint8_t> play_cd = g.frame(play(proto::pattern_id::CD, 1, 3), 42);
+  const uint32_t t0 = g.now;
+  g.bytes(play_cd);
+  g.runFor(150, 100);
+  const size_t changes = g.motors.changes.size();
+  g.bytes(play_cd);  // the host lost our Ack and sent the same frame again
+  REQUIRE(g.replies.acks.size() == 2);
+  CHECK(g.replies.acks[1].seq == 42);
+  CHECK(g.motors.changes.size() == changes);  // the pattern was not restarted
+  CHECK(g.replies.events.size() == 1);       // one STARTED, no PREEMPTED
+  g.runFor(3500, 250);
+  const std::vector<DutyChange> expected = expectedTimeline(proto::pattern_id::CD, t0);
+  REQUIRE(g.motors.changes.size() == expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) CHECK(g.motors.changes[i] == expected[i]);
+}
+
+TEST_CASE("a retried refused command is refused again with the same reason") {
+  GloveFixture g;
+  g.send(play(proto::pattern_id::CD, 0, 9));
+  const std::vector<uint8_t> low = g.frame(play(proto::pattern_id::EI, 1, 1), 77);
+  g.bytes(low);
+  g.bytes(low);
+  REQUIRE(g.replies.nacks.size() == 2);
+  CHECK(g.replies.nacks[1].seq == 77);
+  CHECK(g.replies.nacks[1].reason == static_cast<uint8_t>(proto::NackReason::LOWER_PRIORITY));
+}
+
+TEST_CASE("the same sequence number after the retry window is a new command") {
+  GloveFixture g;
+  const std::vector<uint8_t> play_ec = g.frame(play(proto::pattern_id::EC, 0, 0), 5);
+  g.bytes(play_ec);
+  g.runFor(2500, 250);
+  g.bytes(play_ec);  // 256 frames later the host's sequence numbers come round again
+  size_t started = 0;
+  for (const proto::Event& e : g.replies.events) started += e.kind == static_cast<uint8_t>(proto::EventKind::STARTED);
+  CHECK(started == 2);
+}
