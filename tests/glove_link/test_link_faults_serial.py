@@ -132,3 +132,22 @@ def test_missing_port_fails_to_connect_naming_the_port(make_link, tmp_path):
     link = make_link(serial_settings(str(tmp_path / "ttyACM9")), connect=False)
     with pytest.raises(GloveConnectError, match="ttyACM9.*Check the cable"):
         link.connect()
+
+
+def test_a_glove_that_restarts_while_the_link_is_up_is_reported(stepped_glove, make_proxy, make_link):
+    restarts = []
+    announced = {"done": False}
+
+    def announce_a_restart_before_the_first_pong(encoded: bytes) -> bytes:
+        if not announced["done"] and isinstance(protocol.decode_frame(encoded).message, protocol.Pong):
+            announced["done"] = True
+            identity = protocol.Identity(protocol.SCHEMA_HASH, protocol.PROTOCOL_VERSION, *protocol.FIRMWARE_VERSION)
+            return protocol.encode_frame(identity, 0)[1:-1] + b"\x00" + encoded
+        return encoded
+
+    proxy = make_proxy(stepped_glove, to_host=announce_a_restart_before_the_first_pong)
+    link = make_link(serial_settings(proxy.port), on_link_restored=restarts.append)
+    link.ping()
+    wait_until(lambda: restarts, what="on_link_restored after the restart")
+    assert link.counters().glove_restarts == 1
+    assert link.is_up

@@ -190,8 +190,9 @@ class GloveLink:
         ``on_link_lost(reason: str)`` when the link is lost (the glove's watchdog will stop its
         motors within ``WATCHDOG_TIMEOUT_MS`` if it has not already).
     on_link_restored : callable, optional
-        ``on_link_restored(identity: protocol.Identity)`` when it is back. Patterns are not
-        replayed: the caller decides what the glove should play now.
+        ``on_link_restored(identity: protocol.Identity)`` when it is back, and when the glove
+        announces that it restarted (custom patterns and unsaved calibration are then gone).
+        Patterns are not replayed: the caller decides what the glove should play now.
     transport_factory : callable, optional
         ``factory(transport_config, post) -> GloveTransport``; :func:`create_transport` by default.
 
@@ -664,6 +665,13 @@ class GloveLink:
                 self._lose_link(problem, now)
             elif self._current is not None and isinstance(self._current.message, Identify):
                 self._finish_exchange(Outcome.ACKED, reply=identity)
+            else:
+                # Unprompted: the firmware announces every (re)start. Its custom patterns and
+                # unsaved calibration are gone; the owner decides what to send again.
+                self._identity = identity
+                self._stats.add("glove_restarts")
+                log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
+                self._notify(self._on_link_restored, identity)
 
     def _on_delivery(self, report: DeliveryReport) -> None:
         if report.delivered:

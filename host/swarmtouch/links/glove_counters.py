@@ -32,6 +32,8 @@ class LinkCounters:
     events : Mapping[str, int]
         Glove events by :class:`EventKind` name.
     link_losses, reconnects : int
+    glove_restarts : int
+        Times the glove announced a restart (its Identity, unprompted) while the link was up.
     callback_errors : int
         Exceptions raised by user callbacks (logged, never propagated).
     transport : Mapping[str, int]
@@ -49,6 +51,7 @@ class LinkCounters:
     events: Mapping[str, int] = field(default_factory=dict)
     link_losses: int = 0
     reconnects: int = 0
+    glove_restarts: int = 0
     callback_errors: int = 0
     transport: Mapping[str, int] = field(default_factory=dict)
 
@@ -66,7 +69,7 @@ class Stats:
 
     _GROUPS = ("frames_sent", "frames_received", "nacks", "drops", "events")
     _SCALARS = ("acks", "retries", "reply_timeouts", "delivery_failures", "link_losses", "reconnects",
-                "callback_errors")
+                "glove_restarts", "callback_errors")
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
