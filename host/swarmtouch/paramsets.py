@@ -6,12 +6,15 @@ Every parameter set of the controller is a frozen dataclass with the paper's def
 broken config is refused before takeoff. Field checks live in each dataclass's ``__post_init__``,
 so building a parameter set in code is validated the same way.
 
-The supported field types are ``float``, ``int``, ``bool``, ``str``, fixed-length ``tuple[float,
-...]`` vectors, ``X | None`` and nested parameter dataclasses.
+The supported field types are ``float``, ``int``, ``bool``, ``str``, ``Literal[...]``, fixed- and
+variable-length tuples, ``Mapping[str, X]`` tables, ``X | None`` and nested dataclasses. This is
+the one config-table engine of SwarmTouch: the controller, the runtime and the motion-capture
+sources all build their settings with :func:`from_mapping`.
 """
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 import difflib
 import math
@@ -20,7 +23,7 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 T = TypeVar("T")
 
@@ -122,7 +125,23 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         if value is None:
             return None
-        return _convert(value, args[0], path)
+        errors = []
+        for option in args:
+            try:
+                return _convert(value, option, path)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0]
+    if origin is Literal:
+        choices = typing.get_args(hint)
+        if value not in choices:
+            raise ConfigError(f"{path}: must be one of {', '.join(map(repr, choices))}, got {value!r}")
+        return value
+    if origin in (dict, Mapping, collections.abc.Mapping):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: must be a table, got {value!r}")
+        key_hint, value_hint = typing.get_args(hint)
+        return {_convert(k, key_hint, f"{path}.{k}"): _convert(v, value_hint, f"{path}.{k}") for k, v in value.items()}
     if dataclasses.is_dataclass(hint):
         return from_mapping(hint, value, path)
     if origin is tuple:
@@ -153,21 +172,23 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
     return value
 
 
-def from_mapping(cls: type[T], mapping: Any, path: str = "") -> T:
+def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.Iterable[str] = ()) -> T:
     """Build the frozen parameter dataclass ``cls`` from a config mapping.
 
-    Keys missing from ``mapping`` keep their defaults; unknown keys, values of the wrong type and
-    values that fail the dataclass's own checks raise :class:`ConfigError`, whose message starts
-    with the dotted key (``path`` + key).
+    Keys missing from ``mapping`` keep their defaults (a field without a default is required);
+    unknown keys, values of the wrong type and values that fail the dataclass's own checks raise
+    :class:`ConfigError`, whose message starts with the dotted key (``path`` + key).
 
     Parameters
     ----------
     cls : type
-        A frozen dataclass whose fields all have defaults.
+        A frozen dataclass.
     mapping : Mapping
         The config table, e.g. ``tomllib.load(f)["controller"]``.
     path : str
         Dotted location of ``mapping`` in the config, used in error messages.
+    ignore : iterable of str
+        Keys the caller consumes itself (such as a source's ``type``), not fields of ``cls``.
 
     Returns
     -------
@@ -175,10 +196,15 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "") -> T:
         The validated parameter set.
     """
     mapping = require_mapping(mapping, path)
+    ignore = tuple(ignore)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    reject_unknown_keys(mapping, fields, path)
+    reject_unknown_keys(mapping, [*fields, *ignore], path)
+    for name, f in fields.items():
+        if name not in mapping and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{key_path(path, name)}: missing; add `{name} = ...` to [{path or 'config'}]")
     hints = typing.get_type_hints(cls)
-    kwargs = {name: _convert(value, hints[name], key_path(path, name)) for name, value in mapping.items()}
+    kwargs = {name: _convert(value, hints[name], key_path(path, name))
+              for name, value in mapping.items() if name not in ignore}
     try:
         return cls(**kwargs)
     except ConfigError:

@@ -21,18 +21,18 @@ def test_valid_natnet_table_becomes_a_frozen_config():
     [
         ({}, r"mocap\.type is required: set it to one of motioncapture, natnet, replay, synthetic"),
         ({"type": "optitrack"}, r"mocap\.type = 'optitrack': unknown mocap source"),
-        ({"type": "natnet", "comand_port": 1510}, r"mocap\.comand_port: unknown setting; did you mean 'command_port'\?"),
-        ({"type": "natnet", "multicast": "yes"}, r"mocap\.multicast = 'yes': expected true or false"),
-        ({"type": "natnet", "command_port": 1510.5}, r"mocap\.command_port = 1510\.5: expected an integer"),
+        ({"type": "natnet", "comand_port": 1510}, r"mocap\.comand_port: unknown key; did you mean 'command_port'\?"),
+        ({"type": "natnet", "multicast": "yes"}, r"mocap\.multicast: must be true or false, got 'yes'"),
+        ({"type": "natnet", "command_port": 1510.5}, r"mocap\.command_port: must be a whole number, got 1510\.5"),
         ({"type": "natnet", "command_port": 70000}, r"mocap\.command_port = 70000: must be a UDP port"),
         ({"type": "natnet", "server_ip": "motive.local"}, r"mocap\.server_ip = 'motive\.local': must be an IPv4 address"),
         ({"type": "natnet", "multicast_address": "10.0.0.1"}, r"mocap\.multicast_address = '10\.0\.0\.1': must be a multicast group"),
-        ({"type": "natnet", "up_axis": "x"}, r"mocap\.up_axis = 'x': expected 'z' or 'y'"),
-        ({"type": "motioncapture"}, r"mocap\.backend is required: add `backend = \.\.\.` to \[mocap\]"),
+        ({"type": "natnet", "up_axis": "x"}, r"mocap\.up_axis: must be one of 'z', 'y', got 'x'"),
+        ({"type": "motioncapture"}, r"mocap\.backend: missing; add `backend = \.\.\.` to \[mocap\]"),
         ({"type": "motioncapture", "backend": "kinect"}, r"mocap\.backend = 'kinect': choose one of vicon"),
-        ({"type": "motioncapture", "backend": "vicon", "options": {"port": 801}}, r"mocap\.options\.port = 801: expected a string"),
+        ({"type": "motioncapture", "backend": "vicon", "options": {"port": 801}}, r"mocap\.options\.port: must be a string, got 801"),
         ({"type": "synthetic", "hand": "circle"}, r"mocap\.hand = 'circle': choose one of sweep, figure8, hold"),
-        ({"type": "synthetic", "center_m": [0, 0]}, r"mocap\.center_m = \[0, 0\]: expected a list of 3 numbers"),
+        ({"type": "synthetic", "center_m": [0, 0]}, r"mocap\.center_m: must have 3 items, got 2: \[0, 0\]"),
         ({"type": "synthetic", "peak_speed_mps": 0}, r"mocap\.peak_speed_mps = 0\.0: must be in \(0, 5\.0\] m/s"),
     ],
 )
@@ -42,5 +42,5 @@ def test_bad_tables_name_the_key_and_the_fix(table, message):
 
 
 def test_section_name_appears_in_errors():
-    with pytest.raises(MocapConfigError, match=r"^hand_tracking\.colour: unknown setting"):
+    with pytest.raises(MocapConfigError, match=r"^hand_tracking\.colour: unknown key"):
         parse_source_config({"type": "synthetic", "colour": "red"}, section="hand_tracking")

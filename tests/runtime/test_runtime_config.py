@@ -39,7 +39,7 @@ def _edited(edit) -> dict:
 
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d.pop("mocap"), r"^mocap: missing"),
-    (lambda d: d["mocap"].update(sever_ip="1.2.3.4"), r"mocap\.sever_ip: unknown setting; did you mean 'server_ip'"),
+    (lambda d: d["mocap"].update(sever_ip="1.2.3.4"), r"mocap\.sever_ip: unknown key; did you mean 'server_ip'"),
     (lambda d: d.pop("drones"), r"^drones: missing"),
     (lambda d: d["drones"].pop(), r"formation 'rhombus' needs cf4 too"),
     (lambda d: d["drones"][1].update(uri=d["drones"][0]["uri"]), r"uri radio://0/80/2M/E7E7E7E701 is used twice"),
