@@ -52,11 +52,17 @@ def formation_table(spec: str) -> dict:
 
 
 def demo_sweep(peak_speed_mps: float = 1.5) -> Looped:
-    """The paper's right-to-left sweep at ``peak_speed_mps``, then back slower, over and over."""
-    left = (HAND_START_M[0], -HAND_START_M[1], HAND_START_M[2])
+    """The demo's hand, over and over: the paper's right-to-left sweep at ``peak_speed_mps`` and
+    back slower (the formation stretches: extended patterns), then a push into the formation
+    and a pull back out (it compresses: contracted patterns)."""
+    x, y, z = HAND_START_M
+    left = (x, -y, z)
+    pushed = (x - 0.6, y, z)
     out = SweepTrajectory(HAND_START_M, left, peak_speed_mps=peak_speed_mps, hold_start_s=1.0, hold_end_s=3.0)
     back = SweepTrajectory(left, HAND_START_M, peak_speed_mps=0.6 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
-    return Looped(_Sequence((out, back)))
+    push = SweepTrajectory(HAND_START_M, pushed, peak_speed_mps=0.8 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    pull = SweepTrajectory(pushed, HAND_START_M, peak_speed_mps=0.5 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    return Looped(_Sequence((out, back, push, pull)))
 
 
 @dataclass(frozen=True)

@@ -148,7 +148,7 @@ def pattern_timeline(run: RunData, ax) -> None:
     end = float(run.column("t_s")[-1]) if len(run.column("t_s")) else 0.0
     for k, e in enumerate(sent):
         stop = sent[k + 1]["t_s"] if k + 1 < len(sent) else end
-        ax.barh(1, stop - e["t_s"], left=e["t_s"], color=PATTERN_COLOURS.get(e["pattern"], "#888888"), edgecolor="k")
+        ax.barh(1, stop - e["t_s"], left=e["t_s"], color=PATTERN_COLOURS.get(e["pattern"].upper(), "#888888"), edgecolor="k")
         ax.text(e["t_s"], 1, f" {e['pattern']}", va="center", fontsize="small")
     for e in run.events_of("glove_event"):
         ax.plot([e["t_s"]], [0], marker="|" if e["event"] != "STARTED" else "^", color="k")

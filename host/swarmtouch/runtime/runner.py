@@ -411,6 +411,7 @@ class Runtime:
     def _land(self) -> None:
         self._enter(Phase.LANDING)
         self._goals = None
+        self._last_tick = None
         try:
             self.swarm.land_all(wait=False, reason="run ended")
         except Exception as exc:
