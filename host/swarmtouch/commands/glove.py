@@ -8,13 +8,12 @@ import logging
 import signal
 import sys
 import threading
-import tomllib
 from pathlib import Path
 from typing import Callable
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveConnectError, GloveLink, GloveQueryError
-from swarmtouch.links.glove_config import GloveConfigError, GloveLinkConfig, parse_glove_config
+from swarmtouch.commands.glove_connection import CommandError, add_connection_options, connect
+from swarmtouch.links.glove import GloveLink, GloveQueryError
 from swarmtouch.links.glove_patterns import (
     PatternFileError,
     describe_step,
@@ -44,27 +43,7 @@ FILE holds [[patterns]] tables, in the spec's own format:
 Custom patterns live in the glove's RAM: define them again after it restarts."""
 
 
-class CommandError(Exception):
-    """A failure to report as one line on stderr, with the exit code to return."""
-
-    def __init__(self, message: str, code: int = 1) -> None:
-        super().__init__(message)
-        self.code = code
-
-
 # ---------------------------------------------------------------------------------- parsers
-
-
-def _add_connection(parser: argparse.ArgumentParser) -> None:
-    group = parser.add_argument_group("how to reach the glove")
-    group.add_argument("--port", help="serial port or pyserial URL: the UNO's USB port, or with --xbee the host "
-                                      "XBee's port (e.g. /dev/ttyACM0, /dev/ttyUSB0)")
-    group.add_argument("--baud", type=int, help=f"line speed (default {protocol.UART_BAUD})")
-    group.add_argument("--xbee", action="store_true", help="through a local XBee in API mode (digi-xbee)")
-    group.add_argument("--remote", help="with --xbee: the glove XBee's 64-bit address, e.g. 0013A20040A1B2C3")
-    group.add_argument("--api-mode", type=int, choices=(1, 2), help="with --xbee: the host XBee's AP (default 2)")
-    group.add_argument("--config", type=Path, help="a TOML file whose [glove] table says all of the above; "
-                                                  "options given here override it")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,15 +56,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                       f"{protocol.MAX_CUSTOM_PATTERNS - 1}, or a pattern id")
     play.add_argument("--repeat", type=int, default=1, help="times to play; 0 = until Ctrl-C (default 1)")
     play.add_argument("--priority", type=int, default=0, help="0..255 (default 0)")
-    _add_connection(play)
+    add_connection_options(play)
     play.set_defaults(func=run_play)
 
     stop = subparsers.add_parser("stop", help="stop whatever the glove plays")
-    _add_connection(stop)
+    add_connection_options(stop)
     stop.set_defaults(func=run_stop)
 
     status = subparsers.add_parser("status", help="the glove's firmware, calibration and link counters")
-    _add_connection(status)
+    add_connection_options(status)
     status.set_defaults(func=run_status)
 
     calibrate = subparsers.add_parser(
@@ -99,70 +78,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--kick-ms", type=int, help=f"full-duty start kick per pulse, 0..{protocol.MAX_KICK_MS} "
                                                        "(default: keep the glove's)")
     calibrate.add_argument("--no-save", action="store_true", help="set the duties but do not write the EEPROM")
-    _add_connection(calibrate)
+    add_connection_options(calibrate)
     calibrate.set_defaults(func=run_calibrate)
 
     define = subparsers.add_parser("define", help="upload custom patterns from a TOML file",
                                    description=DEFINE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     define.add_argument("file", type=Path)
-    _add_connection(define)
+    add_connection_options(define)
     define.set_defaults(func=run_define)
 
 
 # ---------------------------------------------------------------------------------- helpers
 
 
-def link_config(args: argparse.Namespace) -> GloveLinkConfig:
-    """The link's config from ``--config`` and the connection options (options win)."""
-    table: dict = {}
-    if args.config is not None:
-        try:
-            document = tomllib.loads(args.config.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise CommandError(f"cannot read {args.config}: {exc.strerror}", 2) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise CommandError(f"{args.config} is not valid TOML: {exc}", 2) from None
-        if not isinstance(document.get("glove"), dict):
-            raise CommandError(f"{args.config} has no [glove] table", 2)
-        table = dict(document["glove"])
-    if args.xbee:
-        table["transport"] = "xbee"
-    for option, key in (("port", "port"), ("baud", "baud"), ("remote", "remote"), ("api_mode", "api_mode")):
-        value = getattr(args, option)
-        if value is not None:
-            table[key] = value
-    if "port" not in table:
-        raise CommandError("say where the glove is: --port /dev/ttyACM0 (USB), or --xbee --port /dev/ttyUSB0 "
-                           "--remote 0013A200XXXXXXXX, or --config FILE", 2)
-    if table.get("transport", "serial") == "xbee" and "remote" not in table:
-        raise CommandError("--xbee needs --remote: the glove XBee's 64-bit address (SH+SL, on its label)", 2)
-    try:
-        return parse_glove_config(table)
-    except GloveConfigError as exc:
-        raise CommandError(str(exc), 2) from None
-
-
 def _print_event(event: protocol.Event) -> None:
     kind = protocol.EventKind(event.kind).name if event.kind in protocol.EventKind._value2member_map_ else event.kind
     print(f"  glove {event.uptime_ms / 1000:9.3f} s  {kind:<9} {pattern_name(event.pattern)}", flush=True)
-
-
-def connect(args: argparse.Namespace, on_link_lost: Callable[[str], None] | None = None, **callbacks) -> GloveLink:
-    """Connect as the options say; raises :class:`CommandError` with the link's message."""
-    config = link_config(args)
-
-    def lost(why: str) -> None:
-        print(f"  link lost: {why}", file=sys.stderr)
-        if on_link_lost is not None:
-            on_link_lost(why)
-
-    link = GloveLink(config, on_link_lost=lost,
-                     on_link_restored=lambda identity: print("  link restored", file=sys.stderr), **callbacks)
-    try:
-        link.connect()
-    except GloveConnectError as exc:
-        raise CommandError(str(exc)) from None
-    return link
 
 
 def _command_main(body: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
