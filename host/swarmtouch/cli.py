@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_swarm",
     "swarmtouch.commands.glove",
     "swarmtouch.commands.sim_glove",
+    "swarmtouch.commands.study",
 )
 
 GROUP_HELP = {

@@ -1,0 +1,544 @@
+"""The study's statistics: confusion matrix, recognition rates, repeated-measures ANOVA, paired
+t-tests, response times.
+
+The unit of analysis is the subject (several sessions of one subject are pooled): each
+subject's recognition rate of each pattern is one value, as in the paper. The statistics come
+from statsmodels (:class:`~statsmodels.stats.anova.AnovaRM`,
+:func:`~statsmodels.stats.multitest.multipletests`) and scipy (:func:`~scipy.stats.ttest_rel`,
+:func:`~scipy.stats.friedmanchisquare`, :func:`~scipy.stats.f_oneway`); this module only arranges
+the data, checks that a test is defined on it, and says so when it is not.
+
+``paper_method=True`` adds the statistics as the paper's numbers were evidently computed: its
+F(5, 30) = 3.09, p = 0.023 has the degrees of freedom and p of a one-way *between-subjects*
+ANOVA over the 36 subject-pattern rates (a repeated-measures ANOVA of 6 subjects x 6 patterns
+has df (5, 25)), and its CD-CC p = 0.0007 is below the smallest two-tailed paired t-test p that
+any data consistent with Table 1 allow (0.0015), but is the one-tailed p of such data.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import stats
+
+from swarmtouch.protocol import BUILTIN_PATTERNS
+from swarmtouch.study.trials import Trial
+
+CORRECTIONS = ("holm", "bonferroni", "none")
+_TINY = 1e-9
+
+
+@dataclass(frozen=True)
+class ConfusionMatrix:
+    """Counts of (actual pattern, response), rows as in the paper's Table 1.
+
+    Attributes
+    ----------
+    actual : tuple of str
+        Row labels: the patterns presented.
+    responses : tuple of str
+        Column labels: the presented patterns, then any answer never presented.
+    counts : tuple of tuple of int
+        ``counts[i][j]``: trials of ``actual[i]`` answered ``responses[j]``.
+    """
+
+    actual: tuple[str, ...]
+    responses: tuple[str, ...]
+    counts: tuple[tuple[int, ...], ...]
+
+    @property
+    def percent(self) -> tuple[tuple[float, ...], ...]:
+        """Each row as percentages of its trials."""
+        return tuple(tuple(100.0 * c / sum(row) if sum(row) else 0.0 for c in row) for row in self.counts)
+
+
+@dataclass(frozen=True)
+class SubjectRates:
+    """One subject's answers.
+
+    Attributes
+    ----------
+    subject : str
+    sessions : tuple of str
+    correct, trials : int
+    by_pattern : dict
+        ``{pattern: (correct, trials)}`` for the patterns this subject was given.
+    median_rt_ms : float or None
+    """
+
+    subject: str
+    sessions: tuple[str, ...]
+    correct: int
+    trials: int
+    by_pattern: dict[str, tuple[int, int]]
+    median_rt_ms: float | None
+
+    @property
+    def rate_pct(self) -> float:
+        return 100.0 * self.correct / self.trials
+
+    def pattern_rate_pct(self, pattern: str) -> float | None:
+        correct, trials = self.by_pattern.get(pattern, (0, 0))
+        return 100.0 * correct / trials if trials else None
+
+
+@dataclass(frozen=True)
+class PatternRate:
+    """One pattern's recognition.
+
+    Attributes
+    ----------
+    pattern : str
+    correct, trials : int
+        Over every subject.
+    pooled_pct : float
+        ``correct / trials`` (the diagonal of the confusion matrix).
+    mean_pct, sem_pct : float
+        Mean of the subjects' rates and its standard error (nan with one subject).
+    subjects : int
+    """
+
+    pattern: str
+    correct: int
+    trials: int
+    pooled_pct: float
+    mean_pct: float
+    sem_pct: float
+    subjects: int
+
+
+@dataclass(frozen=True)
+class AnovaResult:
+    """An F test of recognition rate across patterns.
+
+    Attributes
+    ----------
+    method : str
+        ``"repeated-measures"`` (statsmodels AnovaRM) or ``"between-subjects"`` (scipy f_oneway).
+    f, df_num, df_den, p : float
+    partial_eta_sq : float
+        ``F df_num / (F df_num + df_den)``.
+    subjects : tuple of str
+        Subjects included (those with every pattern).
+    """
+
+    method: str
+    f: float
+    df_num: float
+    df_den: float
+    p: float
+    partial_eta_sq: float
+    subjects: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class FriedmanResult:
+    """Friedman's rank test across patterns (no normality assumption; rates near 100 % are not normal)."""
+
+    chi2: float
+    df: int
+    p: float
+    subjects: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """A paired t-test of two patterns' rates over the subjects who had both.
+
+    Attributes
+    ----------
+    a, b : str
+    n : int
+        Subjects in the test.
+    mean_diff_pct : float
+        Mean of rate(a) - rate(b) [percentage points].
+    t, df : float
+    p : float or None
+        Two-tailed; None when the test is undefined (see ``note``).
+    p_adjusted : float or None
+        After the chosen correction over every defined test.
+    significant : bool
+        ``p_adjusted < alpha``.
+    note : str
+    """
+
+    a: str
+    b: str
+    n: int
+    mean_diff_pct: float
+    t: float | None
+    df: int
+    p: float | None
+    p_adjusted: float | None
+    significant: bool
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class RtSummary:
+    """Response times of one pattern (or ``"all"``) [ms]."""
+
+    pattern: str
+    n: int
+    mean_ms: float | None
+    sd_ms: float | None
+    median_ms: float | None
+    n_correct: int
+    median_correct_ms: float | None
+
+
+@dataclass(frozen=True)
+class PaperMethod:
+    """The statistics as the paper computed them, to compare with its numbers (not recommended).
+
+    Attributes
+    ----------
+    anova : AnovaResult or None
+        One-way between-subjects ANOVA over every subject-pattern rate.
+    one_tailed : tuple of (a, b, p)
+        Half the two-tailed paired t-test p, as a one-tailed test in the observed direction.
+    """
+
+    anova: AnovaResult | None
+    one_tailed: tuple[tuple[str, str, float], ...]
+
+
+@dataclass(frozen=True)
+class StudyAnalysis:
+    """Everything ``study analyze`` reports.
+
+    Attributes
+    ----------
+    patterns : tuple of str
+        The patterns presented, in report order (built-ins in the paper's order first).
+    trials : int
+    confusion : ConfusionMatrix
+    subjects : tuple of SubjectRates
+    pattern_rates : tuple of PatternRate
+    group_mean_pct : float
+        Correct answers over all trials.
+    mean_of_subjects_pct : float
+        Mean of the subjects' rates (equal to the above for balanced data).
+    anova : AnovaResult or None
+    anova_note : str
+        Why the ANOVA was not computed, or who was left out.
+    friedman : FriedmanResult or None
+    friedman_note : str
+    pairs : tuple of PairedTest
+    correction : str
+    alpha : float
+    rt : tuple of RtSummary
+        Per pattern, then ``"all"``.
+    notes : tuple of str
+        Everything unusual about the data (incomplete sessions, exclusions, pooled sessions).
+    paper : PaperMethod or None
+    """
+
+    patterns: tuple[str, ...]
+    trials: int
+    confusion: ConfusionMatrix
+    subjects: tuple[SubjectRates, ...]
+    pattern_rates: tuple[PatternRate, ...]
+    group_mean_pct: float
+    mean_of_subjects_pct: float
+    anova: AnovaResult | None
+    anova_note: str
+    friedman: FriedmanResult | None
+    friedman_note: str
+    pairs: tuple[PairedTest, ...]
+    correction: str
+    alpha: float
+    rt: tuple[RtSummary, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    paper: PaperMethod | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready copy (nan and inf become None)."""
+        return _plain({
+            "patterns": list(self.patterns), "trials": self.trials,
+            "confusion": {"actual": list(self.confusion.actual), "responses": list(self.confusion.responses),
+                          "counts": [list(r) for r in self.confusion.counts],
+                          "percent": [list(r) for r in self.confusion.percent]},
+            "subjects": [{"subject": s.subject, "sessions": list(s.sessions), "correct": s.correct,
+                          "trials": s.trials, "rate_pct": s.rate_pct, "median_rt_ms": s.median_rt_ms,
+                          "by_pattern": {p: {"correct": c, "trials": n, "rate_pct": 100.0 * c / n}
+                                         for p, (c, n) in s.by_pattern.items()}} for s in self.subjects],
+            "pattern_rates": [vars(r) for r in self.pattern_rates],
+            "group_mean_pct": self.group_mean_pct, "mean_of_subjects_pct": self.mean_of_subjects_pct,
+            "anova": None if self.anova is None else vars(self.anova), "anova_note": self.anova_note,
+            "friedman": None if self.friedman is None else vars(self.friedman), "friedman_note": self.friedman_note,
+            "paired_t_tests": {"correction": self.correction, "alpha": self.alpha,
+                               "tests": [vars(t) for t in self.pairs]},
+            "response_times": [vars(r) for r in self.rt],
+            "notes": list(self.notes),
+            "paper_method": None if self.paper is None else {
+                "anova": None if self.paper.anova is None else vars(self.paper.anova),
+                "one_tailed": [{"a": a, "b": b, "p": p} for a, b, p in self.paper.one_tailed]},
+        })
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def pattern_order(names: Sequence[str]) -> tuple[str, ...]:
+    """Built-ins in the paper's order (CD, CI, CC, ED, EI, EC), then the rest as first seen."""
+    builtin = sorted((p for p in BUILTIN_PATTERNS.values() if p.name in names), key=lambda p: p.id)
+    first = [p.name for p in builtin]
+    return tuple(first + [n for n in dict.fromkeys(names) if n not in first])
+
+
+# ---------------------------------------------------------------------------------- parts
+
+
+def confusion_matrix(trials: Sequence[Trial], patterns: Sequence[str]) -> ConfusionMatrix:
+    """Counts of every (pattern, response) pair; answers never presented get their own columns."""
+    extra = [r for r in dict.fromkeys(t.response for t in trials) if r not in patterns]
+    responses = (*patterns, *extra)
+    index = {name: i for i, name in enumerate(responses)}
+    counts = [[0] * len(responses) for _ in patterns]
+    for t in trials:
+        counts[index[t.pattern]][index[t.response]] += 1
+    return ConfusionMatrix(tuple(patterns), responses, tuple(map(tuple, counts)))
+
+
+def subject_rates(trials: Sequence[Trial], patterns: Sequence[str]) -> tuple[SubjectRates, ...]:
+    """Every subject's correct answers, overall and per pattern, in order of first appearance."""
+    out = []
+    for subject in dict.fromkeys(t.subject for t in trials):
+        mine = [t for t in trials if t.subject == subject]
+        by_pattern = {}
+        for p in patterns:
+            given = [t for t in mine if t.pattern == p]
+            if given:
+                by_pattern[p] = (sum(t.correct for t in given), len(given))
+        rts = [t.rt_ms for t in mine if t.rt_ms is not None]
+        out.append(SubjectRates(subject, tuple(dict.fromkeys(t.session for t in mine)), sum(t.correct for t in mine),
+                                len(mine), by_pattern, float(np.median(rts)) if rts else None))
+    return tuple(out)
+
+
+def balance_notes(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> list[str]:
+    """What is unbalanced or incomplete, subject by subject."""
+    notes = []
+    for s in subjects:
+        if len(s.sessions) > 1:
+            notes.append(f"{s.subject}: sessions {', '.join(s.sessions)} are pooled into one set of rates")
+        missing = [p for p in patterns if p not in s.by_pattern]
+        if missing:
+            notes.append(f"{s.subject} has no trial of {', '.join(missing)}: left out of the ANOVA and the Friedman "
+                         f"test (they need every pattern from every subject) and of the t-tests with "
+                         f"{'that pattern' if len(missing) == 1 else 'those patterns'}")
+        counts = sorted({n for _, n in s.by_pattern.values()})
+        if len(counts) > 1:
+            per = ", ".join(f"{p} {n}" for p, (_, n) in s.by_pattern.items())
+            notes.append(f"{s.subject} has unequal trials per pattern ({per}): an incomplete or unbalanced session; "
+                         "its rates use the trials it has")
+    per_subject = sorted({n for s in subjects for _, n in s.by_pattern.values()})
+    if len(per_subject) > 1:
+        notes.append(f"subjects have {per_subject[0]} to {per_subject[-1]} trials per pattern: every subject's rate "
+                     "counts the same in the ANOVA and t-tests, whatever its number of trials")
+    return notes
+
+
+def _rate_matrix(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> np.ndarray:
+    return np.array([[s.pattern_rate_pct(p) for p in patterns] for s in subjects], dtype=float)
+
+
+def _interaction_ss(rates: np.ndarray) -> float:
+    residual = rates - rates.mean(axis=1, keepdims=True) - rates.mean(axis=0, keepdims=True) + rates.mean()
+    return float((residual ** 2).sum())
+
+
+def repeated_measures_anova(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> tuple[AnovaResult | None, str]:
+    """One-way repeated-measures ANOVA of rate over patterns (statsmodels AnovaRM).
+
+    Returns the result (None when undefined) and a note: who was left out, or why it was not
+    computed.
+    """
+    import pandas as pd
+    from statsmodels.stats.anova import AnovaRM
+
+    complete = [s for s in subjects if all(p in s.by_pattern for p in patterns)]
+    left_out = [s.subject for s in subjects if s not in complete]
+    note = f"left out (not every pattern): {', '.join(left_out)}" if left_out else ""
+    if len(complete) < 2 or len(patterns) < 2:
+        return None, _join(note, f"not computed: it needs at least 2 subjects with every pattern and 2 patterns "
+                                 f"({len(complete)} subject(s) with every one of {len(patterns)} pattern(s))")
+    rates = _rate_matrix(complete, patterns)
+    if _interaction_ss(rates) < _TINY:
+        return None, _join(note, "not computed: the rates leave no error variance (every subject's rates differ "
+                                 "from the others' by the same amounts), so F is undefined")
+    frame = pd.DataFrame([(s.subject, p, rates[i, j]) for i, s in enumerate(complete) for j, p in enumerate(patterns)],
+                         columns=["subject", "pattern", "rate_pct"])
+    table = AnovaRM(frame, depvar="rate_pct", subject="subject", within=["pattern"]).fit().anova_table
+    row = table.loc["pattern"]
+    f, df_num, df_den, p = (float(row[c]) for c in ("F Value", "Num DF", "Den DF", "Pr > F"))
+    return AnovaResult("repeated-measures", f, df_num, df_den, p, _partial_eta_sq(f, df_num, df_den),
+                       tuple(s.subject for s in complete)), note
+
+
+def between_subjects_anova(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> AnovaResult | None:
+    """One-way between-subjects ANOVA over the subject-pattern rates (scipy f_oneway): the paper's numbers."""
+    complete = [s for s in subjects if all(p in s.by_pattern for p in patterns)]
+    if len(complete) < 2 or len(patterns) < 2:
+        return None
+    rates = _rate_matrix(complete, patterns)
+    if float(((rates - rates.mean(axis=0)) ** 2).sum()) < _TINY:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = stats.f_oneway(*rates.T)
+    df_num, df_den = len(patterns) - 1, rates.size - len(patterns)
+    f = float(result.statistic)
+    return AnovaResult("between-subjects", f, df_num, df_den, float(result.pvalue), _partial_eta_sq(f, df_num, df_den),
+                       tuple(s.subject for s in complete))
+
+
+def friedman_test(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> tuple[FriedmanResult | None, str]:
+    """Friedman's test over the subjects with every pattern (scipy)."""
+    complete = [s for s in subjects if all(p in s.by_pattern for p in patterns)]
+    if len(patterns) < 3 or len(complete) < 2:
+        return None, "not computed: it needs at least 3 patterns and 2 subjects with every pattern"
+    rates = _rate_matrix(complete, patterns)
+    if all(np.ptp(row) < _TINY for row in rates):
+        return None, "not computed: every subject recognised every pattern equally often"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = stats.friedmanchisquare(*rates.T)
+    return FriedmanResult(float(result.statistic), len(patterns) - 1, float(result.pvalue),
+                          tuple(s.subject for s in complete)), ""
+
+
+def paired_t_tests(subjects: Sequence[SubjectRates], patterns: Sequence[str], correction: str = "holm",
+                   alpha: float = 0.05) -> tuple[PairedTest, ...]:
+    """Two-tailed paired t-tests of every pair of patterns (scipy ttest_rel), corrected for
+    multiple comparisons with statsmodels' multipletests (Holm or Bonferroni) over the defined tests.
+    """
+    from statsmodels.stats.multitest import multipletests
+
+    if correction not in CORRECTIONS:
+        raise ValueError(f"correction {correction!r}: expected one of {', '.join(CORRECTIONS)}")
+    raw = []
+    for a, b in itertools.combinations(patterns, 2):
+        both = [s for s in subjects if a in s.by_pattern and b in s.by_pattern]
+        x = np.array([s.pattern_rate_pct(a) for s in both])
+        y = np.array([s.pattern_rate_pct(b) for s in both])
+        diff = x - y
+        mean = float(diff.mean()) if len(both) else math.nan
+        if len(both) < 2:
+            raw.append((a, b, len(both), mean, None, None, f"{len(both)} subject(s) had both: needs 2"))
+        elif np.ptp(diff) < _TINY:
+            same = "the same rate in every subject" if abs(mean) < _TINY else \
+                f"every subject differs by the same {mean:+.1f} points, so t is undefined"
+            raw.append((a, b, len(both), mean, None, None, same))
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                result = stats.ttest_rel(x, y)
+            raw.append((a, b, len(both), mean, float(result.statistic), float(result.pvalue), ""))
+    defined = [i for i, r in enumerate(raw) if r[5] is not None]
+    adjusted: dict[int, float] = {}
+    if defined:
+        pvalues = [raw[i][5] for i in defined]
+        if correction == "none":
+            adjusted = dict(zip(defined, pvalues))
+        else:
+            adjusted = dict(zip(defined, (float(p) for p in multipletests(pvalues, alpha=alpha, method=correction)[1])))
+    tests = []
+    for i, (a, b, n, mean, t, p, note) in enumerate(raw):
+        p_adj = adjusted.get(i)
+        tests.append(PairedTest(a, b, n, mean, t, max(n - 1, 0), p, p_adj, p_adj is not None and p_adj < alpha, note))
+    return tuple(tests)
+
+
+def response_times(trials: Sequence[Trial], patterns: Sequence[str]) -> tuple[RtSummary, ...]:
+    """Response-time summary per pattern, then over all trials."""
+
+    def summary(name: str, chosen: Sequence[Trial]) -> RtSummary:
+        rts = np.array([t.rt_ms for t in chosen if t.rt_ms is not None])
+        right = np.array([t.rt_ms for t in chosen if t.rt_ms is not None and t.correct])
+        return RtSummary(name, len(rts), float(rts.mean()) if len(rts) else None,
+                         float(rts.std(ddof=1)) if len(rts) > 1 else None,
+                         float(np.median(rts)) if len(rts) else None, len(right),
+                         float(np.median(right)) if len(right) else None)
+
+    return (*(summary(p, [t for t in trials if t.pattern == p]) for p in patterns), summary("all", trials))
+
+
+def _partial_eta_sq(f: float, df_num: float, df_den: float) -> float:
+    return f * df_num / (f * df_num + df_den)
+
+
+def _join(*parts: str) -> str:
+    return "; ".join(p for p in parts if p)
+
+
+# ---------------------------------------------------------------------------------- all of it
+
+
+def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float = 0.05,
+            paper_method: bool = False) -> StudyAnalysis:
+    """Analyse answered trials (from :func:`swarmtouch.study.trials.load_trials`).
+
+    Parameters
+    ----------
+    trials : sequence of Trial
+    correction : {"holm", "bonferroni", "none"}
+        For the paired t-tests.
+    alpha : float
+        Significance level of the t-tests after correction.
+    paper_method : bool
+        Also compute the paper's (between-subjects ANOVA, one-tailed t-tests) statistics.
+
+    Raises
+    ------
+    ValueError
+        For no trials, an unknown correction or alpha outside (0, 1).
+    """
+    if not trials:
+        raise ValueError("no trials to analyse")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha = {alpha}: expected a level between 0 and 1, e.g. 0.05")
+    patterns = pattern_order([t.pattern for t in trials])
+    confusion = confusion_matrix(trials, patterns)
+    subjects = subject_rates(trials, patterns)
+    notes = balance_notes(subjects, patterns)
+    never_presented = confusion.responses[len(patterns):]
+    if never_presented:
+        notes.append(f"answers never presented as a pattern: {', '.join(never_presented)} (their own columns in "
+                     "the confusion matrix)")
+    rates = []
+    for p in patterns:
+        given = [t for t in trials if t.pattern == p]
+        per_subject = np.array([r for s in subjects if (r := s.pattern_rate_pct(p)) is not None])
+        sem = float(per_subject.std(ddof=1) / math.sqrt(len(per_subject))) if len(per_subject) > 1 else math.nan
+        correct = sum(t.correct for t in given)
+        rates.append(PatternRate(p, correct, len(given), 100.0 * correct / len(given), float(per_subject.mean()), sem,
+                                 len(per_subject)))
+    anova, anova_note = repeated_measures_anova(subjects, patterns)
+    friedman, friedman_note = friedman_test(subjects, patterns)
+    pairs = paired_t_tests(subjects, patterns, correction, alpha)
+    paper = None
+    if paper_method:
+        one_tailed = tuple((t.a, t.b, t.p / 2.0) for t in pairs if t.p is not None)
+        paper = PaperMethod(between_subjects_anova(subjects, patterns), one_tailed)
+    return StudyAnalysis(
+        patterns=patterns, trials=len(trials), confusion=confusion, subjects=subjects, pattern_rates=tuple(rates),
+        group_mean_pct=100.0 * sum(t.correct for t in trials) / len(trials),
+        mean_of_subjects_pct=float(np.mean([s.rate_pct for s in subjects])),
+        anova=anova, anova_note=anova_note, friedman=friedman, friedman_note=friedman_note, pairs=pairs,
+        correction=correction, alpha=alpha, rt=response_times(trials, patterns), notes=tuple(notes), paper=paper)
