@@ -181,6 +181,9 @@ def run_study(args: argparse.Namespace) -> int:
     except (PatternFileError, StudyPatternError, SessionError, ValueError) as exc:
         print(f"swarmtouch study: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the session's own handler is in place (while connecting)
+        print("swarmtouch study: interrupted before the first trial", file=sys.stderr)
+        return 130
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -197,12 +200,14 @@ def _run(args: argparse.Namespace) -> int:
             if path.exists():
                 raise CommandError(f"{path} exists: continue that session with --resume, or start another with "
                                    "--session NAME (nothing was changed)", 2)
-    if log is not None and log.done:
+    elif log.done:
+        log.close()
         print(f"{csv_path}: all {len(plan.order)} trials are recorded already; nothing to resume")
         return 0
     simulated = None
-    settings = None
+    stimulus = None
     try:
+        settings = None
         if args.sim:
             from swarmtouch.study.sim import SimulatedGlove
 
@@ -211,24 +216,24 @@ def _run(args: argparse.Namespace) -> int:
                 settings = simulated.start()
             except RuntimeError as exc:
                 raise CommandError(f"the glove emulator did not start: {exc}") from None
-        config = _glove_config(args, settings)
-        if log is None:
+        stimulus = _connect(_glove_config(args, settings), plan.patterns)
+        if log is None:  # only now: a glove that cannot be reached leaves no half-started session behind
             log = SessionLog.create(csv_path, plan_path, plan)
-        return _session(args, log, config, simulated)
+        where = simulated.describe() if simulated is not None else stimulus.describe()
+        return _session(args, log, stimulus, where)
     finally:
+        if stimulus is not None:
+            stimulus.close()
         if log is not None:
             log.close()
         if simulated is not None:
             simulated.close()
 
 
-def _session(args: argparse.Namespace, log, config, simulated) -> int:
-    from swarmtouch.study.keys import KeyInput
-    from swarmtouch.study.runner import RunOptions, StudyRunner, StudyStopped
+def _connect(config, patterns):
     from swarmtouch.study.stimulus import GloveStimulus, StimulusError
 
-    plan = log.plan
-    stimulus = GloveStimulus(config, plan.patterns)
+    stimulus = GloveStimulus(config, patterns)
     try:
         stimulus.connect()
     except GloveConnectError as exc:
@@ -236,7 +241,14 @@ def _session(args: argparse.Namespace, log, config, simulated) -> int:
     except StimulusError as exc:
         stimulus.close()
         raise CommandError(str(exc)) from None
-    where = simulated.describe() if simulated is not None else stimulus.describe()
+    return stimulus
+
+
+def _session(args: argparse.Namespace, log, stimulus, where: str) -> int:
+    from swarmtouch.study.keys import KeyInput
+    from swarmtouch.study.runner import RunOptions, StudyRunner, StudyStopped
+
+    plan = log.plan
     total = len(plan.order)
     starting = "resuming at" if log.completed else "starting with"
     print(f"SwarmTouch tactile study: subject {plan.subject}, session {plan.session}, {len(plan.patterns)} patterns x "
@@ -266,7 +278,6 @@ def _session(args: argparse.Namespace, log, config, simulated) -> int:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-        stimulus.close()
     correct = sum(r.correct for r in log.completed)
     print(f"all {total} trials recorded in {log.csv_path} ({correct} correct). "
           f"Analyse with: swarmtouch study analyze {log.csv_path.parent}")

@@ -1,0 +1,276 @@
+"""``study run`` as a participant uses it: a real process on a pty, keys typed as the prompts
+appear, the real GloveLink on the glove emulator (its firmware core), and what the emulator's
+motors did compared with what the CSV says was played.
+
+Patterns are short custom ones (uploaded through the link, as a lab's redesigned patterns
+would be) so a session takes seconds; one test plays built-ins through the XBee emulators.
+"""
+
+from __future__ import annotations
+
+import csv
+import signal
+from pathlib import Path
+
+import pytest
+
+from swarmtouch.links.glove_patterns import load_custom_patterns
+from swarmtouch.study.design import trial_order
+from swarmtouch.study.patterns import study_patterns
+from swarmtouch_sim.glove import GloveEmulator
+from swarmtouch_sim.glove.line_proxy import SerialLineProxy
+
+from glove_record import presentations, read_motor_log
+from pty_driver import PtyCommand
+
+SHORT_PATTERNS = """
+[[patterns]]
+slot = 0
+name = "rise"
+steps = [
+    { fingers = [3], level = "low", duration_ms = 60, gap_ms = 40 },
+    { fingers = [1, 5], level = "high", duration_ms = 60, gap_ms = 40 },
+]
+
+[[patterns]]
+slot = 1
+name = "fall"
+steps = [
+    { fingers = [1, 5], level = "high", duration_ms = 60, gap_ms = 40 },
+    { fingers = [3], level = "low", duration_ms = 60, gap_ms = 40 },
+]
+
+[[patterns]]
+slot = 2
+name = "flat"
+steps = [
+    { fingers = [2, 4], level = "mid", duration_ms = 80, gap_ms = 40 },
+]
+"""
+NAMES = ("rise", "fall", "flat")
+KEY_OF = {"rise": "1", "fall": "2", "flat": "3"}
+PROMPT = r"trial (\d+)/(\d+): which pattern\? "
+
+
+@pytest.fixture
+def pattern_file(tmp_path) -> Path:
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT_PATTERNS)
+    return path
+
+
+@pytest.fixture
+def short_patterns(pattern_file):
+    return study_patterns(None, load_custom_patterns(pattern_file))
+
+
+@pytest.fixture
+def glove(emulator_path):
+    with GloveEmulator(clock="real", binary=emulator_path) as emulator:
+        yield emulator
+
+
+@pytest.fixture
+def commands(tmp_path):
+    started: list[PtyCommand] = []
+
+    def start(*args: str) -> PtyCommand:
+        command = PtyCommand(*args, stderr_path=tmp_path / f"stderr{len(started)}.txt", cwd=tmp_path)
+        started.append(command)
+        return command
+
+    yield start
+    for command in started:
+        command.close()
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def answer_trials(command: PtyCommand, answer, count: int | None = None) -> list[int]:
+    """Answer each prompt with ``answer(trial_number)``, ``count`` times or until the session ends."""
+    answered = []
+    while count is None or len(answered) < count:
+        match = command.expect(PROMPT + "|done\\.")
+        if match.group(0) == "done.":
+            break
+        number = int(match.group(1))
+        command.type(answer(number))
+        answered.append(number)
+    return answered
+
+
+def wrong_every_third(order):
+    """The key of the right pattern, except every third trial gets the next pattern's key."""
+
+    def answer(number: int) -> str:
+        played = order[number - 1]
+        if number % 3 == 0:
+            played = NAMES[(NAMES.index(played) + 1) % len(NAMES)]
+        return KEY_OF[played]
+
+    return answer
+
+
+def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_file, short_patterns, tmp_path):
+    motor_log = tmp_path / "motors.csv"
+    run = commands("study", "run", "--subject", "S01", "--sim", "--pattern-file", str(pattern_file), "--repeats", "3",
+                   "--seed", "11", "--iti-ms", "150", "--data-dir", "data", "--sim-motor-log", str(motor_log))
+    run.expect("end training")
+    run.type("2")
+    run.expect(r"feeling fall \(custom slot 1\)")
+    run.type("a")
+    for name in NAMES:
+        run.expect(f"feeling {name}")
+    run.type("\n")
+    run.expect(r"Answer keys:  1 rise   2 fall   3 flat      p pause   q quit")
+    run.expect("Press Enter to start")
+    run.type("\n")
+    order = trial_order(NAMES, 3, seed=11)
+    assert answer_trials(run, wrong_every_third(order)) == list(range(1, 10))
+    assert run.wait() == 0, run.stderr()
+    assert "all 9 trials recorded in data/S01_1.csv (6 correct)" in run.screen
+
+    rows = read_csv(tmp_path / "data" / "S01_1.csv")
+    assert [r["trial"] for r in rows] == [str(n) for n in range(1, 10)]
+    assert tuple(r["pattern"] for r in rows) == order
+    assert [r["response"] for r in rows] == [NAMES["123".index(wrong_every_third(order)(n))] for n in range(1, 10)]
+    assert [r["correct"] for r in rows] == ["0" if n % 3 == 0 else "1" for n in range(1, 10)]
+    assert all(float(r["rt_ms"]) >= 0 and r["presentations"] == "1" for r in rows)
+
+    played = presentations(read_motor_log(motor_log), short_patterns)
+    assert [p.name for p in played] == ["fall", *NAMES, *order]  # training (keys cut it short), then the trials
+    trials = played[4:]
+    assert all(p.complete for p in trials)
+    assert [int(r["glove_onset_ms"]) for r in rows] == [p.start_ms for p in trials]  # each row is its own play
+
+
+def test_builtin_patterns_through_the_xbee_emulators(commands, tmp_path):
+    motor_log = tmp_path / "motors.csv"
+    run = commands("study", "run", "--subject", "S02", "--sim", "--xbee", "--api-mode", "1", "--patterns", "EI,CD",
+                   "--keys", "fj", "--repeats", "1", "--seed", "3", "--no-training", "--iti-ms", "100",
+                   "--data-dir", "data", "--sim-motor-log", str(motor_log))
+    run.expect("behind emulated XBee modules")
+    run.expect(r"Answer keys:  f EI   j CD ")
+    run.type("\n")
+    answer_trials(run, lambda number: "f")
+    assert run.wait(timeout_s=60) == 0, run.stderr()
+    rows = read_csv(tmp_path / "data" / "S02_1.csv")
+    order = trial_order(["EI", "CD"], 1, seed=3)
+    assert tuple(r["pattern"] for r in rows) == order and [r["response"] for r in rows] == ["EI", "EI"]
+    assert [r["pattern_id"] for r in rows] == [{"EI": "5", "CD": "1"}[name] for name in order]
+    played = presentations(read_motor_log(motor_log), study_patterns(["EI", "CD"]))
+    assert [(p.name, p.complete) for p in played] == [(name, True) for name in order]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+def test_killed_session_resumes_with_the_same_order_and_no_trial_lost_or_repeated(commands, glove, pattern_file,
+                                                                                 short_patterns, tmp_path, signum):
+    options = ("--subject", "S03", "--data-dir", "data", "--port", glove.port, "--iti-ms", "100")
+    first = commands("study", "run", *options, "--pattern-file", str(pattern_file), "--repeats", "3", "--seed", "5",
+                     "--no-training")
+    first.expect("Press Enter to start")
+    first.type("\n")
+    order = trial_order(NAMES, 3, seed=5)
+    answer_trials(first, lambda n: KEY_OF[order[n - 1]], count=4)
+    first.expect(PROMPT)  # trial 5 is playing, unanswered
+    first.kill(signum)
+    code = first.wait()
+    if signum == signal.SIGINT:
+        assert code == 130
+        assert "stopped (interrupted) with 4 of 9 trials recorded" in first.stderr()
+        assert "--resume" in first.stderr()
+    else:
+        assert code == -signal.SIGKILL
+    assert len(read_csv(tmp_path / "data" / "S03_1.csv")) == 4
+
+    second = commands("study", "run", *options, "--resume")
+    second.expect("resuming at trial 5")
+    second.expect("Press Enter to start")  # no training on resume
+    assert "Training" not in second.screen
+    second.type("\n")
+    assert answer_trials(second, lambda n: KEY_OF[order[n - 1]]) == [5, 6, 7, 8, 9]
+    assert second.wait() == 0, second.stderr()
+
+    rows = read_csv(tmp_path / "data" / "S03_1.csv")
+    assert [int(r["trial"]) for r in rows] == list(range(1, 10))
+    assert tuple(r["pattern"] for r in rows) == order and all(r["correct"] == "1" for r in rows)
+    played = presentations(glove.motor_events(), short_patterns)
+    assert [p.name for p in played] == [*order[:5], *order[4:]]  # trial 5 felt before the kill, and again
+    assert [int(r["glove_onset_ms"]) for r in rows] == [p.start_ms for p in played[:4] + played[5:]]
+
+
+def test_pause_plays_the_unanswered_trial_again(commands, glove, pattern_file, short_patterns, tmp_path):
+    run = commands("study", "run", "--subject", "S04", "--data-dir", "data", "--port", glove.port,
+                   "--pattern-file", str(pattern_file), "--patterns", "rise,flat", "--repeats", "2", "--seed", "1",
+                   "--no-training", "--iti-ms", "100")
+    run.expect("Press Enter to start")
+    run.type("\n")
+    order = trial_order(["rise", "flat"], 2, seed=1)
+    key_of = {"rise": "1", "flat": "2"}
+    answer_trials(run, lambda n: key_of[order[n - 1]], count=1)
+    run.expect(r"trial 2/4: which pattern\? ")
+    run.type("p")
+    run.expect("paused: this trial is played again when you go on")
+    run.type("x")
+    answer_trials(run, lambda n: key_of[order[n - 1]])
+    assert run.wait() == 0, run.stderr()
+    rows = read_csv(tmp_path / "data" / "S04_1.csv")
+    assert [r["presentations"] for r in rows] == ["1", "2", "1", "1"]
+    played = presentations(glove.motor_events(), [p for p in short_patterns if p.name in ("rise", "flat")])
+    assert [p.name for p in played] == [order[0], order[1], order[1], order[2], order[3]]
+
+
+def test_q_stops_and_says_how_to_resume(commands, glove, pattern_file, tmp_path):
+    run = commands("study", "run", "--subject", "S05", "--data-dir", "data", "--port", glove.port,
+                   "--pattern-file", str(pattern_file), "--repeats", "2", "--seed", "2", "--no-training")
+    run.expect("Press Enter to start")
+    run.type("\n")
+    run.expect(PROMPT)
+    run.type("q")
+    assert run.wait() == 1
+    assert "stopped (stopped with q) with 0 of 6 trials recorded" in run.stderr()
+    assert read_csv(tmp_path / "data" / "S05_1.csv") == []
+    again = commands("study", "run", "--subject", "S05", "--data-dir", "data", "--port", glove.port,
+                     "--pattern-file", str(pattern_file))
+    assert again.wait() == 2
+    assert "S05_1.plan.json exists: continue that session with --resume" in again.stderr() \
+        or "S05_1.csv exists: continue that session with --resume" in again.stderr()
+
+
+def test_lost_glove_link_pauses_the_session_until_the_glove_is_back(commands, glove, pattern_file, short_patterns,
+                                                                    tmp_path):
+    with SerialLineProxy(glove.port) as line:
+        run = commands("study", "run", "--subject", "S06", "--data-dir", "data", "--port", line.port,
+                       "--pattern-file", str(pattern_file), "--patterns", "fall,flat", "--repeats", "2", "--seed", "4",
+                       "--no-training", "--iti-ms", "100")
+        run.expect("Press Enter to start")
+        run.type("\n")
+        order = trial_order(["fall", "flat"], 2, seed=4)
+        key_of = {"fall": "1", "flat": "2"}
+        answer_trials(run, lambda n: key_of[order[n - 1]], count=1)
+        run.expect(r"trial 2/4: which pattern\? ")
+        line.cut()
+        run.expect("The glove link is lost", timeout_s=15)
+        line.restore()
+        run.expect("The glove is back", timeout_s=15)
+        run.type(" ")
+        assert answer_trials(run, lambda n: key_of[order[n - 1]]) == [2, 3, 4]
+        assert run.wait() == 0, run.stderr()
+    rows = read_csv(tmp_path / "data" / "S06_1.csv")
+    assert tuple(r["pattern"] for r in rows) == order
+    assert [r["presentations"] for r in rows] == ["1", "2", "1", "1"]
+
+
+def test_bad_options_are_refused_before_anything_is_written(commands, pattern_file, tmp_path):
+    unknown = commands("study", "run", "--subject", "S07", "--sim", "--patterns", "CD,XX", "--data-dir", "data")
+    assert unknown.wait() == 2 and "unknown pattern 'XX'" in unknown.stderr()
+    clash = commands("study", "run", "--subject", "S07", "--sim", "--port", "/dev/ttyACM0", "--data-dir", "data")
+    assert clash.wait() == 2 and "--sim runs on the glove emulator: drop --port" in clash.stderr()
+    nowhere = commands("study", "run", "--subject", "S07", "--data-dir", "data")
+    assert nowhere.wait() == 2 and "say where the glove is" in nowhere.stderr()
+    missing = commands("study", "run", "--subject", "S07", "--resume", "--sim", "--data-dir", "data")
+    assert missing.wait() == 2 and "nothing to resume" in missing.stderr()
+    assert not (tmp_path / "data").exists()
