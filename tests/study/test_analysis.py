@@ -223,10 +223,12 @@ def test_answers_never_presented_get_their_own_column(paper_trials):
     assert any("answers never presented as a pattern: EC" in n for n in result.notes)
 
 
-def test_custom_patterns_follow_the_builtins_in_order_of_appearance():
-    trials = [Trial(s, "1", k + 1, p, p if (k + len(s)) % 3 else "EI", 500.0, "x")
-              for s in ("A", "BB") for k, p in enumerate(["new-EI", "EI", "EC", "new-EI", "EI", "EC"])]
-    assert analyze(trials).patterns == ("EI", "EC", "new-EI")
+def test_custom_patterns_follow_the_builtins_by_slot_then_name():
+    ids = {"zig": 33, "new-EI": 34, "EI": 5, "EC": 6}
+    trials = [Trial(s, "1", k + 1, p, p if (k + len(s)) % 3 else "EI", 500.0, "x", ids.get(p))
+              for s in ("A", "BB") for k, p in enumerate(["new-EI", "EI", "zig", "EC", "typed", "new-EI", "zig", "EC"])]
+    assert analyze(trials).patterns == ("EI", "EC", "zig", "new-EI", "typed")
+    assert analyze(trials[::-1]).patterns == ("EI", "EC", "zig", "new-EI", "typed")
 
 
 # ---------------------------------------------------------------------------------- files and the command

@@ -9,11 +9,13 @@ would be) so a session takes seconds; one test plays built-ins through the XBee 
 from __future__ import annotations
 
 import csv
+import json
 import signal
 from pathlib import Path
 
 import pytest
 
+from swarmtouch import cli
 from swarmtouch.links.glove_patterns import load_custom_patterns
 from swarmtouch.study.design import trial_order
 from swarmtouch.study.patterns import study_patterns
@@ -102,6 +104,16 @@ def answer_trials(command: PtyCommand, answer, count: int | None = None) -> list
     return answered
 
 
+def start_session(commands, port: str, pattern_file: Path, subject: str, names, seed: int, repeats: int = 2):
+    """A session of the short patterns ``names`` on ``port``, past its start; returns it, its order and its keys."""
+    run = commands("study", "run", "--subject", subject, "--data-dir", "data", "--port", port,
+                   "--pattern-file", str(pattern_file), "--patterns", ",".join(names), "--repeats", str(repeats),
+                   "--seed", str(seed), "--no-training", "--iti-ms", "100")
+    run.expect("Press Enter to start")
+    run.type("\n")
+    return run, trial_order(names, repeats, seed), {name: str(k) for k, name in enumerate(names, start=1)}
+
+
 def wrong_every_third(order):
     """The key of the right pattern, except every third trial gets the next pattern's key."""
 
@@ -114,7 +126,7 @@ def wrong_every_third(order):
     return answer
 
 
-def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_file, short_patterns, tmp_path):
+def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_file, short_patterns, tmp_path, capsys):
     motor_log = tmp_path / "motors.csv"
     run = commands("study", "run", "--subject", "S01", "--sim", "--pattern-file", str(pattern_file), "--repeats", "3",
                    "--seed", "11", "--iti-ms", "150", "--data-dir", "data", "--sim-motor-log", str(motor_log))
@@ -146,11 +158,16 @@ def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_
     assert all(p.complete for p in trials)
     assert [int(r["glove_onset_ms"]) for r in rows] == [p.start_ms for p in trials]  # each row is its own play
 
+    assert cli.main(["study", "analyze", str(tmp_path / "data"), "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)
+    assert results["trials"] == 9 and results["subjects"][0]["correct"] == 6
+    assert results["patterns"] == list(NAMES) and sum(map(sum, results["confusion"]["counts"])) == 9
+
 
 def test_builtin_patterns_through_the_xbee_emulators(commands, tmp_path):
     motor_log = tmp_path / "motors.csv"
     run = commands("study", "run", "--subject", "S02", "--sim", "--xbee", "--api-mode", "1", "--patterns", "EI,CD",
-                   "--keys", "fj", "--repeats", "1", "--seed", "3", "--no-training", "--iti-ms", "100",
+                   "--keys", "fj", "--repeats", "1", "--seed", "3", "--no-training", "--iti-ms", "100", "--feedback",
                    "--data-dir", "data", "--sim-motor-log", str(motor_log))
     run.expect("behind emulated XBee modules")
     run.expect(r"Answer keys:  f EI   j CD ")
@@ -160,6 +177,7 @@ def test_builtin_patterns_through_the_xbee_emulators(commands, tmp_path):
     rows = read_csv(tmp_path / "data" / "S02_1.csv")
     order = trial_order(["EI", "CD"], 1, seed=3)
     assert tuple(r["pattern"] for r in rows) == order and [r["response"] for r in rows] == ["EI", "EI"]
+    assert "which pattern? EI   right" in run.screen and "which pattern? EI   it was CD" in run.screen
     assert [r["pattern_id"] for r in rows] == [{"EI": "5", "CD": "1"}[name] for name in order]
     played = presentations(read_motor_log(motor_log), study_patterns(["EI", "CD"]))
     assert [(p.name, p.complete) for p in played] == [(name, True) for name in order]
@@ -168,12 +186,7 @@ def test_builtin_patterns_through_the_xbee_emulators(commands, tmp_path):
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
 def test_killed_session_resumes_with_the_same_order_and_no_trial_lost_or_repeated(commands, glove, pattern_file,
                                                                                  short_patterns, tmp_path, signum):
-    options = ("--subject", "S03", "--data-dir", "data", "--port", glove.port, "--iti-ms", "100")
-    first = commands("study", "run", *options, "--pattern-file", str(pattern_file), "--repeats", "3", "--seed", "5",
-                     "--no-training")
-    first.expect("Press Enter to start")
-    first.type("\n")
-    order = trial_order(NAMES, 3, seed=5)
+    first, order, _ = start_session(commands, glove.port, pattern_file, "S03", NAMES, seed=5, repeats=3)
     answer_trials(first, lambda n: KEY_OF[order[n - 1]], count=4)
     first.expect(PROMPT)  # trial 5 is playing, unanswered
     first.kill(signum)
@@ -186,7 +199,7 @@ def test_killed_session_resumes_with_the_same_order_and_no_trial_lost_or_repeate
         assert code == -signal.SIGKILL
     assert len(read_csv(tmp_path / "data" / "S03_1.csv")) == 4
 
-    second = commands("study", "run", *options, "--resume")
+    second = commands("study", "run", "--subject", "S03", "--data-dir", "data", "--port", glove.port, "--resume")
     second.expect("resuming at trial 5")
     second.expect("Press Enter to start")  # no training on resume
     assert "Training" not in second.screen
@@ -203,13 +216,7 @@ def test_killed_session_resumes_with_the_same_order_and_no_trial_lost_or_repeate
 
 
 def test_pause_plays_the_unanswered_trial_again(commands, glove, pattern_file, short_patterns, tmp_path):
-    run = commands("study", "run", "--subject", "S04", "--data-dir", "data", "--port", glove.port,
-                   "--pattern-file", str(pattern_file), "--patterns", "rise,flat", "--repeats", "2", "--seed", "1",
-                   "--no-training", "--iti-ms", "100")
-    run.expect("Press Enter to start")
-    run.type("\n")
-    order = trial_order(["rise", "flat"], 2, seed=1)
-    key_of = {"rise": "1", "flat": "2"}
+    run, order, key_of = start_session(commands, glove.port, pattern_file, "S04", ["rise", "flat"], seed=1)
     answer_trials(run, lambda n: key_of[order[n - 1]], count=1)
     run.expect(r"trial 2/4: which pattern\? ")
     run.type("p")
@@ -224,10 +231,7 @@ def test_pause_plays_the_unanswered_trial_again(commands, glove, pattern_file, s
 
 
 def test_q_stops_and_says_how_to_resume(commands, glove, pattern_file, tmp_path):
-    run = commands("study", "run", "--subject", "S05", "--data-dir", "data", "--port", glove.port,
-                   "--pattern-file", str(pattern_file), "--repeats", "2", "--seed", "2", "--no-training")
-    run.expect("Press Enter to start")
-    run.type("\n")
+    run, _, _ = start_session(commands, glove.port, pattern_file, "S05", NAMES, seed=2)
     run.expect(PROMPT)
     run.type("q")
     assert run.wait() == 1
@@ -243,13 +247,7 @@ def test_q_stops_and_says_how_to_resume(commands, glove, pattern_file, tmp_path)
 def test_lost_glove_link_pauses_the_session_until_the_glove_is_back(commands, glove, pattern_file, short_patterns,
                                                                     tmp_path):
     with SerialLineProxy(glove.port) as line:
-        run = commands("study", "run", "--subject", "S06", "--data-dir", "data", "--port", line.port,
-                       "--pattern-file", str(pattern_file), "--patterns", "fall,flat", "--repeats", "2", "--seed", "4",
-                       "--no-training", "--iti-ms", "100")
-        run.expect("Press Enter to start")
-        run.type("\n")
-        order = trial_order(["fall", "flat"], 2, seed=4)
-        key_of = {"fall": "1", "flat": "2"}
+        run, order, key_of = start_session(commands, line.port, pattern_file, "S06", ["fall", "flat"], seed=4)
         answer_trials(run, lambda n: key_of[order[n - 1]], count=1)
         run.expect(r"trial 2/4: which pattern\? ")
         line.cut()
@@ -274,3 +272,23 @@ def test_bad_options_are_refused_before_anything_is_written(commands, pattern_fi
     missing = commands("study", "run", "--subject", "S07", "--resume", "--sim", "--data-dir", "data")
     assert missing.wait() == 2 and "nothing to resume" in missing.stderr()
     assert not (tmp_path / "data").exists()
+
+
+def test_resume_refuses_options_that_contradict_the_plan_and_a_finished_session_is_left_alone(tmp_path, capsys):
+    from swarmtouch.study.session import SessionLog, SessionPlan, session_paths
+
+    patterns = study_patterns(["CD", "EI"])
+    plan = SessionPlan("S08", "1", 3, 1, "shuffled", trial_order(["CD", "EI"], 1, 3), patterns, "2026-01-01T00:00:00")
+    log = SessionLog.create(*session_paths(tmp_path, "S08", "1"), plan)
+    base = ["study", "run", "--subject", "S08", "--data-dir", str(tmp_path), "--resume", "--sim"]
+    assert cli.main([*base, "--repeats", "10"]) == 2
+    assert "--repeats 10: this session was planned with 1" in capsys.readouterr().err
+    assert cli.main([*base, "--patterns", "CD,EC"]) == 2
+    assert "this session was planned with CD,EI" in capsys.readouterr().err
+    from swarmtouch.study.session import TrialRecord
+
+    for n, name in enumerate(plan.order, start=1):
+        log.append(TrialRecord("S08", "1", n, name, name, 500.0, "t", "1", plan.pattern(name).pattern_id))
+    log.close()
+    assert cli.main(base) == 0
+    assert "all 2 trials are recorded already; nothing to resume" in capsys.readouterr().out

@@ -294,11 +294,18 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def pattern_order(names: Sequence[str]) -> tuple[str, ...]:
-    """Built-ins in the paper's order (CD, CI, CC, ED, EI, EC), then the rest as first seen."""
-    builtin = sorted((p for p in BUILTIN_PATTERNS.values() if p.name in names), key=lambda p: p.id)
-    first = [p.name for p in builtin]
-    return tuple(first + [n for n in dict.fromkeys(names) if n not in first])
+def pattern_order(trials: Sequence[Trial]) -> tuple[str, ...]:
+    """The patterns presented: built-ins in the paper's order (CD, CI, CC, ED, EI, EC), then custom
+    ones by the pattern id they were played as (their slot), then by name.
+
+    The order does not depend on which trial or file comes first.
+    """
+    ids: dict[str, float] = {}
+    for t in trials:
+        known = ids.get(t.pattern, math.inf)
+        ids[t.pattern] = min(known, math.inf if t.pattern_id is None else t.pattern_id)
+    builtin = {p.name: p.id for p in BUILTIN_PATTERNS.values()}
+    return tuple(sorted(ids, key=lambda name: (name not in builtin, builtin.get(name, ids[name]), name)))
 
 
 # ---------------------------------------------------------------------------------- parts
@@ -513,7 +520,7 @@ def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float =
         raise ValueError("no trials to analyse")
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha = {alpha}: expected a level between 0 and 1, e.g. 0.05")
-    patterns = pattern_order([t.pattern for t in trials])
+    patterns = pattern_order(trials)
     confusion = confusion_matrix(trials, patterns)
     subjects = subject_rates(trials, patterns)
     notes = balance_notes(subjects, patterns)

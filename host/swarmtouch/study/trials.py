@@ -1,7 +1,8 @@
 """Read session CSVs for analysis, refusing anything that would be silently mis-analysed.
 
 Only the columns ``subject, session, trial, pattern, response, correct, rt_ms`` are needed, so
-CSVs from other tools (or typed in by hand) can be analysed too; every other column is ignored.
+CSVs from other tools (or typed in by hand) can be analysed too; of the others only
+``pattern_id`` is read (to order custom patterns in reports).
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ class Trial:
         Response time [ms]; None when the file has none for this trial.
     where : str
         ``file:line``, for messages.
+    pattern_id : int or None
+        What the glove played, when the file says (it orders custom patterns in reports).
     """
 
     subject: str
@@ -44,6 +47,7 @@ class Trial:
     response: str
     rt_ms: float | None
     where: str
+    pattern_id: int | None = None
 
     @property
     def correct(self) -> bool:
@@ -115,8 +119,9 @@ def read_trials(path: Path) -> list[Trial]:
                     raise StudyDataError(f"{where}: rt_ms = {values['rt_ms']!r}: expected milliseconds") from None
                 if not math.isfinite(rt_ms) or rt_ms < 0:
                     raise StudyDataError(f"{where}: rt_ms = {values['rt_ms']!r}: expected milliseconds >= 0")
+            raw_id = (row.get("pattern_id") or "").strip()
             trial = Trial(values["subject"], values["session"], number, values["pattern"], values["response"],
-                          rt_ms, where)
+                          rt_ms, where, int(raw_id) if raw_id.isdigit() else None)
             if _flag(values["correct"], where) != trial.correct:
                 raise StudyDataError(f"{where}: correct = {values['correct']} but pattern {trial.pattern} and response "
                                      f"{trial.response} say otherwise: fix the row (was the file edited?)")
