@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_glove",
     "swarmtouch.commands.run",
     "swarmtouch.commands.plot",
+    "swarmtouch.commands.study",
 )
 
 GROUP_HELP = {
