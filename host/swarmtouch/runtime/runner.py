@@ -43,6 +43,10 @@ from swarmtouch.runtime.summary import summarize
 from swarmtouch.runtime.timing import TickTimer
 
 
+#: A hand frame older than this [s] is not passed to the controller (it sees a gap instead).
+HAND_FRAME_FRESH_S = 0.12
+
+
 class Phase(str, enum.Enum):
     """Where a run is."""
 
@@ -54,7 +58,7 @@ class Phase(str, enum.Enum):
     DONE = "done"
 
 
-class RuntimeError_(RuntimeError):
+class RunAborted(RuntimeError):
     """The run could not start or had to stop; the message says why and what to do."""
 
 
@@ -312,8 +316,9 @@ class Runtime:
         if hand_lost:
             self._last_tick = None
             return ""
-        hand = self._hand_pose if now - self._hand_seen_s <= 1.5 * self.config.loop.period_s + 0.1 else None
-        tick = self._controller.step(now, hand, self._drone_pos)
+        # Only a fresh frame is the hand's pose now; an older one would look like a hand at rest.
+        fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
+        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos)
         self._last_tick = tick
         self._goals = tick.goals_m
         return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
@@ -355,7 +360,7 @@ class Runtime:
                 missing.insert(0, cfg.hand_body)
             if missing:
                 if in_phase > cfg.loop.mocap_wait_s:
-                    raise RuntimeError_(f"preflight: motion capture does not track {', '.join(missing)} after "
+                    raise RunAborted(f"preflight: motion capture does not track {', '.join(missing)} after "
                                         f"{cfg.loop.mocap_wait_s} s; check the rigid bodies' names and that they "
                                         "are visible, then run again")
                 return
@@ -366,7 +371,7 @@ class Runtime:
         if self._preflight_thread.is_alive():
             return
         if self._preflight_error is not None:
-            raise RuntimeError_(f"preflight failed: {self._preflight_error}")
+            raise RunAborted(f"preflight failed: {self._preflight_error}")
         self._event("preflight", step="estimators settled")
         if self.dry_run:
             self._say("dry run: preflight passed; not taking off")
@@ -436,7 +441,6 @@ class Runtime:
     def _interrupt(self, signum, frame) -> None:
         self._interrupts += 1
         if self._interrupts == 1:
-            self._notes.append(_Note("interrupt"))
             self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
         elif self.swarm is not None:
             self._emergency = True
