@@ -195,6 +195,9 @@ def test_ctrl_c_ends_a_looping_play_and_stops_the_motors(real_glove):
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
     finally:
+        if process.poll() is None:  # never leave it holding the pty for the tests that follow
+            process.kill()
+            process.wait()
         process.stdout.close()
     assert real_glove.duties() == (0,) * protocol.MOTOR_COUNT
     assert real_glove.counters()["watchdog_stops"] == 0  # stopped by the host's Stop, not by the watchdog

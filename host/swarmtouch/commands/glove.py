@@ -165,10 +165,12 @@ def run_play(args: argparse.Namespace) -> int:
         finished.set()
 
     with connect(args, on_event=on_event, on_link_lost=on_link_lost) as link:
-        _require(link.play(target, repeat=args.repeat, priority=args.priority).wait(5.0), f"play {args.pattern}")
-        if args.repeat == 0:
-            print(f"playing {pattern_name(target)} until Ctrl-C", flush=True)
+        # Catch Ctrl-C from the moment the pattern may start, so it always ends with the link's
+        # Stop: a KeyboardInterrupt raised between play() and the wait would skip it.
         with _interrupt_sets(finished):
+            _require(link.play(target, repeat=args.repeat, priority=args.priority).wait(5.0), f"play {args.pattern}")
+            if args.repeat == 0:
+                print(f"playing {pattern_name(target)} until Ctrl-C", flush=True)
             finished.wait()
     return 1 if lost else 0
 
