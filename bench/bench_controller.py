@@ -17,7 +17,6 @@ ticks).
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import sys
 import time

@@ -12,7 +12,7 @@ from __future__ import annotations
 import binascii
 import enum
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 SPEC_SOURCE = "protocol/swarmtouch.toml"

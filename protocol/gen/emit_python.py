@@ -87,7 +87,8 @@ def emit(spec: Spec, banner: str) -> str:
         "import binascii",
         "import enum",
         "import struct",
-        "from dataclasses import dataclass, field",
+        "from dataclasses import dataclass" + (", field" if any(
+            f.type.kind == "struct" for m in list(spec.structs) + list(spec.all_messages) for f in m.fields) else ""),
         "from typing import ClassVar",
         "",
         f'SPEC_SOURCE = "protocol/{spec.source}"',

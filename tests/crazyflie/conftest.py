@@ -6,7 +6,6 @@ import logging
 import threading
 from typing import Callable, Iterator
 
-import cflib.crtp
 import pytest
 from cflib.crazyflie import Crazyflie
 

@@ -12,7 +12,7 @@ from swarmtouch_sim.glove_scenarios import BOOT_MS, PlayedPattern, pattern_edge_
 from swarmtouch_sim.pattern_timeline import (
     DutyChange, default_duties, duties_from_calibration, expected_timeline, pair_edges, pattern_duration_ms,
 )
-from timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
+from timing import assert_edges_within_tolerance
 
 CD = protocol.BUILTIN_PATTERNS["CD"]
 ED = protocol.BUILTIN_PATTERNS["ED"]
@@ -101,8 +101,8 @@ def saved_calibration(artifacts):
 
 def _power_up_and_play(artifacts, eeprom):
     script = simavr_glove.GloveScript()
-    status = script.send(BOOT_MS, protocol.GetStatus())
-    calibration = script.send(BOOT_MS + 15, protocol.GetCalibration())
+    script.send(BOOT_MS, protocol.GetStatus())
+    script.send(BOOT_MS + 15, protocol.GetCalibration())
     play = script.send(BOOT_MS + 30, protocol.Play(pattern=CD.id, repeat=1, priority=1))
     end_ms = BOOT_MS + 30 + pattern_duration_ms(CD.steps)
     script.heartbeats(BOOT_MS + protocol.HEARTBEAT_PERIOD_MS, end_ms)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
-import time
 
 from swarmtouch.mocap.trajectory import HAND_PROFILES, hand_trajectory
 

@@ -27,7 +27,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -253,11 +253,11 @@ class Runtime:
 
     # ------------------------------------------------------------------ per tick
 
-    def _measure(self) -> tuple[float | None, bool]:
-        """Read the newest frame; returns its arrival time and whether it is new."""
+    def _measure(self) -> float | None:
+        """Read the newest frame; returns its arrival time on the run's clock (None before any)."""
         received = self.mocap.latest()
         if received is None:
-            return None, False
+            return None
         frame = received.frame
         now = self._now()
         arrival = received.arrival_s - self._t0
@@ -273,7 +273,7 @@ class Runtime:
                 self._drone_seen_s[i] = arrival
             elif now - self._drone_seen_s[i] > self.config.loop.drone_lost_s:
                 self._drone_pos[i] = np.nan
-        return arrival, True
+        return arrival
 
     def _tracked(self) -> np.ndarray:
         return (self._now() - self._drone_seen_s) <= self.config.loop.drone_lost_s
@@ -531,7 +531,7 @@ class Runtime:
             next_tick = self._wait_for_tick(last_start, next_tick)
             start = last_start = time.monotonic()
             self._handle_notes()
-            arrival, _ = self._measure()
+            arrival = self._measure()
             pattern = self._step_phase()
             flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
             if flying:

@@ -22,7 +22,6 @@ import struct
 import threading
 import time
 from dataclasses import dataclass
-from typing import Literal
 
 from swarmtouch_sim.mocap import natnet_wire as wire
 from swarmtouch_sim.mocap.scene import MocapScene
