@@ -126,17 +126,49 @@ def test_port_with_nobody_behind_it_fails_fast_with_a_clear_message():
     assert "is the simulator or CrazySim running?" in text or "no reply within" in text
 
 
+# connect() may overrun its timeout by this much (cflib's close_link of a dead UDP link takes
+# ~1.9 s; it now runs in the background).
+CONNECT_SLACK_S = 0.3
+
+
 def test_silent_endpoint_times_out_instead_of_hanging(make_swarm):
     swarm = make_swarm(2)
     swarm.set_responding(1, False)  # a socket that takes packets and never answers
     start = time.monotonic()
     with pytest.raises(SwarmConnectError) as err:
         CrazyflieSwarmLink(swarm.uris, SwarmLinkConfig(connect_timeout_s=1.5)).connect()
-    assert time.monotonic() - start < 1.5 + 2.0  # the timeout, plus closing the links
+    took_s = time.monotonic() - start
+    assert took_s < 1.5 + CONNECT_SLACK_S
     report = err.value.report
     assert report.connected == (0,) and report.missing == (1,)
     assert report.results[1].phase == "no_reply"
     assert "no reply within 1.5 s" in str(err.value)
+    assert 1.5 <= report.elapsed_s <= took_s  # the whole call, as the caller waited for it
+
+
+@pytest.mark.parametrize("dead", ["silent", "nobody_listens"])
+def test_connect_with_a_dead_drone_returns_on_time_and_its_link_closes_later(dead, make_swarm):
+    swarm = make_swarm(2)
+    uris = list(swarm.uris)
+    if dead == "silent":
+        swarm.set_responding(1, False)  # takes packets, never answers: waits out the timeout
+    else:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            uris[1] = f"udp://127.0.0.1:{s.getsockname()[1]}"  # refused at once
+    link = CrazyflieSwarmLink(uris, SwarmLinkConfig(connect_timeout_s=1.0, on_missing="continue"))
+    start = time.monotonic()
+    report = link.connect()
+    took_s = time.monotonic() - start
+    try:
+        assert took_s < 1.0 + CONNECT_SLACK_S
+        assert report.connected == (0,) and report.missing == (1,)
+        assert took_s - 0.1 <= report.elapsed_s <= took_s  # the whole call
+        assert f"in {report.elapsed_s:.2f} s" in report.summary()
+        assert link._closers, "the dead link is closed in the background"
+    finally:
+        link.close()
+    assert not any(t.is_alive() for t in link._closers)  # close() waited for the closing
 
 
 def test_on_missing_continue_flies_the_drones_that_answered(make_swarm):

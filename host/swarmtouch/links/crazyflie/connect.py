@@ -115,13 +115,24 @@ def _explain(uri: str, progress: _Progress, timeout_s: float) -> tuple[str, str]
 
 def close_quietly(cfs: Sequence[Crazyflie], timeout_s: float = 3.0) -> None:
     """Close links in parallel; links that hang are abandoned after ``timeout_s``."""
+    threads = close_in_background(cfs)
+    deadline = time.monotonic() + timeout_s
+    for t in threads:
+        t.join(max(deadline - time.monotonic(), 0.0))
+
+
+def close_in_background(cfs: Sequence[Crazyflie]) -> list[threading.Thread]:
+    """Start closing links on daemon threads and return at once (the threads, to join later).
+
+    cflib's ``close_link`` on a UDP link that never answered takes about 1.9 s (it joins the
+    driver's receive thread and its own packet handler, 1 s timeout each): nobody should wait
+    for that before hearing that the drone is missing.
+    """
     threads = [threading.Thread(target=_close_one, args=(cf,), daemon=True,
                                 name=f"cf-close-{k}") for k, cf in enumerate(cfs)]
     for t in threads:
         t.start()
-    deadline = time.monotonic() + timeout_s
-    for t in threads:
-        t.join(max(deadline - time.monotonic(), 0.0))
+    return threads
 
 
 def _close_one(cf: Crazyflie) -> None:
@@ -135,15 +146,20 @@ def _close_one(cf: Crazyflie) -> None:
 
 
 def connect_all(uris: Sequence[str], timeout_s: float, make_crazyflie: Callable[[], Crazyflie],
-                *, abort_on_missing: bool) -> tuple[list[Crazyflie | None], ConnectReport]:
+                *, abort_on_missing: bool,
+                closers: list[threading.Thread] | None = None,
+                ) -> tuple[list[Crazyflie | None], ConnectReport]:
     """Connect every URI in parallel and wait at most ``timeout_s`` for all of them.
 
-    With ``abort_on_missing``, one missing drone closes every link (all at once, in parallel).
+    With ``abort_on_missing``, one missing drone closes every link. Links are closed in the
+    background, so this returns within ``timeout_s`` plus a few milliseconds; the closing
+    threads are appended to ``closers`` (when given) for the caller to join later.
 
     Returns
     -------
     crazyflies, report
-        One entry per URI: the fully connected ``Crazyflie``, or None (its link is closed).
+        One entry per URI: the fully connected ``Crazyflie``, or None (its link is being
+        closed). ``report.elapsed_s`` is the time until this returns.
     """
     start = time.monotonic()
     cfs = [make_crazyflie() for _ in uris]
@@ -169,11 +185,13 @@ def connect_all(uris: Sequence[str], timeout_s: float, make_crazyflie: Callable[
         results.append(DroneConnectResult(k, uri, phase, message, elapsed))
         kept.append(None)
         to_close.append(cf)
-    report = ConnectReport(tuple(results), time.monotonic() - start)
-    close_quietly(to_close + ([c for c in kept if c is not None] if abort_on_missing and to_close else []))
     if abort_on_missing and to_close:
+        to_close += [c for c in kept if c is not None]
         kept = [None] * len(kept)
-    return kept, report
+    threads = close_in_background(to_close)
+    if closers is not None:
+        closers.extend(threads)
+    return kept, ConnectReport(tuple(results), time.monotonic() - start)
 
 
 def _open_one(cf: Crazyflie, uri: str, progress: _Progress) -> None:

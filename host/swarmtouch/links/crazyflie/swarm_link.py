@@ -17,7 +17,7 @@ import threading
 import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Iterator, Sequence
 
 import cflib.crtp
@@ -111,6 +111,7 @@ class CrazyflieSwarmLink:
         self._watchdog: threading.Thread | None = None
         self._stop = threading.Event()
         self._landing_timers: list[threading.Thread] = []
+        self._closers: list[threading.Thread] = []  # links of missing drones, closing
         self.report: ConnectReport | None = None
         self.lost_events: list[LinkLostEvent] = []
         self._atexit = None
@@ -131,13 +132,15 @@ class CrazyflieSwarmLink:
         """
         if self.report is not None:
             raise SwarmLinkError("connect() was already called; make a new link to reconnect")
+        start = time.monotonic()
         init_cflib_drivers()
         cache = self.config.toc_cache_dir
         abort = self.config.on_missing == "abort"
         cfs, report = connect_all(self.uris, self.config.connect_timeout_s,
                                   lambda: Crazyflie(rw_cache=cache) if cache else Crazyflie(),
-                                  abort_on_missing=abort)
-        self.report = report
+                                  abort_on_missing=abort, closers=self._closers)
+        # The whole call, as the caller waited for it (not only the wait for the callbacks).
+        report = self.report = replace(report, elapsed_s=time.monotonic() - start)
         if report.missing and abort:
             raise SwarmConnectError(report.summary() + "\nAll links closed (on_missing='abort'); "
                                     "fix or remove the missing drones, or use "
@@ -512,6 +515,10 @@ class CrazyflieSwarmLink:
             worker.close()
         self._workers.clear()
         close_quietly([d.cf for d in drones])
+        deadline = time.monotonic() + 3.0
+        for t in self._closers:
+            t.join(max(deadline - time.monotonic(), 0.0))
+        self._closers.clear()
         self._drones = [None] * len(self.uris)
         if self._atexit is not None:
             atexit.unregister(self._atexit)
