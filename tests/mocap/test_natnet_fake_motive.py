@@ -166,3 +166,49 @@ def test_latest_is_none_before_the_first_frame_and_close_stops_the_thread(make_s
     source.close()
     source.close()
     assert not thread.is_alive() and not source.running
+
+
+class _FlyAwayHand:
+    """The hand at ``x = 1e300`` (beyond float32) while ``away`` is set, else at (0, 0, 1)."""
+
+    def __init__(self) -> None:
+        self.away = False
+
+    def pose(self, t_s: float):
+        from swarmtouch.mocap.trajectory import Pose
+
+        return Pose((1e300 if self.away else 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def test_fake_motive_streams_on_through_a_pose_beyond_float32(make_server, make_natnet_source, caplog):
+    hand = _FlyAwayHand()
+    server = make_server(MocapScene(hand, extra_bodies=lambda: DRONES), rate_hz=240.0)
+    source = make_natnet_source(server)
+    assert wait_until(lambda: (r := source.latest()) is not None and r.frame.tracked("hand") is not None)
+    hand.away = True
+    assert wait_until(lambda: source.latest().frame.tracked("hand") is None), "the hand never went untracked"
+    away_frame = source.latest().frame
+    assert away_frame.tracked("cf1") is not None  # the other bodies stream on
+    sent_away = server.stats().frames_sent
+    assert wait_until(lambda: server.stats().frames_sent > sent_away + 20), "streaming stopped"
+    hand.away = False
+    assert wait_until(lambda: source.latest().frame.tracked("hand") is not None), "the hand never came back"
+    assert source.latest().frame.tracked("hand").pos_m == pytest.approx((0.0, 0.0, 1.0))
+    warnings = [r for r in caplog.records if "float32" in r.getMessage()]
+    assert len(warnings) == 1 and "hand" in warnings[0].getMessage()  # said once, not per frame
+
+
+def test_fake_motive_skips_a_frame_it_cannot_build_and_streams_on(make_server, make_natnet_source, monkeypatch):
+    server = make_server(MocapScene(HoldTrajectory((0.0, 0.0, 1.0))), rate_hz=240.0)
+    source = make_natnet_source(server)
+    real_build, failures = server._build_frame, []
+
+    def flaky(index, t_s):
+        if not failures:
+            failures.append(index)
+            raise struct.error("an encoder bug")
+        return real_build(index, t_s)
+
+    monkeypatch.setattr(server, "_build_frame", flaky)
+    assert wait_until(lambda: failures and source.latest().frame.frame_number > failures[0] + 10)
+    assert server.stats().frames_failed == 1

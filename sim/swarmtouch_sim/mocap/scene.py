@@ -38,6 +38,17 @@ DEFAULT_MARKER_OFFSETS_M: tuple[Vec3, ...] = (
 LOST_POS_M: Vec3 = (0.0, 0.0, 0.0)
 LOST_QUAT: Quat = (0.0, 0.0, 0.0, 1.0)
 
+# NatNet sends float32: a larger value cannot be packed (struct raises OverflowError), and a
+# pose that far away cannot be a tracked body, so it is streamed as not tracked. Marker
+# positions add up to a metre of offset, hence the margin.
+FLOAT32_MAX = 3.4028234663852886e38
+WIRE_LIMIT_M = FLOAT32_MAX / 2.0
+
+
+def _on_the_wire(values: Sequence[float]) -> bool:
+    """True when every value is finite and fits a float32 (with room for marker offsets)."""
+    return all(math.isfinite(v) and abs(v) <= WIRE_LIMIT_M for v in values)
+
 
 @dataclass(frozen=True)
 class Dropout:
@@ -111,6 +122,7 @@ class MocapScene:
         self._lock = threading.Lock()
         self._forced_lost: set[str] = set()
         self._feed_errors = 0
+        self._unsendable: set[str] = set()  # bodies already warned about (say so once)
         self._last_extra: Mapping[str, tuple[Vec3, Quat]] = {}
         if hand is not None:
             self._id_for(self.config.hand_name)
@@ -189,7 +201,13 @@ class MocapScene:
             lost_now = {name for name in poses if self._is_lost(name, t_s)}
         bodies: list[WireBody] = []
         for name, (pos, quat, valid) in sorted(poses.items(), key=lambda item: ids[item[0]]):
-            if not valid or name in lost_now or not all(math.isfinite(v) for v in pos):
+            if valid and not (_on_the_wire(pos) and _on_the_wire(quat)):
+                valid = False
+                if name not in self._unsendable:
+                    self._unsendable.add(name)
+                    log.warning("fake mocap: %s's pose %s %s is not finite or does not fit NatNet's "
+                                "float32; streaming it as not tracked while it stays so", name, pos, quat)
+            if not valid or name in lost_now:
                 bodies.append(WireBody(ids[name], name, LOST_POS_M, LOST_QUAT, tracking_valid=False))
                 continue
             if cfg.position_noise_m > 0.0:

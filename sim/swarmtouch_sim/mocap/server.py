@@ -117,6 +117,7 @@ class ServerStats:
     send_errors: int
     requests: dict[str, int]
     clients: int
+    frames_failed: int = 0
 
 
 class FakeMotiveServer:
@@ -150,6 +151,7 @@ class FakeMotiveServer:
         self._last_frame_packet: bytes | None = None
         self._frames_sent = 0
         self._frames_skipped = 0
+        self._frames_failed = 0
         self._datagrams = 0
         self._send_errors = 0
         self._requests: dict[str, int] = {}
@@ -243,7 +245,7 @@ class FakeMotiveServer:
         with self._lock:
             return ServerStats(
                 self._frames_sent, self._frames_skipped, self._datagrams, self._send_errors,
-                dict(self._requests), len(self._clients),
+                dict(self._requests), len(self._clients), self._frames_failed,
             )
 
     def wait_for_clients(self, count: int = 1, timeout_s: float = 5.0) -> bool:
@@ -347,9 +349,13 @@ class FakeMotiveServer:
                 continue
             try:
                 self._emit_next()
-            except Exception:
-                log.exception("fake Motive: could not build a frame; streaming stops")
-                return
+            except Exception:  # one unbuildable frame must not end the stream for good
+                with self._lock:
+                    self._frames_failed += 1
+                    first = self._frames_failed == 1
+                if first:
+                    log.exception("fake Motive: could not build a frame; skipping it (and any "
+                                  "more that fail, counted in stats().frames_failed)")
 
     # ------------------------------------------------------------------ commands
     def _count(self, name: str) -> None:
