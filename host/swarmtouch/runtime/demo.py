@@ -87,8 +87,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
                          formation=formation)
     stderr = ""
     try:
-        cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)
-        cache.mkdir(parents=True, exist_ok=True)
+        cache = run_root / ".toc-cache"  # the drones' TOCs are cached here (faster connects)
+        cache.mkdir(mode=0o700, parents=True, exist_ok=True)  # the link refuses a group-writable one
         text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s)
         config = load_runtime_config(__import__("tomllib").loads(text), text=text)
         runtime: Runtime | None = None

@@ -21,7 +21,9 @@ class SwarmLinkConfig:
         ``"abort"``: if any drone does not connect, close every link and raise.
         ``"continue"``: fly with the drones that connected (the report names the others).
     toc_cache_dir
-        Directory for cflib's TOC cache (speeds up reconnects), or None.
+        Directory for the drones' TOC cache (speeds up reconnects), or None. It must be yours
+        and not writable by group or others; files are parsed strictly, never as cflib does
+        (with ``eval``); see :mod:`swarmtouch.links.crazyflie.toc_cache`.
     lost_link_timeout_s
         A drone from which nothing (ping echo, log data) arrived for this long is lost.
     on_link_lost

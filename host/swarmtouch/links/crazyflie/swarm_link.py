@@ -31,6 +31,7 @@ from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUN
                                               LANDING, LOST, DroneCounters, DroneLink, Telemetry)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
 from swarmtouch.links.crazyflie.sender import DroneSender, SendWorker, worker_key
+from swarmtouch.links.crazyflie.toc_cache import install_toc_cache, open_toc_cache
 
 logger = logging.getLogger(__name__)
 
@@ -129,15 +130,18 @@ class CrazyflieSwarmLink:
         ------
         SwarmConnectError
             When a drone is missing and ``config.on_missing == "abort"`` (all links closed).
+        TocCacheRefused
+            When ``config.toc_cache_dir`` may be written by other users (nothing connected).
         """
         if self.report is not None:
             raise SwarmLinkError("connect() was already called; make a new link to reconnect")
         start = time.monotonic()
         init_cflib_drivers()
-        cache = self.config.toc_cache_dir
+        # Our cache, never cflib's: cflib eval()s a string from each cache file (toc_cache.py).
+        cache = open_toc_cache(self.config.toc_cache_dir) if self.config.toc_cache_dir else None
         abort = self.config.on_missing == "abort"
         cfs, report = connect_all(self.uris, self.config.connect_timeout_s,
-                                  lambda: Crazyflie(rw_cache=cache) if cache else Crazyflie(),
+                                  lambda: install_toc_cache(Crazyflie(), cache) if cache else Crazyflie(),
                                   abort_on_missing=abort, closers=self._closers)
         # The whole call, as the caller waited for it (not only the wait for the callbacks).
         report = self.report = replace(report, elapsed_s=time.monotonic() - start)
