@@ -12,6 +12,12 @@ How this uses the client, and why:
   not know. We do not rely on the frame's "tracked models changed" flag, because ``natnet``
   does not read NatNet 4.x's precision timestamp and so decodes that flag from the wrong bytes
   on every 4.x stream.
+- Sockets, sender filtering and keep-alives are :class:`FilteringNatNetClient`'s: bound to
+  ``local_ip``, packets from any host but ``server_ip`` dropped and counted
+  (``stats().foreign_packets``), unicast keep-alives once a second.
+- Frames that arrive before the first model definitions cannot be named: they are held (the
+  newest one) and published once the definitions are in, never as frames with every body
+  missing.
 - Motive's default world is y-up; ours is z-up. Set Motive's streaming "Up Axis" to Z (as
   Crazyswarm does), or set ``up_axis = "y"`` here to convert.
 """
@@ -31,6 +37,7 @@ import natnet
 
 from swarmtouch.mocap.config import require
 from swarmtouch.mocap.frame import BodyPose, MocapFrame, pose_is_finite
+from swarmtouch.mocap.natnet_client import FilteringNatNetClient
 from swarmtouch.mocap.quat import y_up_to_z_up
 from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource
 
@@ -43,6 +50,8 @@ RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 # How often the receive thread wakes when no packet comes, to check for stop and (unicast)
 # let the client send its keep-alive.
 IDLE_WAKE_S = 0.1
+# Distinct foreign senders warned about by name (then only counted).
+MAX_FOREIGN_WARNINGS = 8
 
 
 def _valid_ipv4(text: str) -> bool:
@@ -125,6 +134,8 @@ class NatNetSource(MocapSource):
         self._unknown_ids: set[int] = set()
         self._last_modeldef_request = -math.inf
         self._modeldefs_received = 0
+        self._held: tuple["natnet.DataFrame", float] | None = None  # newest frame before the definitions
+        self._foreign_senders: set[tuple[str, int]] = set()
         self._sockets: list[socket.socket] = []
 
     # ------------------------------------------------------------------ info
@@ -151,7 +162,8 @@ class NatNetSource(MocapSource):
     # ------------------------------------------------------------------ MocapSource
     def _connect(self) -> None:
         cfg = self.config
-        client = natnet.NatNetClient(
+        client = FilteringNatNetClient(
+            on_foreign_packet=self._on_foreign_packet,
             server_ip_address=cfg.server_ip,
             local_ip_address=cfg.local_ip,
             multicast_address=cfg.multicast_address,
@@ -245,15 +257,34 @@ class NatNetSource(MocapSource):
             except OSError as exc:
                 log.warning("natnet: model definition request failed: %s", exc)
 
+    @property
+    def keepalives_sent(self) -> int:
+        """Unicast keep-alives sent to Motive so far."""
+        return 0 if self._client is None else self._client.keepalives_sent
+
+    def _on_foreign_packet(self, sender: tuple[str, int]) -> None:
+        self._count_foreign_packet()
+        if sender not in self._foreign_senders and len(self._foreign_senders) < MAX_FOREIGN_WARNINGS:
+            self._foreign_senders.add(sender)
+            log.warning("natnet: dropping packets from %s:%d, which is not server_ip %s (counted in "
+                        "stats().foreign_packets)", sender[0], sender[1], self.config.server_ip)
+
     def _on_model_def(self, descriptions: "natnet.DataDescriptions") -> None:
         names = {rb.id_num: rb.name for rb in descriptions.rigid_bodies if rb.name is not None}
         with self._names_lock:
             self._names = names
         self._unknown_ids.difference_update(names)
         self._modeldefs_received += 1
+        held, self._held = self._held, None
+        if held is not None:
+            self._on_frame(*held)
 
-    def _on_frame(self, data: "natnet.DataFrame") -> None:
-        arrival_s = self._clock()
+    def _on_frame(self, data: "natnet.DataFrame", arrival_s: float | None = None) -> None:
+        if arrival_s is None:
+            arrival_s = self._clock()
+        if self._modeldefs_received == 0:
+            self._held = (data, arrival_s)  # ids without names yet: hold, do not publish as missing
+            return
         convert = self.config.up_axis == "y"
         bodies: dict[str, BodyPose] = {}
         names = self._names

@@ -66,6 +66,8 @@ class SourceStats:
         Packets or frames that could not be decoded.
     listener_errors : int
         Exceptions raised by listeners (caught, logged once per listener, counted).
+    foreign_packets : int
+        Packets dropped because they did not come from the configured server (natnet).
     tracking_lost_frames : Mapping[str, int]
         Per body seen at least once: frames in which it was missing or not tracked.
     tracking_lost_events : Mapping[str, int]
@@ -80,6 +82,7 @@ class SourceStats:
     stream_restarts: int = 0
     decode_errors: int = 0
     listener_errors: int = 0
+    foreign_packets: int = 0
     tracking_lost_frames: Mapping[str, int] = field(default_factory=dict)
     tracking_lost_events: Mapping[str, int] = field(default_factory=dict)
     last_arrival_s: float | None = None
@@ -121,6 +124,7 @@ class MocapSource(ABC):
         self._restarts = 0
         self._decode_errors = 0
         self._listener_errors = 0
+        self._foreign_packets = 0
         self._tracked: dict[str, bool] = {}
         self._lost_frames: dict[str, int] = {}
         self._lost_events: dict[str, int] = {}
@@ -205,6 +209,7 @@ class MocapSource(ABC):
                 stream_restarts=self._restarts,
                 decode_errors=self._decode_errors,
                 listener_errors=self._listener_errors,
+                foreign_packets=self._foreign_packets,
                 tracking_lost_frames=dict(self._lost_frames),
                 tracking_lost_events=dict(self._lost_events),
                 last_arrival_s=None if latest is None else latest.arrival_s,
@@ -275,6 +280,10 @@ class MocapSource(ABC):
     def _count_decode_error(self) -> None:
         with self._cond:
             self._decode_errors += 1
+
+    def _count_foreign_packet(self) -> None:
+        with self._cond:
+            self._foreign_packets += 1
 
     def _run(self) -> None:
         try:

@@ -70,6 +70,9 @@ class FakeMotiveConfig:
         Frequency of the high-resolution clock the frame stamps count in.
     app_name : str
         Application name in the server info.
+    modeldef_delay_s : float
+        Answer model-definition requests this late (frames stream meanwhile), as a busy Motive
+        or a lossy network may [s].
     """
 
     natnet_version: tuple[int, int] = (4, 1)
@@ -84,8 +87,11 @@ class FakeMotiveConfig:
     client_timeout_s: float = 10.0
     clock_hz: int = 10_000_000
     app_name: str = "Motive"
+    modeldef_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.modeldef_delay_s <= 60.0:
+            raise ValueError(f"modeldef_delay_s = {self.modeldef_delay_s}: must be in [0, 60] s")
         object.__setattr__(self, "natnet_version", wire.check_version(self.natnet_version))
         if not MIN_RATE_HZ <= self.rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"rate_hz = {self.rate_hz}: must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz")
@@ -386,6 +392,17 @@ class FakeMotiveServer:
             if data[:2] == struct.pack("<H", wire.NAT_CONNECT) and not self.config.multicast:
                 self._register(address)
 
+    def _send_later(self, reply: bytes, address: tuple[str, int], delay_s: float) -> None:
+        def send() -> None:
+            if self._stop.wait(delay_s) or self._command is None:
+                return
+            try:
+                self._command.sendto(reply, address)
+            except OSError as exc:
+                log.debug("fake Motive: delayed reply to %s failed: %s", address, exc)
+
+        threading.Thread(target=send, name="fake-motive-delayed-reply", daemon=True).start()
+
     def _register(self, address: tuple[str, int]) -> None:
         # After the server-info reply went out, so that a client never sees a frame before it
         # knows the stream version.
@@ -417,9 +434,13 @@ class FakeMotiveServer:
             return None  # Motive does not answer keep-alives
         if message_id == wire.NAT_REQUEST_MODELDEF:
             self._count("modeldef")
-            return wire.encode_model_def(
+            reply = wire.encode_model_def(
                 self.scene.models(), natnet_version=self._version, marker_sets=self.config.stream_markers
             )
+            if self.config.modeldef_delay_s > 0.0:
+                self._send_later(reply, address, self.config.modeldef_delay_s)
+                return None
+            return reply
         if message_id == wire.NAT_REQUEST_FRAMEOFDATA:
             self._count("frame")
             return self._last_frame_packet
