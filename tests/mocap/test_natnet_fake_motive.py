@@ -132,15 +132,18 @@ def test_noise_is_seeded_and_small(make_server, make_natnet_source):
     assert abs(mean) < 0.0003 and 0.0007 < std < 0.0013
 
 
-def test_undecodable_packet_is_counted_and_reception_goes_on(make_server, make_natnet_source):
+def test_undecodable_packet_is_counted_and_reception_goes_on(make_server, make_natnet_source, caplog):
     server = make_server(MocapScene(HoldTrajectory()), realtime=False)
     source = make_natnet_source(server)
     step_and_receive(server, source)
     client_address = next(iter(server._clients))
     truncated_frame = wire.packet(wire.NAT_FRAMEOFDATA, struct.pack("<ii", 99, 5))  # 5 marker sets, no data
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rogue:
-        rogue.sendto(truncated_frame, client_address)
-    assert wait_until(lambda: source.stats().decode_errors == 1)
+        for _ in range(20):
+            rogue.sendto(truncated_frame, client_address)
+    assert wait_until(lambda: source.stats().decode_errors == 20)
+    logged = [r for r in caplog.records if "could not decode" in r.getMessage()]
+    assert len(logged) == 3 and "only counted" in logged[-1].getMessage()  # no log flood
     assert step_and_receive(server, source).frame.tracked("hand") is not None
     assert source.running and source.error is None
 

@@ -52,6 +52,8 @@ RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 IDLE_WAKE_S = 0.1
 # Distinct foreign senders warned about by name (then only counted).
 MAX_FOREIGN_WARNINGS = 8
+# Undecodable packets logged one by one (then only counted).
+MAX_DECODE_WARNINGS = 3
 
 
 def _valid_ipv4(text: str) -> bool:
@@ -246,7 +248,11 @@ class NatNetSource(MocapSource):
             if self._stop.is_set():
                 return  # the sockets were closed under the client on purpose
             self._count_decode_error()
-            log.warning("natnet could not decode a packet from %s: %s: %s", self.config.server_ip, type(exc).__name__, exc)
+            errors = self.stats().decode_errors
+            if errors <= MAX_DECODE_WARNINGS:  # a stream of bad packets must not flood the log
+                more = "; further ones are only counted (stats().decode_errors)" if errors == MAX_DECODE_WARNINGS else ""
+                log.warning("natnet could not decode a packet from %s: %s: %s%s", self.config.server_ip,
+                            type(exc).__name__, exc, more)
 
     def _request_model_def(self, force: bool = False) -> None:
         now = time.monotonic()
