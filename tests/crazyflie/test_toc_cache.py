@@ -47,7 +47,7 @@ def test_cache_is_written_in_cflibs_format_and_used_on_the_next_connect(make_swa
     assert first > 20 and second <= 2, (first, second)  # the second came from the cache
 
 
-@pytest.mark.parametrize("attack", ["eval_class", "extra_field", "wrong_type"])
+@pytest.mark.parametrize("attack", ["eval_class", "extra_field", "wrong_type", "unhashable_class"])
 def test_a_planted_cache_file_never_runs_and_the_connect_rebuilds_it(attack, make_swarm, tmp_path, caplog):
     swarm = make_swarm(1, clock="lockstep")
     cache = tmp_path / "toc"
@@ -60,6 +60,8 @@ def test_a_planted_cache_file_never_runs_and_the_connect_rebuilds_it(attack, mak
             for element in group.values():
                 if attack == "eval_class":
                     element["__class__"] = payload
+                elif attack == "unhashable_class":
+                    element["__class__"] = [payload]
                 elif attack == "extra_field":
                     element["__init__"] = payload
                 else:
@@ -118,3 +120,50 @@ def test_a_cache_directory_owned_by_someone_else_is_refused(tmp_path):
         theirs, owner = "/", 0
     with pytest.raises(TocCacheRefused, match=f"owner uid {owner}"):
         open_toc_cache(theirs)
+
+
+def _element(cls="LogTocElement", ident=0, group="pm", name="vbat", **extra):
+    out = {"__class__": cls, "ident": ident, "group": group, "name": name, "ctype": "float",
+           "pytype": "<f", "access": 0}
+    return {**out, **extra}
+
+
+GOOD = {"pm": {"vbat": _element(), "state": _element(ident=1, name="state")}}
+BAD = {
+    "truncated": '{"pm": {"vbat": {"__class__": "LogTocElem',
+    "not_an_object": "[1, 2]",
+    "empty": "{}",
+    "mixed_kinds": {"pm": {"vbat": _element(), "x": _element("ParamTocElement", 1, name="x", extended=False)}},
+    "duplicate_id": {"pm": {"vbat": _element(), "state": _element(name="state")}},
+    "name_mismatch": {"pm": {"vbat": _element(name="other")}},
+    "bool_ident": {"pm": {"vbat": _element(ident=True)}},
+    "unknown_type": {"pm": {"vbat": _element(ctype="float", pytype="<d")}},
+    "bad_access": {"pm": {"vbat": _element(access=3)}},
+    "param_without_extended": {"pm": {"vbat": _element("ParamTocElement")}},
+}
+
+
+def _write(cache_dir, crc, content):
+    path = cache_dir / f"{crc:08X}.json"
+    path.write_text(content if isinstance(content, str) else json.dumps(content))
+    path.chmod(0o600)
+    return path
+
+
+def test_a_well_formed_cache_file_loads_as_cflib_elements(tmp_path):
+    from cflib.crazyflie.log import LogTocElement
+
+    cache = open_toc_cache(tmp_path / "toc")
+    _write(cache.directory, 0x1234, GOOD)
+    toc = cache.fetch(0x1234)
+    assert isinstance(toc["pm"]["vbat"], LogTocElement) and toc["pm"]["state"].ident == 1
+    assert cache.fetch(0x9999) is None  # no file: cflib downloads the TOC
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_malformed_cache_file_is_ignored_with_a_warning_naming_it(case, tmp_path, caplog):
+    cache = open_toc_cache(tmp_path / "toc")
+    path = _write(cache.directory, 0xABCD, BAD[case])
+    caplog.set_level(logging.WARNING, logger="swarmtouch.links.crazyflie.toc_cache")
+    assert cache.fetch(0xABCD) is None
+    assert any(str(path) in r.getMessage() for r in caplog.records)

@@ -124,7 +124,7 @@ class SafeTocCache:
             return _load(path)
         except FileNotFoundError:
             return None
-        except (OSError, InvalidCacheFile) as exc:
+        except Exception as exc:  # noqa: BLE001 - any bad file only costs the cache, never the connect
             with self._lock:
                 first = path not in self._warned
                 self._warned.add(path)
@@ -213,7 +213,8 @@ def _parse_element(obj: object, group: str, name: str) -> object:
     where = f"{group}.{name}"
     if not isinstance(obj, dict):
         raise InvalidCacheFile(f"{where} is not a TOC element object")
-    kind = _ELEMENT_KINDS.get(obj.get("__class__"))  # type: ignore[arg-type]
+    class_name = obj.get("__class__")
+    kind = _ELEMENT_KINDS.get(class_name) if isinstance(class_name, str) else None
     if kind is None:
         raise InvalidCacheFile(f"{where}: __class__ {obj.get('__class__')!r} is not "
                                f"one of {sorted(_ELEMENT_KINDS)}")
