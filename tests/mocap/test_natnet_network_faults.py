@@ -136,3 +136,11 @@ def test_shipped_lab_config_off_the_lab_network_says_which_local_ip_to_fix(tmp_p
     assert run.returncode != 0, out
     assert "cannot join multicast group 239.255.42.99 on local_ip = '192.168.1.20'" in out, out
     assert "set mocap.local_ip" in out and "No such device" not in out and "Traceback" not in out, out
+
+
+@pytest.mark.parametrize("multicast", [False, True], ids=["unicast", "multicast"])
+def test_lost_connect_requests_are_sent_again(multicast, make_server, make_natnet_source):
+    server = make_server(MocapScene(HoldTrajectory()), realtime=False, multicast=multicast, lose_connects=2)
+    source = make_natnet_source(server)  # connect_timeout_s = 3
+    assert server.stats().requests["connect"] >= 3  # two lost, then answered
+    assert step_and_receive(server, source).frame.tracked("hand") is not None

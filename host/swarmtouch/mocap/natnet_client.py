@@ -7,7 +7,8 @@ The ``natnet`` package (0.3) parses NatNet well, but its socket handling does no
 - in unicast it sends a keep-alive every time it polls the command socket (about 230 a second
   under our receive loop);
 - a multicast join that fails (``local_ip`` is not an address of this machine) surfaces as a
-  bare ``OSError: [Errno 19] No such device``.
+  bare ``OSError: [Errno 19] No such device``;
+- it sends its connect request once, so one lost datagram fails the connect.
 
 :class:`FilteringNatNetClient` overrides the two private methods natnet routes all of that
 through (``__create_data_socket`` and ``__process_socket``; defining their mangled names in a
@@ -32,6 +33,10 @@ from swarmtouch.mocap.source import MocapConnectError
 # OptiTrack's own NatNet SDK sample client sends one per command-socket receive, which when
 # idle is once per receive timeout / 1 s sleep, so 1 Hz is what Motive is known to accept.
 KEEPALIVE_PERIOD_S = 1.0
+
+# natnet sends its connect request once; a lost request or reply then fails the whole connect
+# timeout. Ask again this often until the server info arrives (Motive answers each one).
+CONNECT_RETRY_S = 0.5
 
 _OVERRIDDEN = ("_NatNetClient__create_data_socket", "_NatNetClient__process_socket",
                "_NatNetClient__process_message")
@@ -69,7 +74,9 @@ class FilteringNatNetClient(natnet.NatNetClient):
         self._keepalive_period_s = keepalive_period_s
         self._clock = clock
         self._next_keepalive_s = -math.inf
+        self._next_connect_s: float | None = None
         self.keepalives_sent = 0
+        self.connect_requests = 1  # natnet's own
 
     # natnet calls self.__create_data_socket(port), i.e. this, from connect().
     def _NatNetClient__create_data_socket(self, port: int) -> socket.socket:
@@ -112,6 +119,14 @@ class FilteringNatNetClient(natnet.NatNetClient):
     # natnet calls self.__process_socket(...) for every receive, in connect() and update_sync().
     def _NatNetClient__process_socket(self, in_socket: socket.socket, recv_buffer_size: int = 64 * 1024,
                                       send_keep_alive: bool = False) -> bool:
+        if self.server_info is None:  # connecting: natnet's loop polls about every 0.1 s
+            now = self._clock()
+            if self._next_connect_s is None:
+                self._next_connect_s = now + CONNECT_RETRY_S
+            elif now >= self._next_connect_s:
+                self._next_connect_s = now + CONNECT_RETRY_S
+                self.send_request(self.NAT_CONNECT)
+                self.connect_requests += 1
         if send_keep_alive:
             now = self._clock()
             if now >= self._next_keepalive_s:

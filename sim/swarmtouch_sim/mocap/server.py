@@ -73,6 +73,8 @@ class FakeMotiveConfig:
     modeldef_delay_s : float
         Answer model-definition requests this late (frames stream meanwhile), as a busy Motive
         or a lossy network may [s].
+    lose_connects : int
+        Ignore this many connect requests first, as if they were lost on the network.
     """
 
     natnet_version: tuple[int, int] = (4, 1)
@@ -88,6 +90,7 @@ class FakeMotiveConfig:
     clock_hz: int = 10_000_000
     app_name: str = "Motive"
     modeldef_delay_s: float = 0.0
+    lose_connects: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.modeldef_delay_s <= 60.0:
@@ -389,7 +392,7 @@ class FakeMotiveServer:
                     sock.sendto(reply, address)
                 except OSError as exc:
                     log.debug("fake Motive: reply to %s failed: %s", address, exc)
-            if data[:2] == struct.pack("<H", wire.NAT_CONNECT) and not self.config.multicast:
+            if data[:2] == struct.pack("<H", wire.NAT_CONNECT) and reply is not None and not self.config.multicast:
                 self._register(address)
 
     def _send_later(self, reply: bytes, address: tuple[str, int], delay_s: float) -> None:
@@ -422,6 +425,8 @@ class FakeMotiveServer:
         self._touch(address)
         if message_id == wire.NAT_CONNECT:
             self._count("connect")
+            if self._requests["connect"] <= self.config.lose_connects:
+                return None
             return wire.encode_server_info(
                 natnet_version=self._version, app_name=self.config.app_name, clock_hz=self.config.clock_hz,
                 data_port=self.data_port, multicast=self.config.multicast,
