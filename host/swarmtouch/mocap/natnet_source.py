@@ -71,9 +71,10 @@ class NatNetConfig:
     Attributes
     ----------
     server_ip : str
-        Address of the Motive PC.
+        Address of the Motive PC; packets from any other sender are dropped and counted.
     local_ip : str
-        This machine's address on the network Motive streams to (multicast is joined there).
+        This machine's address on the network Motive streams to (multicast is joined there;
+        unicast sockets are bound to it).
     multicast : bool
         Must match Motive's streaming "Transmission Type" (Multicast is Motive's default).
     multicast_address : str
