@@ -1,7 +1,7 @@
 """Benchmarks of the Crazyflie swarm link against the simulated swarm (a separate process).
 
 Prints, for 4/16/50 drones:
-  * connect time to fully_connected (cold, and with cflib's TOC cache warm);
+  * connect time to fully_connected (cold, and with the TOC cache warm);
   * per-tick cost of send_setpoints + send_extpos at 80 Hz, host CPU, and loss
     (what the simulator received against what the loop posted);
 and, in one process, the latency from a setpoint leaving the host to the simulated drone
