@@ -274,7 +274,8 @@ class NatNetSource(MocapSource):
         if sender not in self._foreign_senders and len(self._foreign_senders) < MAX_FOREIGN_WARNINGS:
             self._foreign_senders.add(sender)
             log.warning("natnet: dropping packets from %s:%d, which is not server_ip %s (counted in "
-                        "stats().foreign_packets)", sender[0], sender[1], self.config.server_ip)
+                        "stats().foreign_packets); if that host is your Motive, set mocap.server_ip to it",
+                        sender[0], sender[1], self.config.server_ip)
 
     def _on_model_def(self, descriptions: "natnet.DataDescriptions") -> None:
         names = {rb.id_num: rb.name for rb in descriptions.rigid_bodies if rb.name is not None}
