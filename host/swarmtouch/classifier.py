@@ -34,7 +34,7 @@ import numpy as np
 from swarmtouch.formation import Formation
 from swarmtouch.kinematic_filter import ConstantVelocityFilter
 from swarmtouch.linear_map import differences, row_norms_sq
-from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_non_negative, check_positive
+from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_ranges, ranged
 from swarmtouch.protocol import BUILTIN_PATTERNS, CUSTOM_PATTERN_BASE, MAX_CUSTOM_PATTERNS, PatternId
 
 
@@ -159,15 +159,15 @@ class ClassifierParams(ParamSet):
     include_hand_links: bool = False
     span_drones: tuple[str, str] | None = None
     span_axis: str = "distance"
-    extended_above_pct: float = 10.0
-    contracted_below_pct: float = 10.0
-    shape_hysteresis_pct: float = 3.0
-    trend_deadband_pct_per_s: float = 5.0
-    trend_hysteresis_pct_per_s: float = 2.0
-    filter_bandwidth_hz: float = 1.0
-    measurement_std_pct: float = 1.0
-    min_hold_s: float = 0.2
-    refresh_s: float = 3.0
+    extended_above_pct: float = ranged(10.0, gt=0, le=1000)
+    contracted_below_pct: float = ranged(10.0, gt=0, lt=100, note="100 % would be a formation of length 0")
+    shape_hysteresis_pct: float = ranged(3.0, ge=0, le=100)
+    trend_deadband_pct_per_s: float = ranged(5.0, gt=0, le=10000)
+    trend_hysteresis_pct_per_s: float = ranged(2.0, ge=0, le=10000)
+    filter_bandwidth_hz: float = ranged(1.0, gt=0, le=50)
+    measurement_std_pct: float = ranged(1.0, gt=0, le=100)
+    min_hold_s: float = ranged(0.2, ge=0, le=60)
+    refresh_s: float = ranged(3.0, ge=0, le=3600, note="0: only on changes")
     patterns: PatternMap = field(default_factory=PatternMap)
 
     def __post_init__(self) -> None:
@@ -177,21 +177,13 @@ class ClassifierParams(ParamSet):
             if len(self.span_drones) != 2 or self.span_drones[0] == self.span_drones[1]:
                 raise ValueError(f"span_drones: must be two different drone names, got {self.span_drones!r}")
             object.__setattr__(self, "span_drones", tuple(self.span_drones))
-        check_positive("extended_above_pct", self.extended_above_pct)
-        check_positive("contracted_below_pct", self.contracted_below_pct)
-        check_non_negative("shape_hysteresis_pct", self.shape_hysteresis_pct)
+        check_ranges(self)
         if self.shape_hysteresis_pct >= min(self.extended_above_pct, self.contracted_below_pct):
             raise ValueError("shape_hysteresis_pct: must be smaller than both shape thresholds, got "
                              f"{self.shape_hysteresis_pct!r}")
-        check_positive("trend_deadband_pct_per_s", self.trend_deadband_pct_per_s)
-        check_non_negative("trend_hysteresis_pct_per_s", self.trend_hysteresis_pct_per_s)
         if self.trend_hysteresis_pct_per_s >= self.trend_deadband_pct_per_s:
             raise ValueError("trend_hysteresis_pct_per_s: must be smaller than trend_deadband_pct_per_s, got "
                              f"{self.trend_hysteresis_pct_per_s!r}")
-        check_positive("filter_bandwidth_hz", self.filter_bandwidth_hz)
-        check_positive("measurement_std_pct", self.measurement_std_pct)
-        check_non_negative("min_hold_s", self.min_hold_s)
-        check_non_negative("refresh_s", self.refresh_s)
 
 
 @dataclass(slots=True, eq=False)

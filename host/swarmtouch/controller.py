@@ -28,7 +28,7 @@ from swarmtouch.formation import Formation, formation_from_mapping
 from swarmtouch.goals import GoalComposer
 from swarmtouch.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
 from swarmtouch.impedance import ImpedanceBank
-from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_positive, read_toml, require_mapping
+from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_ranges, ranged, read_toml, require_mapping
 from swarmtouch.safety import GoalGuard, SafetyFlags, SafetyParams
 
 PARENT_POSITIONS = ("measured", "goals")
@@ -65,21 +65,19 @@ class ControllerParams(ParamSet):
 
     config_path: ClassVar[str] = "controller"
 
-    tick_s: float = 1.0 / 80.0
+    tick_s: float = ranged(1.0 / 80.0, gt=0, le=1, note="paper 1/80")
     parent_positions: str = "measured"
     hand_position: str = "extrapolated"
     follow_hand_yaw: bool = False
-    max_catch_up_ticks: int = 4
+    max_catch_up_ticks: int = ranged(4, ge=1, le=1000)
     hand: HandVelocityParams = field(default_factory=HandVelocityParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     classifier: ClassifierParams = field(default_factory=ClassifierParams)
 
     def __post_init__(self) -> None:
-        check_positive("tick_s", self.tick_s)
+        check_ranges(self)
         check_choice("parent_positions", self.parent_positions, PARENT_POSITIONS)
         check_choice("hand_position", self.hand_position, HAND_POSITIONS)
-        if self.max_catch_up_ticks < 1:
-            raise ValueError(f"max_catch_up_ticks: must be >= 1, got {self.max_catch_up_ticks!r}")
 
 
 @dataclass(slots=True, eq=False)

@@ -38,7 +38,7 @@ from typing import ClassVar
 import numpy as np
 
 from swarmtouch.kinematic_filter import ConstantVelocityFilter, butterworth_delay_s
-from swarmtouch.paramsets import ParamSet, check_non_negative, check_positive
+from swarmtouch.paramsets import ParamSet, check_ranges, ranged
 
 
 @dataclass(frozen=True)
@@ -73,27 +73,18 @@ class HandVelocityParams(ParamSet):
 
     config_path: ClassVar[str] = "controller.hand"
 
-    bandwidth_hz: float = 5.0
-    measurement_std_m: float = 0.0005
-    frame_rate_hz: float = 80.0
-    initial_speed_std_mps: float = 1.0
-    lost_after_s: float = 0.2
-    max_speed_mps: float = 6.0
-    gate_margin_m: float = 0.05
-    reacquire_after_frames: int = 3
-    max_extrapolation_s: float = 0.05
+    bandwidth_hz: float = ranged(5.0, gt=0, le=50, note="a hand moves below about 10 Hz; default 5")
+    measurement_std_m: float = ranged(0.0005, gt=0, le=0.1)
+    frame_rate_hz: float = ranged(80.0, gt=0, le=1000)
+    initial_speed_std_mps: float = ranged(1.0, gt=0, le=20)
+    lost_after_s: float = ranged(0.2, gt=0, le=10)
+    max_speed_mps: float = ranged(6.0, gt=0, le=50)
+    gate_margin_m: float = ranged(0.05, ge=0, le=1)
+    reacquire_after_frames: int = ranged(3, ge=1, le=1000)
+    max_extrapolation_s: float = ranged(0.05, ge=0, le=1)
 
     def __post_init__(self) -> None:
-        check_positive("bandwidth_hz", self.bandwidth_hz)
-        check_positive("measurement_std_m", self.measurement_std_m)
-        check_positive("frame_rate_hz", self.frame_rate_hz)
-        check_positive("initial_speed_std_mps", self.initial_speed_std_mps)
-        check_positive("lost_after_s", self.lost_after_s)
-        check_positive("max_speed_mps", self.max_speed_mps)
-        check_non_negative("gate_margin_m", self.gate_margin_m)
-        if self.reacquire_after_frames < 1:
-            raise ValueError(f"reacquire_after_frames: must be >= 1, got {self.reacquire_after_frames!r}")
-        check_non_negative("max_extrapolation_s", self.max_extrapolation_s)
+        check_ranges(self)
 
     @property
     def delay_s(self) -> float:

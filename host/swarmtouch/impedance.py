@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from swarmtouch import paramsets
-from swarmtouch.paramsets import ParamSet, check_choice, check_finite, check_positive
+from swarmtouch.paramsets import ParamSet, check_choice, check_positive, check_ranges, ranged
 
 LIMIT_MODES = ("axis", "norm")
 
@@ -49,19 +49,17 @@ class ImpedanceParams(ParamSet):
 
     config_path: ClassVar[str] = "impedance"
 
-    mass_kg: float = 1.9
-    damping_n_s_per_m: float = 12.6
-    stiffness_n_per_m: float = 21.0
-    velocity_gain_n_s_per_m: float = -7.0
-    limit_m: float = 0.25
+    # Ranges: a link must stay a well-behaved mass-spring-damper at the 80 Hz loop; values far
+    # outside these are typos (a stiffness of 2e6 N/m, a mass of 1e-9 kg), not tuning.
+    mass_kg: float = ranged(1.9, gt=0, le=100, note="paper 1.9")
+    damping_n_s_per_m: float = ranged(12.6, gt=0, le=1000, note="paper 12.6")
+    stiffness_n_per_m: float = ranged(21.0, gt=0, le=10000, note="paper 21")
+    velocity_gain_n_s_per_m: float = ranged(-7.0, ge=-1000, le=1000, note="paper -7: links lag the hand")
+    limit_m: float = ranged(0.25, gt=0, le=2, note="paper 0.25")
     limit_mode: str = "axis"
 
     def __post_init__(self) -> None:
-        check_positive("mass_kg", self.mass_kg)
-        check_positive("damping_n_s_per_m", self.damping_n_s_per_m)
-        check_positive("stiffness_n_per_m", self.stiffness_n_per_m)
-        check_finite("velocity_gain_n_s_per_m", self.velocity_gain_n_s_per_m)
-        check_positive("limit_m", self.limit_m)
+        check_ranges(self)
         check_choice("limit_mode", self.limit_mode, LIMIT_MODES)
 
     def replace(self, mapping, path: str = "impedance") -> ImpedanceParams:

@@ -6,6 +6,12 @@ Every parameter set of the controller is a frozen dataclass with the paper's def
 broken config is refused before takeoff. Field checks live in each dataclass's ``__post_init__``,
 so building a parameter set in code is validated the same way.
 
+Value ranges are declared once, on the field: ``rate_hz: float = ranged(80.0, gt=0, le=500)``
+(see :func:`ranged` and :class:`Range`). :func:`from_mapping` checks every declared range, and
+refuses NaN and infinity in every ``float`` field (also inside tuples), with one message format:
+``loop.rate_hz: must be > 0 and <= 500, got 1000.0``. A parameter set's ``__post_init__`` calls
+:func:`check_ranges` so that code-built sets obey the same ranges.
+
 The supported field types are ``float``, ``int``, ``bool``, ``str``, ``Literal[...]``, fixed- and
 variable-length tuples, ``Mapping[str, X]`` tables, ``X | None`` and nested dataclasses. This is
 the one config-table engine of SwarmTouch: the controller, the runtime and the motion-capture
@@ -22,10 +28,110 @@ import tomllib
 import types
 import typing
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar
 
 T = TypeVar("T")
+
+RANGE_KEY = "swarmtouch.range"
+"""Key of a field's :class:`Range` (or tuple of per-item ranges) in ``dataclasses.field`` metadata."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of a number field (or of each item of a tuple field).
+
+    Attributes
+    ----------
+    gt, ge, lt, le : float, optional
+        Exclusive / inclusive lower and upper bounds (None: unbounded on that side).
+    note : str
+        What the value means or how to choose it, appended to the error (``"0 = until Ctrl-C"``).
+    """
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    note: str = ""
+
+    def text(self) -> str:
+        """The range as a user reads it: ``"> 0 and <= 500"``."""
+        parts = [f"{op} {_number(v)}" for op, v in ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le))
+                 if v is not None]
+        return " and ".join(parts)
+
+    def contains(self, value: float) -> bool:
+        """True if ``value`` is finite and inside every bound."""
+        return (math.isfinite(value) and (self.gt is None or value > self.gt) and (self.ge is None or value >= self.ge)
+                and (self.lt is None or value < self.lt) and (self.le is None or value <= self.le))
+
+    def message(self, key: str, value: Any) -> str:
+        """The one out-of-range message: key, the allowed range, the value given, the note."""
+        finite = "" if math.isfinite(value) else "a finite number "
+        what = f"{finite}{self.text()}".strip() or "a finite number"
+        return f"{key}: must be {what}, got {value!r}" + (f" ({self.note})" if self.note else "")
+
+
+def _number(value: float) -> str:
+    return repr(int(value)) if float(value).is_integer() and abs(value) < 1e15 else repr(value)
+
+
+def ranged(default: Any = dataclasses.MISSING, *, gt: float | None = None, ge: float | None = None,
+           lt: float | None = None, le: float | None = None, note: str = "",
+           items: tuple[Range | None, ...] | None = None, **field_options: Any) -> Any:
+    """A dataclass field with a declared value range (checked by :func:`from_mapping` and
+    :func:`check_ranges`).
+
+    Parameters
+    ----------
+    default : optional
+        The field's default.
+    gt, ge, lt, le : float, optional
+        Bounds: greater than, at least, less than, at most. For a tuple field they apply to
+        every item.
+    note : str
+        Appended to the error message (what the value means, what the paper uses).
+    items : tuple of Range or None, optional
+        For a fixed-length tuple: one range per item instead (None: only finite).
+    field_options
+        Passed to :func:`dataclasses.field` (``default_factory``, ``repr``...).
+    """
+    rule: Range | tuple[Range | None, ...] = items if items is not None else Range(gt, ge, lt, le, note)
+    metadata = {**field_options.pop("metadata", {}), RANGE_KEY: rule}
+    if default is not dataclasses.MISSING:
+        field_options["default"] = default
+    return dataclasses.field(metadata=metadata, **field_options)
+
+
+def _range_errors(name: str, value: Any, rule: Range | tuple[Range | None, ...]) -> str | None:
+    """The message for the first item of ``value`` outside ``rule``, or None."""
+    if value is None or isinstance(value, bool):
+        return None
+    if isinstance(value, (tuple, list)):
+        rules = rule if isinstance(rule, tuple) else (rule,) * len(value)
+        for i, (item, item_rule) in enumerate(zip(value, rules)):
+            problem = _range_errors(f"{name}[{i}]", item, item_rule or Range())
+            if problem:
+                return problem
+        return None
+    if not isinstance(value, (int, float)) or isinstance(rule, tuple):
+        return None
+    return None if rule.contains(value) else rule.message(name, value)
+
+
+def check_ranges(obj: Any, error: type[Exception] = ValueError) -> None:
+    """Raise ``error`` naming the first field of the dataclass ``obj`` outside its declared range.
+
+    Call it first in ``__post_init__``; :func:`from_mapping` prefixes the config path.
+    """
+    for f in dataclasses.fields(obj):
+        rule = f.metadata.get(RANGE_KEY)
+        if rule is not None:
+            problem = _range_errors(f.name, getattr(obj, f.name), rule)
+            if problem:
+                raise error(problem)
 
 
 class ParamSet:
@@ -160,6 +266,8 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path}: must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{path}: must be a finite number, got {value!r} (nan and inf are never allowed)")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -205,6 +313,11 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.I
     hints = typing.get_type_hints(cls)
     kwargs = {name: _convert(value, hints[name], key_path(path, name))
               for name, value in mapping.items() if name not in ignore}
+    for name, value in kwargs.items():
+        rule = fields[name].metadata.get(RANGE_KEY)
+        problem = None if rule is None else _range_errors(key_path(path, name), value, rule)
+        if problem:
+            raise ConfigError(problem)
     try:
         return cls(**kwargs)
     except ConfigError:
@@ -214,12 +327,34 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.I
         raise ConfigError(f"{key_path(path, '')}{exc}" if path else str(exc)) from None
 
 
-def read_toml(source: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; raise :class:`ConfigError` saying what to fix if it cannot be read."""
+def read_text(source: str | Path, what: str = "file") -> str:
+    """The text of a UTF-8 file (a UTF-8 byte-order mark is accepted and dropped).
+
+    Raises
+    ------
+    ConfigError
+        If it cannot be read or is not UTF-8 (random bytes, Latin-1...), naming the file and
+        the byte offset.
+    """
     try:
-        with open(source, "rb") as handle:
-            return tomllib.load(handle)
+        data = Path(source).read_bytes()
     except OSError as exc:
-        raise ConfigError(f"{source}: cannot read ({exc.strerror}); check the path") from None
+        raise ConfigError(f"{source}: cannot read the {what} ({exc.strerror}); check the path") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+                          f"save the {what} as UTF-8") from None
+
+
+def parse_toml(text: str, source: str | Path) -> dict[str, Any]:
+    """Parse TOML text; raise :class:`ConfigError` naming ``source`` and the syntax error."""
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
+
+
+def read_toml(source: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; raise :class:`ConfigError` saying what to fix if it cannot be read."""
+    return parse_toml(read_text(source, "config"), source)

@@ -31,7 +31,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmtouch.linear_map import differences, row_norms_sq
-from swarmtouch.paramsets import ParamSet, check_non_negative, check_positive, check_vector
+from swarmtouch.paramsets import ParamSet, Range, check_ranges, check_vector, ranged
+
+_ROOM = Range(ge=-100, le=100, note="metres; a lab is well inside 100 m")
 
 BRUTE_FORCE_MAX_DRONES = 48
 """Up to this many drones every pair is checked each tick (cheaper than any index)."""
@@ -58,12 +60,14 @@ class SafetyParams(ParamSet):
 
     config_path: ClassVar[str] = "controller.safety"
 
-    geofence_min_m: tuple[float, float, float] = (-2.5, -2.5, 0.2)
-    geofence_max_m: tuple[float, float, float] = (2.5, 2.5, 2.5)
-    min_separation_m: float = 0.2
-    max_goal_step_m: float = 0.05
-    separation_passes: int = 3
-    position_margin_m: float = 1.0
+    geofence_min_m: tuple[float, float, float] = ranged(
+        (-2.5, -2.5, 0.2), items=(_ROOM, _ROOM, Range(ge=0, le=100, note="the floor is at z = 0")))
+    geofence_max_m: tuple[float, float, float] = ranged(
+        (2.5, 2.5, 2.5), items=(_ROOM, _ROOM, Range(gt=0, le=100)))
+    min_separation_m: float = ranged(0.2, ge=0, le=5, note="0 disables the check")
+    max_goal_step_m: float = ranged(0.05, gt=0, le=1)
+    separation_passes: int = ranged(3, ge=1, le=100)
+    position_margin_m: float = ranged(1.0, ge=0, le=10)
 
     def __post_init__(self) -> None:
         lo = check_vector("geofence_min_m", self.geofence_min_m)
@@ -74,11 +78,7 @@ class SafetyParams(ParamSet):
             if not a < b:
                 raise ValueError(f"geofence_min_m: {axis} minimum {a} must be below geofence_max_m's {b}; "
                                  "swap or widen the box")
-        check_non_negative("min_separation_m", self.min_separation_m)
-        check_positive("max_goal_step_m", self.max_goal_step_m)
-        if self.separation_passes < 1:
-            raise ValueError(f"separation_passes: must be >= 1, got {self.separation_passes!r}")
-        check_non_negative("position_margin_m", self.position_margin_m)
+        check_ranges(self)
 
 
 class SafetyFlag(enum.IntFlag):

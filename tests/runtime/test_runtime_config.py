@@ -46,7 +46,7 @@ def _edited(edit) -> dict:
     (lambda d: d["drones"][0].update(name="cf9"), r"drones\[0\]\.name: 'cf9' is not a drone of formation"),
     (lambda d: d["drones"][0].update(radio=1), r"drones\[0\]\.radio"),
     (lambda d: d["loop"].update(rate_hz=0), r"loop\.rate_hz: must be > 0"),
-    (lambda d: d["loop"].update(rate_hz=1000), r"loop\.rate_hz: 1000\.0 Hz is more than cflib can stream"),
+    (lambda d: d["loop"].update(rate_hz=1000), r"loop\.rate_hz: must be > 0 and <= 500, got 1000\.0 \(cflib streams"),
     (lambda d: d["flight"].update(takeoff_height_m=3.0), r"flight\.takeoff_height_m: 3\.0 m is outside the geofence"),
     (lambda d: d["mocap"].update(hand_body="cf2"), r"mocap\.hand_body: 'cf2' is also a drone's body"),
     (lambda d: d["swarm_link"].update(connect_timeout=3), r"swarm_link\.connect_timeout: unknown key"),

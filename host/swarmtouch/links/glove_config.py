@@ -22,7 +22,11 @@ import difflib
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Union
 
+from swarmtouch.paramsets import check_ranges, ranged
 from swarmtouch.protocol import HEARTBEAT_PERIOD_MS, UART_BAUD, WATCHDOG_TIMEOUT_MS
+
+MAX_BAUD = 4_000_000
+"""Fastest serial line accepted [bit/s] (an FTDI cable does 3 Mbit/s; the glove runs 57600)."""
 
 
 class GloveConfigError(ValueError):
@@ -82,12 +86,13 @@ class SerialTransportConfig:
     kind: ClassVar[str] = "serial"
 
     port: str
-    baud: int = UART_BAUD
+    baud: int = ranged(UART_BAUD, ge=1, le=MAX_BAUD)
 
     def __post_init__(self) -> None:
         _require(isinstance(self.port, str) and self.port.strip() != "",
                  f"port = {self.port!r}: name the serial port, e.g. port = \"/dev/ttyACM0\"")
         _positive_int(self.baud, "baud")
+        check_ranges(self, GloveConfigError)
 
 
 @dataclass(frozen=True)
@@ -119,10 +124,10 @@ class XBeeTransportConfig:
 
     port: str
     remote: int
-    baud: int = UART_BAUD
+    baud: int = ranged(UART_BAUD, ge=1, le=MAX_BAUD)
     api_mode: int = 2
     max_payload_bytes: int = 84
-    status_timeout_ms: int = 500
+    status_timeout_ms: int = ranged(500, ge=1, le=60000)
     delivery_retries: int = 2
     max_in_flight: int = 32
 
@@ -142,6 +147,7 @@ class XBeeTransportConfig:
         _positive_int(self.max_in_flight, "max_in_flight")
         _require(self.max_in_flight <= 128,
                  f"max_in_flight = {self.max_in_flight}: at most 128 (frame ids are 1..255 and must not repeat in flight)")
+        check_ranges(self, GloveConfigError)
 
 
 TransportConfig = Union[SerialTransportConfig, XBeeTransportConfig]
@@ -182,14 +188,14 @@ class GloveLinkConfig:
 
     transport: TransportConfig
     heartbeat_period_ms: int = HEARTBEAT_PERIOD_MS
-    probe_period_ms: int = 500
-    link_timeout_ms: int = 1500
-    reply_timeout_ms: int = 300
+    probe_period_ms: int = ranged(500, ge=1, le=60_000)
+    link_timeout_ms: int = ranged(1500, ge=1, le=600_000)
+    reply_timeout_ms: int = ranged(300, ge=1, le=60_000)
     command_retries: int = 2
-    reconnect_period_ms: int = 500
-    connect_timeout_ms: int = 3000
-    delivery_failures_for_loss: int = 3
-    max_queued_commands: int = 64
+    reconnect_period_ms: int = ranged(500, ge=1, le=60_000)
+    connect_timeout_ms: int = ranged(3000, ge=1, le=600_000)
+    delivery_failures_for_loss: int = ranged(3, ge=1, le=100)
+    max_queued_commands: int = ranged(64, ge=1, le=10_000)
 
     def __post_init__(self) -> None:
         _require(isinstance(self.transport, (SerialTransportConfig, XBeeTransportConfig)),
@@ -198,6 +204,7 @@ class GloveLinkConfig:
                      "reconnect_period_ms", "connect_timeout_ms", "delivery_failures_for_loss", "max_queued_commands"):
             _positive_int(getattr(self, name), name)
         _count(self.command_retries, "command_retries", 10)
+        check_ranges(self, GloveConfigError)
         limit_ms = WATCHDOG_TIMEOUT_MS // 2
         _require(self.heartbeat_period_ms <= limit_ms,
                  f"heartbeat_period_ms = {self.heartbeat_period_ms}: the glove stops its motors after "

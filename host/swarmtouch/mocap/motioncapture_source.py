@@ -31,6 +31,7 @@ from typing import Any, Mapping
 from swarmtouch.mocap.config import require
 from swarmtouch.mocap.frame import BodyPose, MocapFrame, pose_is_finite
 from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource, MocapUnavailableError
+from swarmtouch.paramsets import check_ranges, ranged
 
 log = logging.getLogger(__name__)
 
@@ -69,9 +70,10 @@ class MotionCaptureConfig:
     backend: str
     hostname: str = "localhost"
     options: Mapping[str, str] = field(default_factory=dict)
-    connect_timeout_s: float = 5.0
+    connect_timeout_s: float = ranged(5.0, gt=0, le=600)
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         require(self.backend in BACKENDS, f"backend = {self.backend!r}: choose one of {', '.join(BACKENDS)}")
         require(self.connect_timeout_s > 0, f"connect_timeout_s = {self.connect_timeout_s}: must be > 0")
         require("hostname" not in self.options, "options.hostname: set hostname directly, not in options")

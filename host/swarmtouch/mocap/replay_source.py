@@ -24,6 +24,7 @@ from swarmtouch.mocap.frame import BodyPose, MocapFrame
 from swarmtouch.mocap.recording import RECORDING_FORMATS, Recording, load_recording
 from swarmtouch.mocap.source import Clock, MocapSource
 from swarmtouch.mocap.trajectory import HAND_PROFILES, MAX_HAND_SPEED_MPS, RecordedTrajectory, Trajectory, hand_trajectory
+from swarmtouch.paramsets import check_ranges, ranged
 
 MAX_PLAYBACK_RATE_HZ = 1000.0
 
@@ -147,10 +148,11 @@ class ReplayConfig:
     speed: float = 1.0
     loop: bool = False
     rate_hz: float | None = None
-    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), ge=-100, le=100)
     stepped: bool = False
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         require(Path(self.path).is_file(), f"path = {self.path!r}: no such file; give the recording's path")
         require(
             self.format == "auto" or self.format in RECORDING_FORMATS,
@@ -253,13 +255,14 @@ class SyntheticConfig:
     hand: str = "sweep"
     body: str = "hand"
     peak_speed_mps: float = 1.0
-    center_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    sweep_length_m: float = 1.0
+    center_m: tuple[float, float, float] = ranged((0.0, 0.0, 1.0), ge=-100, le=100)
+    sweep_length_m: float = ranged(1.0, gt=0, le=20)
     loop: bool = False
     rate_hz: float = 120.0
     stepped: bool = False
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         require(self.hand in HAND_PROFILES, f"hand = {self.hand!r}: choose one of {', '.join(HAND_PROFILES)}")
         require(
             0.0 < self.peak_speed_mps <= MAX_HAND_SPEED_MPS,

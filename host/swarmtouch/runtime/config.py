@@ -18,7 +18,6 @@ Every error names the dotted key and says how to fix it.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
@@ -27,8 +26,8 @@ from swarmtouch.controller import ControllerParams, load_controller_config
 from swarmtouch.formation import Formation
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
 from swarmtouch.mocap import parse_source_config
-from swarmtouch.paramsets import (ConfigError, ParamSet, check_non_negative, check_positive, from_mapping,
-                                  reject_unknown_keys, require_mapping)
+from swarmtouch.paramsets import (ConfigError, ParamSet, check_ranges, from_mapping,
+                                  parse_toml, ranged, read_text, reject_unknown_keys, require_mapping)
 
 SECTIONS = ("run", "loop", "flight", "mocap", "drones", "formation", "controller", "swarm_link", "glove")
 
@@ -59,22 +58,16 @@ class LoopParams(ParamSet):
     """
 
     config_path: ClassVar[str] = "loop"
-    rate_hz: float = 80.0
-    guidance_s: float = 0.0
-    hand_lost_hold_s: float = 0.5
-    drone_lost_s: float = 0.5
-    mocap_wait_s: float = 5.0
-    status_period_s: float = 1.0
+    rate_hz: float = ranged(80.0, gt=0, le=500, note="cflib streams 20-250 Hz well; the paper flies 80")
+    guidance_s: float = ranged(0.0, ge=0, le=86400, note="0 = until Ctrl-C")
+    hand_lost_hold_s: float = ranged(0.5, gt=0, le=60)
+    drone_lost_s: float = ranged(0.5, gt=0, le=60)
+    mocap_wait_s: float = ranged(5.0, gt=0, le=600)
+    status_period_s: float = ranged(1.0, ge=0, le=3600, note="0 = quiet")
     sync_to_mocap: bool = True
 
     def __post_init__(self) -> None:
-        check_positive("rate_hz", self.rate_hz)
-        if self.rate_hz > 500:
-            raise ValueError(f"rate_hz: {self.rate_hz} Hz is more than cflib can stream; use 20-250 (paper 80)")
-        for name in ("guidance_s", "status_period_s"):
-            check_non_negative(name, getattr(self, name))
-        for name in ("hand_lost_hold_s", "drone_lost_s", "mocap_wait_s"):
-            check_positive(name, getattr(self, name))
+        check_ranges(self)
 
     @property
     def period_s(self) -> float:
@@ -106,18 +99,17 @@ class FlightParams(ParamSet):
     """
 
     config_path: ClassVar[str] = "flight"
-    takeoff_height_m: float = 0.5
-    takeoff_s: float = 2.0
-    approach_s: float = 2.5
-    arrive_tolerance_m: float = 0.15
-    arrive_timeout_s: float = 6.0
-    landed_height_m: float = 0.1
-    land_timeout_s: float = 8.0
-    max_speed_mps: float = 2.0
+    takeoff_height_m: float = ranged(0.5, gt=0, le=10)
+    takeoff_s: float = ranged(2.0, gt=0, le=60)
+    approach_s: float = ranged(2.5, gt=0, le=60)
+    arrive_tolerance_m: float = ranged(0.15, gt=0, le=2)
+    arrive_timeout_s: float = ranged(6.0, gt=0, le=600)
+    landed_height_m: float = ranged(0.1, gt=0, le=1)
+    land_timeout_s: float = ranged(8.0, gt=0, le=600)
+    max_speed_mps: float = ranged(2.0, gt=0, le=10, note="a Crazyflie flies safely well below 3 m/s")
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            check_positive(f.name, getattr(self, f.name))
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -235,15 +227,8 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         The first problem found, with its dotted key and the fix.
     """
     if isinstance(source, (str, Path)):
-        path = Path(source)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read the config ({exc.strerror}); check the path") from None
-        try:
-            document = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        text = read_text(source, "config")
+        document = parse_toml(text, source)
     else:
         document = dict(source)
     reject_unknown_keys(document, SECTIONS, "")
@@ -290,8 +275,11 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         raise ConfigError(f"flight.takeoff_height_m: {flight.takeoff_height_m} m is outside the geofence's height "
                           f"{lo[2]}..{hi[2]} m (controller.safety); raise it or widen the geofence")
 
+    log_dir = run.get("log_dir", "runs")
+    if not isinstance(log_dir, str) or not log_dir.strip():
+        raise ConfigError(f'run.log_dir: must be a directory path in quotes, like log_dir = "runs", got {log_dir!r}')
     return RuntimeConfig(
-        name=name, log_dir=Path(run.get("log_dir", "runs")), loop=loop, flight=flight, mocap=mocap,
+        name=name, log_dir=Path(log_dir), loop=loop, flight=flight, mocap=mocap,
         hand_body=str(hand_body), drones=drones, formation=formation, controller=controller,
         swarm_link=swarm_link, glove=_glove(document.get("glove")), text=text or "",
     )

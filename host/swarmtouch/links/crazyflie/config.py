@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarmtouch.paramsets import check_ranges, ranged
+
 ON_MISSING_CHOICES = ("abort", "continue")
 ON_LOST_CHOICES = ("land_all", "continue")
 
@@ -50,25 +52,26 @@ class SwarmLinkConfig:
         How often link health is checked.
     """
 
-    connect_timeout_s: float = 10.0
+    connect_timeout_s: float = ranged(10.0, gt=0, le=300)
     on_missing: str = "abort"
     toc_cache_dir: str | None = None
-    lost_link_timeout_s: float = 0.5
+    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="cflib pings every 0.1 s")
     on_link_lost: str = "land_all"
-    telemetry_period_ms: int = 50
-    estimator_settle_timeout_s: float = 10.0
-    estimator_variance_threshold: float = 0.001
-    estimator_log_period_ms: int = 100
-    estimator_window: int = 10
+    telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
+    estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)
+    estimator_variance_threshold: float = ranged(0.001, gt=0, le=1)
+    estimator_log_period_ms: int = ranged(100, ge=10, le=2550)
+    estimator_window: int = ranged(10, ge=2, le=1000)
     use_kalman_estimator: bool = True
-    param_timeout_s: float = 2.0
-    landing_speed_mps: float = 0.4
-    min_landing_duration_s: float = 1.0
-    notify_stop_remain_valid_ms: int = 200
-    emergency_stop_repeats: int = 3
-    watchdog_period_s: float = 0.05
+    param_timeout_s: float = ranged(2.0, gt=0, le=60)
+    landing_speed_mps: float = ranged(0.4, gt=0, le=2)
+    min_landing_duration_s: float = ranged(1.0, gt=0, le=60)
+    notify_stop_remain_valid_ms: int = ranged(200, ge=0, le=5000)
+    emergency_stop_repeats: int = ranged(3, ge=1, le=100)
+    watchdog_period_s: float = ranged(0.05, gt=0, le=1)
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         if self.on_missing not in ON_MISSING_CHOICES:
             raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
         if self.on_link_lost not in ON_LOST_CHOICES:
