@@ -66,7 +66,14 @@ def main(argv: list[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return 2
-    return int(func(args) or 0)
+    from swarmtouch.paramsets import ConfigError
+
+    try:
+        return int(func(args) or 0)
+    except ConfigError as exc:
+        # Bad input gets one line that says what to fix, never a traceback (exit 1).
+        print(f"swarmtouch {args.command}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

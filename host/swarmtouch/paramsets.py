@@ -24,6 +24,8 @@ import collections.abc
 import dataclasses
 import difflib
 import math
+import os
+import tempfile
 import tomllib
 import types
 import typing
@@ -119,6 +121,12 @@ def _range_errors(name: str, value: Any, rule: Range | tuple[Range | None, ...])
     if not isinstance(value, (int, float)) or isinstance(rule, tuple):
         return None
     return None if rule.contains(value) else rule.message(name, value)
+
+
+def field_range(cls: type, name: str) -> Any:
+    """The :class:`Range` declared on field ``name`` of dataclass ``cls`` (to check a command-line
+    option against the same rule as its config key)."""
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata[RANGE_KEY]
 
 
 def check_ranges(obj: Any, error: type[Exception] = ValueError) -> None:
@@ -345,6 +353,31 @@ def read_text(source: str | Path, what: str = "file") -> str:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{source}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
                           f"save the {what} as UTF-8") from None
+
+
+def check_output_dir(path: str | Path, key: str) -> Path:
+    """Refuse an output directory that cannot be created or written to, before anything is written.
+
+    The check creates and removes an empty directory in ``path`` (or in its nearest existing
+    parent), so it leaves nothing behind and catches what permission bits cannot tell (a
+    read-only mount, ``/proc``).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key`` (``run.log_dir``, ``--out``) and the directory to fix.
+    """
+    path = Path(path)
+    existing = path
+    while not existing.exists() and existing.parent != existing:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(f"{key}: {path} cannot be a directory ({existing} is a file); choose another directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".swarmtouch-write-check-", dir=existing))
+    except OSError as exc:
+        raise ConfigError(f"{key}: cannot write to {path} ({exc.strerror or exc}); choose a writable directory") from None
+    return path
 
 
 def parse_toml(text: str, source: str | Path) -> dict[str, Any]:

@@ -67,6 +67,6 @@ def test_run_refuses_a_broken_config_before_connecting_anything(tmp_path):
     result = subprocess.run([sys.executable, "-m", "swarmtouch", "run", "--config", str(broken)],
                             capture_output=True, text=True, timeout=60, cwd=tmp_path,
                             env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
-    assert result.returncode == 2
-    assert "config error: loop.rate_hz: must be > 0" in result.stdout
+    assert result.returncode == 1
+    assert result.stderr.startswith("config error: loop.rate_hz: must be > 0") and result.stdout == ""
     assert not (tmp_path / "runs").exists()

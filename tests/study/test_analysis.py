@@ -302,7 +302,7 @@ def _leaves(value):
         yield value
 
 
-def test_analyze_reports_bad_data_and_exits_2(tmp_path, capsys):
+def test_analyze_reports_bad_data_and_exits_1(tmp_path, capsys):
     path = write_rows(tmp_path / "s.csv", [["S1", "1", "1", "CD", "CD", "1", "fast"]])
-    assert cli.main(["study", "analyze", str(path)]) == 2
+    assert cli.main(["study", "analyze", str(path)]) == 1
     assert "s.csv:2: rt_ms = 'fast': expected milliseconds" in capsys.readouterr().err

@@ -4,11 +4,15 @@ Starts the simulated swarm (4 drones, rhombus), the fake Motive server with the 
 right-to-left sweep, and the glove emulator behind the XBee emulator, then runs the real runtime
 against them through cflib, natnet and digi-xbee: preflight, takeoff, guidance, landing. At the
 end: the run directory with the paper's figures, and a summary.
+
+Every option is checked before anything starts: a wrong value is one line on stderr and exit
+code 2 (usage), an unreadable hand file or run directory one line and exit code 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -23,7 +27,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the command line (the message to print), or None."""
+    from swarmtouch.mocap.trajectory import HAND_PROFILES, MAX_HAND_SPEED_MPS
+    from swarmtouch.paramsets import Range, field_range
+    from swarmtouch.runtime.config import LoopParams
+
+    checks = (("--guidance", args.guidance, field_range(LoopParams, "guidance_s")),
+              ("--peak-speed", args.peak_speed, Range(gt=0, le=MAX_HAND_SPEED_MPS, note="m/s")))
+    for option, value, rule in checks:
+        if not rule.contains(value):
+            return rule.message(option, value)
+    if args.hand not in HAND_PROFILES and not Path(args.hand).is_file():
+        return (f"--hand {args.hand!r}: neither a hand profile ({', '.join(HAND_PROFILES)}) nor an existing file; "
+                "give one of those or the path of a recorded hand CSV")
+    return None
+
+
+def check_inputs(args: argparse.Namespace) -> None:
+    """Refuse an unreadable hand recording or run directory (ConfigError) before anything starts."""
+    from swarmtouch.mocap.recording import RecordingError, load_recording
+    from swarmtouch.mocap.trajectory import HAND_PROFILES
+    from swarmtouch.paramsets import ConfigError, check_output_dir
+
+    if args.hand not in HAND_PROFILES:
+        try:
+            load_recording(args.hand)
+        except RecordingError as exc:
+            raise ConfigError(f"--hand: {exc}") from None
+    check_output_dir(args.runs, "--runs")
+
+
 def run(args: argparse.Namespace) -> int:
+    problem = usage_problem(args)
+    if problem:
+        print(f"swarmtouch demo: {problem}", file=sys.stderr)
+        return 2
+    check_inputs(args)  # a ConfigError becomes one line and exit 1 (swarmtouch.cli)
+
     from swarmtouch.runtime.demo import run_demo
     from swarmtouch.runtime.plots import plot_run
     from swarmtouch.runtime.summary import describe

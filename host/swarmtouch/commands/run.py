@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from swarmtouch.paramsets import ConfigError
+from swarmtouch.paramsets import ConfigError, check_output_dir
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,9 +24,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         config = load_runtime_config(args.config)
+        check_output_dir(config.log_dir, "run.log_dir")
     except ConfigError as exc:
-        print(f"config error: {exc}")
-        return 2
+        print(f"config error: {exc}", file=sys.stderr)
+        return 1
     result = Runtime(config, dry_run=args.dry_run).run()
     print(describe(result.summary))
     if not args.no_plots and result.summary.get("guidance_s"):

@@ -291,17 +291,27 @@ def analyze_study(args: argparse.Namespace) -> int:
     """``swarmtouch study analyze``."""
     from swarmtouch.study.analysis import analyze
     from swarmtouch.study.report import markdown_report, write_report
+    from swarmtouch.paramsets import ConfigError, check_output_dir
     from swarmtouch.study.trials import StudyDataError, load_trials
 
+    notes: list[str] = []
     try:
-        trials = load_trials(args.files)
-        result = analyze(trials, correction=args.correction, alpha=args.alpha, paper_method=args.paper_method)
-    except (StudyDataError, ValueError) as exc:
+        if args.out is not None:
+            check_output_dir(args.out, "--out")
+        trials = load_trials(args.files, notes)
+        result = analyze(trials, correction=args.correction, alpha=args.alpha, paper_method=args.paper_method,
+                         notes=notes)
+    except (StudyDataError, ConfigError, ValueError) as exc:
         print(f"swarmtouch study analyze: {exc}", file=sys.stderr)
-        return 2
+        return 1
     if args.out is not None:
-        report = write_report(result, args.out, plots=not args.no_plots)
-        (args.out / "results.json").write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+        try:
+            report = write_report(result, args.out, plots=not args.no_plots)
+            (args.out / "results.json").write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"swarmtouch study analyze: --out: cannot write {exc.filename or args.out} ({exc.strerror}); "
+                  "choose a writable directory", file=sys.stderr)
+            return 1
         print(f"wrote {report}" + ("" if args.no_plots else " with confusion.png and recognition.png")
               + " and results.json", file=sys.stderr)
     if args.json:

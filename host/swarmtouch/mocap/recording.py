@@ -7,6 +7,7 @@ and one entry, and both the ``replay`` source and the fake Motive server can the
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 from dataclasses import dataclass
@@ -72,6 +73,15 @@ class Recording:
         return (len(self.times_s) - 1) / self.duration_s if self.duration_s > 0 else 0.0
 
 
+@contextlib.contextmanager
+def _text_errors(path: Path):
+    """Turn a binary or non-UTF-8 file's decoding errors into a RecordingError naming it."""
+    try:
+        yield
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise RecordingError(f"{path}: not a UTF-8 text CSV ({exc}); give a recording file, not a binary one") from None
+
+
 def read_hand_csv(path: Path, body: str = "hand") -> Recording:
     """Read a recorded hand trajectory (``t_s,x_m,y_m,z_m,qx,qy,qz,qw``, as shipped in the sim data).
 
@@ -90,12 +100,12 @@ def read_hand_csv(path: Path, body: str = "hand") -> Recording:
         two samples.
     """
     try:
-        handle = open(path, newline="")
+        handle = open(path, newline="", encoding="utf-8-sig")
     except OSError as exc:
         raise RecordingError(f"cannot read recording {path}: {exc.strerror}") from None
     times: list[float] = []
     rows: list[list[float]] = []
-    with handle:
+    with handle, _text_errors(path):
         reader = csv.reader(handle)
         header = tuple(c.strip() for c in next(reader, ()))
         if header != HAND_CSV_HEADER:
@@ -147,7 +157,7 @@ def detect_format(path: Path) -> str:
         When no registered format matches.
     """
     try:
-        with open(path, newline="") as handle:
+        with open(path, newline="", encoding="utf-8-sig") as handle, _text_errors(path):
             first = handle.readline().strip()
     except OSError as exc:
         raise RecordingError(f"cannot read recording {path}: {exc.strerror}") from None

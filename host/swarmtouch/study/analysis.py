@@ -498,7 +498,7 @@ def _join(*parts: str) -> str:
 
 
 def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float = 0.05,
-            paper_method: bool = False) -> StudyAnalysis:
+            paper_method: bool = False, notes: Sequence[str] = ()) -> StudyAnalysis:
     """Analyse answered trials (from :func:`swarmtouch.study.trials.load_trials`).
 
     Parameters
@@ -510,6 +510,8 @@ def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float =
         Significance level of the t-tests after correction.
     paper_method : bool
         Also compute the paper's (between-subjects ANOVA, one-tailed t-tests) statistics.
+    notes : sequence of str
+        Notes from loading (files without trials), put first in the report's notes.
 
     Raises
     ------
@@ -523,7 +525,7 @@ def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float =
     patterns = pattern_order(trials)
     confusion = confusion_matrix(trials, patterns)
     subjects = subject_rates(trials, patterns)
-    notes = balance_notes(subjects, patterns)
+    notes = [*notes, *balance_notes(subjects, patterns)]
     never_presented = confusion.responses[len(patterns):]
     if never_presented:
         notes.append(f"answers never presented as a pattern: {', '.join(never_presented)} (their own columns in "
