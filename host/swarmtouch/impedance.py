@@ -55,7 +55,7 @@ class ImpedanceParams(ParamSet):
     damping_n_s_per_m: float = ranged(12.6, gt=0, le=1000, note="paper 12.6")
     stiffness_n_per_m: float = ranged(21.0, gt=0, le=10000, note="paper 21")
     velocity_gain_n_s_per_m: float = ranged(-7.0, ge=-1000, le=1000, note="paper -7: links lag the hand")
-    limit_m: float = ranged(0.25, gt=0, le=2, note="paper 0.25")
+    limit_m: float = ranged(0.25, gt=0, le=10, note="paper 0.25")
     limit_mode: str = "axis"
 
     def __post_init__(self) -> None:

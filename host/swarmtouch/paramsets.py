@@ -376,7 +376,8 @@ def check_output_dir(path: str | Path, key: str) -> Path:
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".swarmtouch-write-check-", dir=existing))
     except OSError as exc:
-        raise ConfigError(f"{key}: cannot write to {path} ({exc.strerror or exc}); choose a writable directory") from None
+        raise ConfigError(f"{key}: cannot write to {path} ({exc.strerror or exc}); "
+                          "choose a writable directory") from None
     return path
 
 

@@ -65,7 +65,7 @@ class SafetyParams(ParamSet):
     geofence_max_m: tuple[float, float, float] = ranged(
         (2.5, 2.5, 2.5), items=(_ROOM, _ROOM, Range(gt=0, le=100)))
     min_separation_m: float = ranged(0.2, ge=0, le=5, note="0 disables the check")
-    max_goal_step_m: float = ranged(0.05, gt=0, le=1)
+    max_goal_step_m: float = ranged(0.05, gt=0, le=10, note="0.05 m at 80 Hz is 4 m/s")
     separation_passes: int = ranged(3, ge=1, le=100)
     position_margin_m: float = ranged(1.0, ge=0, le=10)
 

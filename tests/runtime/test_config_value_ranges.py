@@ -7,6 +7,7 @@ import copy
 import dataclasses
 import math
 import tomllib
+import types
 import typing
 from pathlib import Path
 
@@ -29,7 +30,6 @@ from swarmtouch.safety import SafetyParams
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "host" / "swarmtouch" / "configs" / "paper_lab.toml"
 DOCUMENT = tomllib.loads(EXAMPLE.read_text())
-HAND_CSV = next((Path(__file__).resolve().parents[2] / "sim" / "swarmtouch_sim" / "data").rglob("*.csv"), None)
 
 CONFIG_CLASSES = {
     LoopParams: {}, FlightParams: {}, ImpedanceParams: {}, HandVelocityParams: {}, SafetyParams: {},
@@ -46,7 +46,8 @@ def _float_fields():
         for f in dataclasses.fields(cls):
             hint = hints[f.name]
             args = [a for a in typing.get_args(hint) if a is not type(None)]
-            if hint is float or (typing.get_origin(hint) in (typing.Union, __import__("types").UnionType) and args == [float]):
+            optional_float = typing.get_origin(hint) in (typing.Union, types.UnionType) and args == [float]
+            if hint is float or optional_float:
                 rows.append((cls, base, f.name, 0))
             elif typing.get_origin(hint) is tuple and args and all(a is float for a in args):
                 rows.append((cls, base, f.name, len(args)))
@@ -84,15 +85,20 @@ def _edited(edit) -> dict:
 
 @pytest.mark.parametrize("edit, message", [
     # infinite timeouts
-    (lambda d: d["swarm_link"].update(connect_timeout_s=math.inf), r"^swarm_link\.connect_timeout_s: must be a finite"),
+    (lambda d: d["swarm_link"].update(connect_timeout_s=math.inf),
+     r"^swarm_link\.connect_timeout_s: must be a finite"),
     (lambda d: d["mocap"].update(connect_timeout_s=math.inf), r"^mocap\.connect_timeout_s: must be a finite number"),
     (lambda d: d["loop"].update(mocap_wait_s=math.inf), r"^loop\.mocap_wait_s: must be a finite number"),
-    (lambda d: d["flight"].update(land_timeout_s=1e9), r"^flight\.land_timeout_s: must be > 0 and <= 600, got 1000000000\.0"),
+    (lambda d: d["flight"].update(land_timeout_s=1e9),
+     r"^flight\.land_timeout_s: must be > 0 and <= 600, got 1000000000\.0"),
     # negative or NaN durations and thresholds
-    (lambda d: d["loop"].update(guidance_s=-1.0), r"^loop\.guidance_s: must be >= 0 and <= 86400, got -1\.0 \(0 = until"),
+    (lambda d: d["loop"].update(guidance_s=-1.0),
+     r"^loop\.guidance_s: must be >= 0 and <= 86400, got -1\.0 \(0 = until"),
     (lambda d: d["loop"].update(status_period_s=math.nan), r"^loop\.status_period_s: must be a finite number"),
-    (lambda d: d["swarm_link"].update(min_landing_duration_s=-1.0), r"^swarm_link\.min_landing_duration_s: must be > 0"),
-    (lambda d: d["swarm_link"].update(notify_stop_remain_valid_ms=-5), r"^swarm_link\.notify_stop_remain_valid_ms: must be"),
+    (lambda d: d["swarm_link"].update(min_landing_duration_s=-1.0),
+     r"^swarm_link\.min_landing_duration_s: must be > 0"),
+    (lambda d: d["swarm_link"].update(notify_stop_remain_valid_ms=-5),
+     r"^swarm_link\.notify_stop_remain_valid_ms: must be"),
     (lambda d: d.setdefault("controller", {}).setdefault("classifier", {}).update(extended_above_pct=math.nan),
      r"^controller\.classifier\.extended_above_pct: must be a finite number"),
     (lambda d: d.setdefault("controller", {}).setdefault("classifier", {}).update(contracted_below_pct=100.0),
@@ -106,7 +112,8 @@ def _edited(edit) -> dict:
      r"^formation\.impedance\.stiffness_n_per_m: must be > 0 and <= 10000"),
     (lambda d: d["formation"].setdefault("impedance", {}).update(velocity_gain_n_s_per_m=-1e6),
      r"^formation\.impedance\.velocity_gain_n_s_per_m: must be >= -1000 and <= 1000"),
-    (lambda d: d["formation"].setdefault("impedance", {}).update(limit_m=50.0), r"^formation\.impedance\.limit_m"),
+    (lambda d: d["formation"].setdefault("impedance", {}).update(limit_m=50.0),
+     r"^formation\.impedance\.limit_m: must be > 0 and <= 10, got 50\.0"),
     (lambda d: d.setdefault("controller", {}).setdefault("hand", {}).update(bandwidth_hz=1e6),
      r"^controller\.hand\.bandwidth_hz: must be > 0 and <= 50"),
     (lambda d: d.setdefault("controller", {}).setdefault("classifier", {}).update(filter_bandwidth_hz=0.0),
@@ -149,7 +156,8 @@ def test_a_nan_formation_offset_is_refused():
     (lambda: SafetyParams(geofence_min_m=(-1.0, -1.0, -0.2)), r"^geofence_min_m\[2\]: must be >= 0"),
     (lambda: LoopParams(guidance_s=math.inf), r"^guidance_s: must be a finite number >= 0"),
     (lambda: SwarmLinkConfig(param_timeout_s=math.nan), r"^param_timeout_s: must be a finite number > 0"),
-    (lambda: GloveLinkConfig(SerialTransportConfig("/dev/null"), reply_timeout_ms=10**8), r"^reply_timeout_ms: must be"),
+    (lambda: GloveLinkConfig(SerialTransportConfig("/dev/null"), reply_timeout_ms=10**8),
+     r"^reply_timeout_ms: must be"),
 ])
 def test_parameter_sets_built_in_code_obey_the_same_ranges(build, message):
     with pytest.raises(ValueError, match=message):

@@ -55,7 +55,7 @@ class SwarmLinkConfig:
     connect_timeout_s: float = ranged(10.0, gt=0, le=300)
     on_missing: str = "abort"
     toc_cache_dir: str | None = None
-    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="cflib pings every 0.1 s")
+    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="it must exceed cflib's 0.1 s ping period")
     on_link_lost: str = "land_all"
     telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
     estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)
@@ -76,24 +76,12 @@ class SwarmLinkConfig:
             raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
         if self.on_link_lost not in ON_LOST_CHOICES:
             raise ValueError(f"on_link_lost must be one of {ON_LOST_CHOICES}, got {self.on_link_lost!r}")
-        positive = ("connect_timeout_s", "lost_link_timeout_s", "estimator_settle_timeout_s",
-                    "param_timeout_s", "landing_speed_mps", "watchdog_period_s")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.lost_link_timeout_s <= 0.15:
-            raise ValueError("lost_link_timeout_s must exceed cflib's 0.1 s ping period, got "
-                             f"{self.lost_link_timeout_s}")
-        if not (0 <= self.telemetry_period_ms <= 2550 and self.telemetry_period_ms % 10 == 0):
-            raise ValueError("telemetry_period_ms must be 0 or a multiple of 10 up to 2550, got "
+        if self.telemetry_period_ms % 10:
+            raise ValueError(f"telemetry_period_ms: must be 0 or a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.telemetry_period_ms}")
-        if not (10 <= self.estimator_log_period_ms <= 2550 and self.estimator_log_period_ms % 10 == 0):
-            raise ValueError("estimator_log_period_ms must be a multiple of 10 in 10..2550, got "
+        if self.estimator_log_period_ms % 10:
+            raise ValueError(f"estimator_log_period_ms: must be a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.estimator_log_period_ms}")
-        if self.estimator_window < 2:
-            raise ValueError(f"estimator_window must be at least 2, got {self.estimator_window}")
-        if self.emergency_stop_repeats < 1:
-            raise ValueError("emergency_stop_repeats must be at least 1")
 
 
 class SwarmLinkError(RuntimeError):
