@@ -64,6 +64,12 @@ class Range:
                  if v is not None]
         return " and ".join(parts)
 
+    def interval(self) -> str:
+        """The range in interval notation: ``"(0, 500]"``, ``"[0, inf)"``."""
+        low = f"({_number(self.gt)}" if self.gt is not None else f"[{_number(self.ge)}" if self.ge is not None else "(-inf"
+        high = f"{_number(self.lt)})" if self.lt is not None else f"{_number(self.le)}]" if self.le is not None else "inf)"
+        return f"{low}, {high}"
+
     def contains(self, value: float) -> bool:
         """True if ``value`` is finite and inside every bound."""
         return (math.isfinite(value) and (self.gt is None or value > self.gt) and (self.ge is None or value >= self.ge)
@@ -127,6 +133,20 @@ def field_range(cls: type, name: str) -> Any:
     """The :class:`Range` declared on field ``name`` of dataclass ``cls`` (to check a command-line
     option against the same rule as its config key)."""
     return next(f for f in dataclasses.fields(cls) if f.name == name).metadata[RANGE_KEY]
+
+
+def range_summary(cls: type) -> str:
+    """Every declared range of dataclass ``cls`` in one line, for the README:
+    ``"`rate_hz` (0, 500], `guidance_s` [0, 86400]"`` (a per-item range lists x, y, z)."""
+    parts = []
+    for f in dataclasses.fields(cls):
+        rule = f.metadata.get(RANGE_KEY)
+        if isinstance(rule, tuple):
+            labels = "xyz" if len(rule) == 3 else [str(i) for i in range(len(rule))]
+            parts.append(f"`{f.name}` " + " ".join(f"{label} {(r or Range()).interval()}" for label, r in zip(labels, rule)))
+        elif rule is not None:
+            parts.append(f"`{f.name}` {rule.interval()}")
+    return ", ".join(parts)
 
 
 def check_ranges(obj: Any, error: type[Exception] = ValueError) -> None:

@@ -171,3 +171,22 @@ def test_glove_range_errors_are_glove_config_errors():
 
 def test_the_shipped_example_is_inside_every_range():
     load_runtime_config(EXAMPLE)
+
+
+README_SECTIONS = [("loop", LoopParams), ("flight", FlightParams), ("controller", ControllerParams),
+                   ("controller.hand", HandVelocityParams), ("controller.safety", SafetyParams),
+                   ("controller.classifier", ClassifierParams), ("formation.impedance", ImpedanceParams),
+                   ("swarm_link", SwarmLinkConfig), ("glove", GloveLinkConfig)]
+
+
+def test_the_readme_lists_every_declared_range():
+    from swarmtouch.links.glove_config import XBeeTransportConfig
+    from swarmtouch.paramsets import range_summary
+
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    expected = [f"- `[{section}]`: {range_summary(cls)}" for section, cls in README_SECTIONS]
+    expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
+    expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)}; "
+                    f"motioncapture {range_summary(MotionCaptureConfig)}")
+    missing = [line for line in expected if " ".join(line.split()) not in readme]
+    assert not missing, "README.md's value ranges are out of date; put in:\n" + "\n".join(missing)
