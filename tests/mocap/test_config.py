@@ -33,7 +33,10 @@ def test_valid_natnet_table_becomes_a_frozen_config():
         ({"type": "motioncapture", "backend": "vicon", "options": {"port": 801}}, r"mocap\.options\.port: must be a string, got 801"),
         ({"type": "synthetic", "hand": "circle"}, r"mocap\.hand = 'circle': choose one of sweep, figure8, hold"),
         ({"type": "synthetic", "center_m": [0, 0]}, r"mocap\.center_m: must have 3 items, got 2: \[0, 0\]"),
-        ({"type": "synthetic", "peak_speed_mps": 0}, r"mocap\.peak_speed_mps = 0\.0: must be in \(0, 5\.0\] m/s"),
+        ({"type": "synthetic", "peak_speed_mps": 0}, r"mocap\.peak_speed_mps: must be > 0 and <= 5, got 0\.0"),
+        ({"type": "synthetic", "center_m": [0, float("nan"), 1]}, r"mocap\.center_m\[1\]: must be a finite number"),
+        ({"type": "natnet", "connect_timeout_s": float("inf")}, r"mocap\.connect_timeout_s: must be a finite number"),
+        ({"type": "replay", "path": __file__, "speed": 1e6}, r"mocap\.speed: must be > 0 and <= 100, got 1000000\.0"),
     ],
 )
 def test_bad_tables_name_the_key_and_the_fix(table, message):

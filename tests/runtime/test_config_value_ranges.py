@@ -186,7 +186,7 @@ def test_the_readme_lists_every_declared_range():
     readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
     expected = [f"- `[{section}]`: {range_summary(cls)}" for section, cls in README_SECTIONS]
     expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
-    expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)}; "
-                    f"motioncapture {range_summary(MotionCaptureConfig)}")
+    expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)};"
+                    f" motioncapture {range_summary(MotionCaptureConfig)}")
     missing = [line for line in expected if " ".join(line.split()) not in readme]
     assert not missing, "README.md's value ranges are out of date; put in:\n" + "\n".join(missing)

@@ -29,12 +29,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def usage_problem(args: argparse.Namespace) -> str | None:
     """What is wrong with the command line (the message to print), or None."""
-    from swarmtouch.mocap.trajectory import HAND_PROFILES, MAX_HAND_SPEED_MPS
-    from swarmtouch.paramsets import Range, field_range
+    from swarmtouch.mocap.replay_source import SyntheticConfig
+    from swarmtouch.mocap.trajectory import HAND_PROFILES
+    from swarmtouch.paramsets import field_range
     from swarmtouch.runtime.config import LoopParams
 
+    # The same rules as the config keys these options become.
     checks = (("--guidance", args.guidance, field_range(LoopParams, "guidance_s")),
-              ("--peak-speed", args.peak_speed, Range(gt=0, le=MAX_HAND_SPEED_MPS, note="m/s")))
+              ("--peak-speed", args.peak_speed, field_range(SyntheticConfig, "peak_speed_mps")))
     for option, value, rule in checks:
         if not rule.contains(value):
             return rule.message(option, value)

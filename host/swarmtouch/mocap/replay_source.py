@@ -145,9 +145,9 @@ class ReplayConfig:
     path: str
     format: str = "auto"
     body: str = "hand"
-    speed: float = 1.0
+    speed: float = ranged(1.0, gt=0, le=100)
     loop: bool = False
-    rate_hz: float | None = None
+    rate_hz: float | None = ranged(None, gt=0, le=MAX_PLAYBACK_RATE_HZ, note="or left out")
     offset_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), ge=-100, le=100)
     stepped: bool = False
 
@@ -157,11 +157,6 @@ class ReplayConfig:
         require(
             self.format == "auto" or self.format in RECORDING_FORMATS,
             f"format = {self.format!r}: choose auto or one of {', '.join(RECORDING_FORMATS)}",
-        )
-        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
-        require(
-            self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
-            f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out",
         )
 
 
@@ -254,24 +249,16 @@ class SyntheticConfig:
 
     hand: str = "sweep"
     body: str = "hand"
-    peak_speed_mps: float = 1.0
+    peak_speed_mps: float = ranged(1.0, gt=0, le=MAX_HAND_SPEED_MPS)
     center_m: tuple[float, float, float] = ranged((0.0, 0.0, 1.0), ge=-100, le=100)
     sweep_length_m: float = ranged(1.0, gt=0, le=20)
     loop: bool = False
-    rate_hz: float = 120.0
+    rate_hz: float = ranged(120.0, gt=0, le=MAX_PLAYBACK_RATE_HZ)
     stepped: bool = False
 
     def __post_init__(self) -> None:
         check_ranges(self)
         require(self.hand in HAND_PROFILES, f"hand = {self.hand!r}: choose one of {', '.join(HAND_PROFILES)}")
-        require(
-            0.0 < self.peak_speed_mps <= MAX_HAND_SPEED_MPS,
-            f"peak_speed_mps = {self.peak_speed_mps}: must be in (0, {MAX_HAND_SPEED_MPS}] m/s",
-        )
-        require(self.sweep_length_m > 0.0, f"sweep_length_m = {self.sweep_length_m}: must be > 0")
-        require(
-            0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ, f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz"
-        )
 
 
 class TrajectorySource(PlaybackSource):
