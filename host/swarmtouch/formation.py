@@ -56,6 +56,7 @@ import numpy as np
 from swarmtouch.impedance import ImpedanceParams
 from swarmtouch.paramsets import (
     ConfigError,
+    Range,
     check_vector,
     key_path,
     read_toml,
@@ -399,6 +400,11 @@ _BUILTIN_ARGS = {
     "grid": ("rows", "cols", "spacing_m"),
 }
 _BUILTIN_REQUIRED = {"line": ("n",), "grid": ("rows", "cols")}
+BUILTIN_LENGTH_RANGE = Range(gt=0, le=20, note="metres")
+BUILTIN_COUNT_RANGE = Range(ge=1, le=256, note="drones; a Crazyradio serves a few dozen")
+_BUILTIN_RANGES = {**dict.fromkeys(("side_m", "hand_distance_m", "spacing_m"), BUILTIN_LENGTH_RANGE),
+                   **dict.fromkeys(("n", "rows", "cols"), BUILTIN_COUNT_RANGE)}
+OFFSET_RANGE = Range(ge=-100, le=100, note="metres from parent to child")
 
 
 def formation_from_mapping(mapping: Mapping[str, Any], path: str = "formation") -> Formation:
@@ -463,6 +469,9 @@ def _link_from_mapping(entry: Any, defaults: ImpedanceParams, drones: list[str],
         offset = check_vector("offset_m", entry["offset_m"])
     except ValueError as exc:
         raise ConfigError(f"{where}.{exc}") from None
+    for i, value in enumerate(offset):
+        if not OFFSET_RANGE.contains(value):
+            raise ConfigError(OFFSET_RANGE.message(f"{key_path(where, 'offset_m')}[{i}]", value))
     impedance = defaults
     if "impedance" in entry:
         impedance = defaults.replace(entry["impedance"], key_path(where, "impedance"))
@@ -483,6 +492,8 @@ def _builtin_from_mapping(mapping: Mapping[str, Any], impedance: ImpedanceParams
     for key, value in kwargs.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{key_path(path, key)}: must be a number, got {value!r}")
+        if not _BUILTIN_RANGES[key].contains(value):
+            raise ConfigError(_BUILTIN_RANGES[key].message(key_path(path, key), value))
     try:
         return BUILTINS[builtin](impedance=impedance, **kwargs)
     except ValueError as exc:

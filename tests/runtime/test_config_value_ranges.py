@@ -125,6 +125,9 @@ def _edited(edit) -> dict:
      r"^controller\.safety\.geofence_min_m\[2\]: must be >= 0 and <= 100, got -0\.5 \(the floor is at z = 0\)"),
     (lambda d: d.setdefault("controller", {}).setdefault("safety", {}).update(geofence_max_m=[1e6, 2.5, 2.5]),
      r"^controller\.safety\.geofence_max_m\[0\]: must be >= -100 and <= 100"),
+    # formations: a builtin of a million drones or a kilometre-wide rhombus is a typo
+    (lambda d: d.update(formation={"builtin": "line", "n": 10**6}), r"^formation\.n: must be >= 1 and <= 256"),
+    (lambda d: d.update(formation={"builtin": "rhombus", "side_m": 1e9}), r"^formation\.side_m: must be > 0 and <= 20"),
     # glove link
     (lambda d: d["glove"].update(link_timeout_ms=10**9), r"^glove\.link_timeout_ms: must be >= 1 and <= 600000"),
     (lambda d: d["glove"].update(baud=10**9), r"^glove\.baud: must be >= 1 and <= 4000000"),
@@ -140,6 +143,15 @@ def test_nan_centres_and_offsets_of_motion_sources_are_refused():
     with pytest.raises(ConfigError, match=r"^mocap\.offset_m\[0\]: must be >= -100 and <= 100, got 1e\+300"):
         load_runtime_config(_edited(lambda d: d.update(mocap={"type": "replay", "path": __file__,
                                                                "offset_m": [1e300, 0.0, 0.0]})))
+
+
+def test_a_formation_offset_out_of_the_room_is_refused():
+    def far_offset(d):
+        d["formation"] = {"drones": ["cf1", "cf2", "cf3", "cf4"], "links": [
+            {"child": n, "parent": "hand", "offset_m": [-0.5, 1e9 if n == "cf4" else 0.0, 0.0]}
+            for n in ("cf1", "cf2", "cf3", "cf4")]}
+    with pytest.raises(ConfigError, match=r"^formation\.links\[3\]\.offset_m\[1\]: must be >= -100 and <= 100"):
+        load_runtime_config(_edited(far_offset))
 
 
 def test_a_nan_formation_offset_is_refused():
@@ -188,5 +200,10 @@ def test_the_readme_lists_every_declared_range():
     expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
     expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)};"
                     f" motioncapture {range_summary(MotionCaptureConfig)}")
+    from swarmtouch.formation import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
+
+    lengths, counts, offsets = BUILTIN_LENGTH_RANGE.interval(), BUILTIN_COUNT_RANGE.interval(), OFFSET_RANGE.interval()
+    expected.append(f"- `[formation]`: builtin `side_m`, `hand_distance_m`, `spacing_m` {lengths}; `n`, "
+                    f"`rows`, `cols` {counts}; each link's `offset_m` {offsets}")
     missing = [line for line in expected if " ".join(line.split()) not in readme]
     assert not missing, "README.md's value ranges are out of date; put in:\n" + "\n".join(missing)
