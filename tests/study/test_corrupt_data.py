@@ -135,3 +135,14 @@ def test_an_output_directory_that_cannot_be_written_is_refused_before_writing(tm
     assert code == 1 and out == ""
     assert err.count("\n") == 1 and err.startswith("swarmtouch study analyze: --out: ") and "Traceback" not in err
     assert sorted(tmp_path.rglob("*")) == before
+
+
+def test_resuming_a_session_file_that_is_not_utf8_is_refused_and_left_as_it_is(tmp_path):
+    from swarmtouch.study.session import SessionError
+
+    path = write_session(tmp_path, trials=3)
+    damaged = path.read_bytes().replace(b"S1,1,2,", b"S\xe91,1,2,")
+    path.write_bytes(damaged)
+    with pytest.raises(SessionError, match=rf"^{path}: not UTF-8 text \(byte \d+\); it was edited or damaged"):
+        SessionLog.resume(path, path.with_name("S1_1.plan.json"))
+    assert path.read_bytes() == damaged

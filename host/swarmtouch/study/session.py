@@ -156,6 +156,15 @@ def session_paths(data_dir: Path, subject: str, session: str) -> tuple[Path, Pat
     return data_dir / f"{stem}.csv", data_dir / f"{stem}.plan.json"
 
 
+def _utf8(path: Path, data: bytes) -> str:
+    """``data`` decoded, or SessionError naming ``path`` if it is not UTF-8 (an edited or damaged file)."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"{path}: not UTF-8 text (byte {exc.start}); it was edited or damaged: restore it, or start "
+                           "another --session (nothing was changed)") from None
+
+
 def _write_synced(path: Path, text: str) -> None:
     """Write a whole file so that it exists complete or not at all (temporary file, fsync, rename)."""
     tmp = path.with_name(path.name + ".tmp")
@@ -233,8 +242,9 @@ class SessionLog:
         if not plan_path.exists() or not csv_path.exists():
             missing = plan_path if not plan_path.exists() else csv_path
             raise SessionError(f"nothing to resume: {missing} does not exist (start the session without --resume)")
-        plan = SessionPlan.from_json(plan_path.read_text(encoding="utf-8"), str(plan_path))
+        plan = SessionPlan.from_json(_utf8(plan_path, plan_path.read_bytes()), str(plan_path))
         data = csv_path.read_bytes()
+        _utf8(csv_path, data)
         notes = []
         if data and not data.endswith(b"\n"):
             keep = data.rfind(b"\n") + 1
