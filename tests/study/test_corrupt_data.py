@@ -146,3 +146,11 @@ def test_resuming_a_session_file_that_is_not_utf8_is_refused_and_left_as_it_is(t
     with pytest.raises(SessionError, match=rf"^{path}: not UTF-8 text \(byte \d+\); it was edited or damaged"):
         SessionLog.resume(path, path.with_name("S1_1.plan.json"))
     assert path.read_bytes() == damaged
+
+
+@pytest.mark.parametrize("alpha", ["5", "nan", "0"])
+def test_a_significance_level_outside_0_1_is_a_usage_error(tmp_path, capsys, alpha):
+    path = write_session(tmp_path, trials=3)
+    code, out, err = analyze_cli(capsys, path, "--alpha", alpha)
+    assert code == 2 and out == ""
+    assert err.startswith("swarmtouch study analyze: --alpha: must be ") and err.count("\n") == 1

@@ -291,9 +291,13 @@ def analyze_study(args: argparse.Namespace) -> int:
     """``swarmtouch study analyze``."""
     from swarmtouch.study.analysis import analyze
     from swarmtouch.study.report import markdown_report, write_report
-    from swarmtouch.paramsets import ConfigError, check_output_dir
+    from swarmtouch.paramsets import ConfigError, Range, check_output_dir
     from swarmtouch.study.trials import StudyDataError, load_trials
 
+    alpha = Range(gt=0, lt=1, note="a significance level, e.g. 0.05")
+    if not alpha.contains(args.alpha):
+        print(f"swarmtouch study analyze: {alpha.message('--alpha', args.alpha)}", file=sys.stderr)
+        return 2
     notes: list[str] = []
     try:
         if args.out is not None:
