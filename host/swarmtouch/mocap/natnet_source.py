@@ -33,6 +33,7 @@ from swarmtouch.mocap.config import require
 from swarmtouch.mocap.frame import BodyPose, MocapFrame, pose_is_finite
 from swarmtouch.mocap.quat import y_up_to_z_up
 from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource
+from swarmtouch.paramsets import check_ranges, ranged
 
 log = logging.getLogger(__name__)
 
@@ -83,9 +84,9 @@ class NatNetConfig:
     multicast_address: str = "239.255.42.99"
     command_port: int = 1510
     data_port: int = 1511
-    connect_timeout_s: float = 5.0
+    connect_timeout_s: float = ranged(5.0, gt=0, le=600)
     up_axis: Literal["z", "y"] = "z"
-    modeldef_retry_s: float = 1.0
+    modeldef_retry_s: float = ranged(1.0, gt=0, le=60)
 
     def __post_init__(self) -> None:
         for name in ("server_ip", "local_ip", "multicast_address"):
@@ -99,8 +100,7 @@ class NatNetConfig:
         for name in ("command_port", "data_port"):
             value = getattr(self, name)
             require(0 < value < 65536, f"{name} = {value}: must be a UDP port, 1-65535")
-        require(self.connect_timeout_s > 0, f"connect_timeout_s = {self.connect_timeout_s}: must be > 0")
-        require(self.modeldef_retry_s > 0, f"modeldef_retry_s = {self.modeldef_retry_s}: must be > 0")
+        check_ranges(self)
 
 
 class NatNetSource(MocapSource):
