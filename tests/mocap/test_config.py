@@ -36,6 +36,7 @@ def test_valid_natnet_table_becomes_a_frozen_config():
         ({"type": "synthetic", "peak_speed_mps": 0}, r"mocap\.peak_speed_mps: must be > 0 and <= 5, got 0\.0"),
         ({"type": "synthetic", "center_m": [0, float("nan"), 1]}, r"mocap\.center_m\[1\]: must be a finite number"),
         ({"type": "natnet", "connect_timeout_s": float("inf")}, r"mocap\.connect_timeout_s: must be a finite number"),
+        ({"type": "natnet", "connect_timeout_s": 1e9}, r"mocap\.connect_timeout_s: must be > 0 and <= 600, got 1000000000\.0"),
         ({"type": "replay", "path": __file__, "speed": 1e6}, r"mocap\.speed: must be > 0 and <= 100, got 1000000\.0"),
     ],
 )

@@ -199,7 +199,7 @@ def test_the_readme_lists_every_declared_range():
     expected = [f"- `[{section}]`: {range_summary(cls)}" for section, cls in README_SECTIONS]
     expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
     expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)};"
-                    f" motioncapture {range_summary(MotionCaptureConfig)}")
+                    f" natnet {range_summary(NatNetConfig)}; motioncapture {range_summary(MotionCaptureConfig)}")
     from swarmtouch.formation import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
 
     lengths, counts, offsets = BUILTIN_LENGTH_RANGE.interval(), BUILTIN_COUNT_RANGE.interval(), OFFSET_RANGE.interval()
