@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash clean
+.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test hardware clean
 
 all: test
 
@@ -45,6 +45,15 @@ firmware: sysdeps
 
 flash: sysdeps
 	$(MAKE) -C firmware/glove flash BUILD=$(CURDIR)/build PORT=$(PORT)
+
+# The PlatformIO route offline, as CI runs it: `pio test -e native_offline -v`, then
+# `pio run -e uno_offline` (our dev-platforms in firmware/glove/pio-offline, Debian's toolchains).
+pio-test: setup
+	$(VPY) firmware/glove/pio-offline/pio_offline.py
+
+# Regenerate the glove's schematic (SVG + PNG) from firmware/glove/hardware/schematic.py.
+hardware: venv
+	$(VPY) firmware/glove/hardware/schematic.py
 
 clean:
 	rm -rf build .pytest_cache

@@ -17,7 +17,8 @@ CXX_NATIVE   ?= g++
 NATIVE_FLAGS := -std=gnu++11 -O1 -g -Wall -Wextra -Werror -fno-omit-frame-pointer \
                 -fsanitize=address,undefined -fno-sanitize-recover=all \
                 -Iinclude -Isrc -I/usr/include/doctest
-TEST_DIRS    := $(wildcard test/test_*)
+# Suites are directories (test/test_custom_runner.py is PlatformIO's offline test runner).
+TEST_DIRS    := $(patsubst %/,%,$(wildcard test/test_*/))
 TEST_BINS    := $(patsubst test/%,$(BUILD)/native/%,$(TEST_DIRS))
 
 .PHONY: native-tests uno size-check flash fuzz clean
@@ -53,10 +54,6 @@ ARDUINO_OBJ := $(patsubst $(CORE_DIR)/%,$(UNO_BUILD)/arduino/%.o,$(ARDUINO_C) $(
 FW_SRCS     := src/main.cpp $(CORE_SRCS)
 FW_OBJ      := $(patsubst %,$(UNO_BUILD)/fw/%.o,$(FW_SRCS))
 
-# Budget: half the chip, so there is room to grow.
-FLASH_BUDGET_BYTES := 16384
-RAM_BUDGET_BYTES   := 1024
-
 uno: $(UNO_BUILD)/glove.hex size-check
 
 $(UNO_BUILD)/arduino/%.c.o: $(CORE_DIR)/%.c
@@ -83,7 +80,7 @@ $(UNO_BUILD)/glove.hex: $(UNO_BUILD)/glove.elf
 
 size-check: $(UNO_BUILD)/glove.elf
 	@avr-size -C --mcu=$(MCU) $<
-	@python3 $(ROOT)/firmware/glove/tools/check_size.py $< --flash-budget $(FLASH_BUDGET_BYTES) --ram-budget $(RAM_BUDGET_BYTES)
+	@python3 $(ROOT)/firmware/glove/tools/check_size.py $<
 
 PORT ?=
 flash: $(UNO_BUILD)/glove.hex

@@ -2,6 +2,8 @@
 """Fail when the glove firmware outgrows its budget (flash and static RAM), printing both.
 
 Reads section sizes with ``avr-size -A``: flash = .text + .data, static RAM = .data + .bss.
+Both build routes run it: firmware/glove/Makefile (``make uno``) and PlatformIO
+(tools/pio_size_budget.py, after ``checkprogsize``), so the budget lives here, once.
 """
 
 from __future__ import annotations
@@ -10,6 +12,10 @@ import argparse
 import re
 import subprocess
 import sys
+
+# Half the ATmega328P (32 KB flash, 2 KB RAM), so there is room to grow.
+FLASH_BUDGET_BYTES = 16384
+RAM_BUDGET_BYTES = 1024
 
 
 def sections(elf: str) -> dict[str, int]:
@@ -20,8 +26,8 @@ def sections(elf: str) -> dict[str, int]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("elf")
-    parser.add_argument("--flash-budget", type=int, required=True, help="bytes")
-    parser.add_argument("--ram-budget", type=int, required=True, help="bytes of .data + .bss")
+    parser.add_argument("--flash-budget", type=int, default=FLASH_BUDGET_BYTES, help="bytes (default %(default)s)")
+    parser.add_argument("--ram-budget", type=int, default=RAM_BUDGET_BYTES, help="bytes of .data + .bss (default %(default)s)")
     args = parser.parse_args()
     s = sections(args.elf)
     flash = s.get(".text", 0) + s.get(".data", 0)
@@ -33,7 +39,7 @@ def main() -> int:
     if ram > args.ram_budget:
         failed.append(f"static RAM {ram} bytes exceeds the budget of {args.ram_budget}")
     for message in failed:
-        print(f"error: {message}: shrink the firmware (or raise the budget in firmware/glove/Makefile with a reason)", file=sys.stderr)
+        print(f"error: {message}: shrink the firmware (or raise the budget in firmware/glove/tools/check_size.py with a reason)", file=sys.stderr)
     return 1 if failed else 0
 
 
