@@ -51,9 +51,9 @@ flash: sysdeps
 pio-test: setup
 	$(VPY) firmware/glove/pio-offline/pio_offline.py
 
-# Regenerate the glove's schematic (SVG + PNG) from firmware/glove/hardware/schematic.py.
+# Regenerate the glove's schematic (SVG + PNG), BOM table and level table from firmware/glove/hardware/generate.py.
 hardware: venv
-	$(VPY) firmware/glove/hardware/schematic.py
+	$(VPY) firmware/glove/hardware/generate.py
 
 clean:
 	rm -rf build .pytest_cache

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from native import GLOVE, ROOT, list_cases, make
+from stk500_fake import FakeBootloader, intel_hex_image
 
 PIO_OFFLINE = GLOVE / "pio-offline" / "pio_offline.py"
 TIMEOUT_S = 900  # a cold build on a loaded 2-core machine; it normally takes well under a minute
@@ -80,6 +81,21 @@ def test_pio_uno_build_reports_the_makefile_build_size(ci_step):
     )
     assert _budget_line(result.stdout) == _budget_line(makefile.stdout)
     assert (ROOT / "build" / "pio" / "build" / "uno_offline" / "firmware.hex").is_file()
+
+
+def test_pio_upload_flashes_the_hex_with_debians_avrdude(ci_step, tmp_path):
+    """`pio run -e uno_offline -t upload --upload-port PORT` against a fake UNO bootloader on a pty:
+    avrdude writes every page and verifies it. Not tested here: USB, the auto-reset, a real chip."""
+    hex_file = ROOT / "build" / "pio" / "build" / "uno_offline" / "firmware.hex"
+    with FakeBootloader() as uno:
+        result = run_offline(PIO_OFFLINE, "run", "-e", "uno_offline", "-t", "upload", "--upload-port", uno.port, "-v", home=tmp_path)
+        output = result.stdout + result.stderr
+        assert result.returncode == 0, output[-4000:]
+        image = intel_hex_image(hex_file.read_text())
+        assert image and all(uno.flash[address] == byte for address, byte in image.items())
+    assert re.search(rf"avrdude -p atmega328p -c arduino -D -P \"?{re.escape(uno.port)}\"? -b 115200 -U flash:w:", output), output[-3000:]
+    assert f"{len(image)} bytes of flash verified" in output
+    assert "glove firmware: flash" in output, "the budget check must run before an upload"
 
 
 def test_uno_compile_lines_carry_cxx11_and_werror_on_our_sources_only(tmp_path):
