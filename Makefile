@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test hardware clean
+.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
 
 all: test
 
@@ -50,6 +50,10 @@ flash: sysdeps
 # `pio run -e uno_offline` (our dev-platforms in firmware/glove/pio-offline, Debian's toolchains).
 pio-test: setup
 	$(VPY) firmware/glove/pio-offline/pio_offline.py
+
+pio-flash: setup
+	@test -n "$(PORT)" || { echo "Say which serial port the UNO is on: make pio-flash PORT=/dev/ttyACM0" >&2; exit 2; }
+	$(VPY) firmware/glove/pio-offline/pio_offline.py run -e uno_offline -t upload --upload-port $(PORT)
 
 # Regenerate the glove's schematic (SVG + PNG), BOM table and level table from firmware/glove/hardware/generate.py.
 hardware: venv
