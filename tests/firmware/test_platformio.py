@@ -66,7 +66,7 @@ def test_pio_route_runs_every_native_suite_and_builds_the_uno_offline(ci_step):
     assert summary, output[-3000:]
     # The same doctest cases the Makefile route runs, every one passed under PlatformIO.
     assert int(summary.group(1)) == int(summary.group(2)) == len(list_cases())
-    assert "uno_offline    SUCCESS" in output
+    assert re.search(r"uno_offline\s+SUCCESS", output), output[-3000:]
     assert not any(home.iterdir()), f"pio wrote outside the repository: {sorted(p.name for p in home.iterdir())}"
     if not OFFLINE_PREFIX:
         print("note: no network namespace here (unshare -rn), so offline was not enforced")

@@ -45,6 +45,19 @@ PNG_STAMP_KEY = "Source-SVG-SHA256"
 CHANNEL_DX = 10.0
 
 
+def _buck(d: schemdraw.Drawing, regulator: str, capacitor: str, rail: str) -> None:
+    """A step-down module from the current point, its bulk capacitor, and the rail it makes."""
+    d += elm.Line().right(2)
+    d += (reg := elm.VoltageRegulator().right().anchor("in").label(regulator, loc="top", ofst=0.5))
+    d += elm.Ground().at(reg.gnd)
+    d += elm.Line().right(1.5).at(reg.out)
+    d += (node := elm.Dot())
+    d += elm.Capacitor(polar=True).down().at(node.center).label(capacitor, loc="bottom", ofst=0.3)
+    d += elm.Ground()
+    d += elm.Line().right(2).at(node.center)
+    d += elm.Vdd().label(rail)
+
+
 def _power(d: schemdraw.Drawing) -> None:
     """2S LiPo -> switch -> fuse -> two buck regulators: +5V logic rail and VMOT motor rail."""
     d += elm.Label().at((0, 13)).label("POWER INPUT", fontsize=14, halign="left")
@@ -53,25 +66,9 @@ def _power(d: schemdraw.Drawing) -> None:
     d += elm.Switch().up().at(bat.end).label("SW1", loc="bottom", ofst=0.4)
     d += elm.FuseUS().right().label("F1\n1.5 A PTC", ofst=0.3)
     d += (vbat := elm.Dot().label("VBAT", loc="top"))
-    d += elm.Line().right(2)
-    d += (reg5 := elm.VoltageRegulator().right().anchor("in").label("U2 5 V buck\nD36V28F5", loc="top", ofst=0.5))
-    d += elm.Ground().at(reg5.gnd)
-    d += elm.Line().right(1.5).at(reg5.out)
-    d += (node5 := elm.Dot())
-    d += elm.Capacitor(polar=True).down().at(node5.center).label("C1\n47 µF", loc="bottom", ofst=0.3)
-    d += elm.Ground()
-    d += elm.Line().right(2).at(node5.center)
-    d += elm.Vdd().label("+5V")
+    _buck(d, "U2 5 V buck\nD36V28F5", "C1\n47 µF", "+5V")
     d += elm.Line().down(6).at(vbat.center)
-    d += elm.Line().right(2)
-    d += (reg3 := elm.VoltageRegulator().right().anchor("in").label("U3 3.3 V buck\nD36V28F3", loc="top", ofst=0.5))
-    d += elm.Ground().at(reg3.gnd)
-    d += elm.Line().right(1.5).at(reg3.out)
-    d += (node3 := elm.Dot())
-    d += elm.Capacitor(polar=True).down().at(node3.center).label("C2\n220 µF", loc="bottom", ofst=0.3)
-    d += elm.Ground()
-    d += elm.Line().right(2).at(node3.center)
-    d += elm.Vdd().label("VMOT (3.3 V)")
+    _buck(d, "U3 3.3 V buck\nD36V28F3", "C2\n220 µF", "VMOT (3.3 V)")
 
 
 def _uno_and_xbee(d: schemdraw.Drawing) -> None:
