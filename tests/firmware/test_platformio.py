@@ -195,3 +195,32 @@ def test_an_address_sanitizer_error_fails_the_ci_step(broken_copy, tmp_path):
     output = _run_with_suite(broken_copy, HEAP_OVERFLOW, tmp_path)
     assert "AddressSanitizer: heap-buffer-overflow" in output, output[-4000:]
     assert "ERRORED" in output, output[-3000:]
+
+
+def test_the_pio_uno_build_fails_beyond_the_budget(broken_copy, tmp_path):
+    check_size = broken_copy / "firmware" / "glove" / "tools" / "check_size.py"
+    original = check_size.read_text()
+    check_size.write_text(original.replace("FLASH_BUDGET_BYTES = 16384", "FLASH_BUDGET_BYTES = 1024"))
+    try:
+        result = run_offline(broken_copy / "firmware" / "glove" / "pio-offline" / "pio_offline.py",
+                             "run", "-e", "uno_offline", home=tmp_path, cwd=broken_copy,
+                             PLATFORMIO_BUILD_CACHE_DIR=str(ROOT / "build" / "pio-cache"))
+    finally:
+        check_size.write_text(original)
+    output = result.stdout + result.stderr
+    assert result.returncode != 0, output[-3000:]
+    assert re.search(r"error: flash \d+ bytes exceeds the budget of 1024", output), output[-3000:]
+
+
+def test_a_warning_in_our_sources_fails_the_pio_uno_build(broken_copy, tmp_path):
+    source = broken_copy / "firmware" / "glove" / "src" / "core" / "injected_warning.cpp"
+    source.write_text("int injected_warning() { int unused = 1; return 0; }\n")
+    try:
+        result = run_offline(broken_copy / "firmware" / "glove" / "pio-offline" / "pio_offline.py",
+                             "run", "-e", "uno_offline", home=tmp_path, cwd=broken_copy,
+                             PLATFORMIO_BUILD_CACHE_DIR=str(ROOT / "build" / "pio-cache"))
+    finally:
+        source.unlink()
+    output = result.stdout + result.stderr
+    assert result.returncode != 0, output[-3000:]
+    assert "injected_warning.cpp" in output and "[-Werror=unused-variable]" in output, output[-3000:]
