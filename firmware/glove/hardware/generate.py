@@ -172,6 +172,11 @@ def drawing() -> schemdraw.Drawing:
 
 def render() -> tuple[bytes, bytes]:
     """(SVG bytes, PNG bytes) of the schematic."""
+    import schemdraw.backends.svg as svg_backend
+
+    # With ziamath installed schemdraw measures text with it, else by a character-width table;
+    # always use the table, so the SVG is the same on every machine.
+    svg_backend.ziamath = None
     schemdraw.use("svg")
     svg = drawing().get_imagedata("svg")
     svg = svg if isinstance(svg, bytes) else svg.encode()
