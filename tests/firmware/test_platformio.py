@@ -3,8 +3,8 @@
 CI runs ``firmware/glove/pio-offline/pio_offline.py`` (= ``make pio-test``): ``pio test -e
 native_offline -v`` then ``pio run -e uno_offline``. These tests run exactly that, with no
 network where the machine allows a network namespace, and check it agrees with the Makefile
-route; then they break a copy of the project (a failing CHECK, an ASan error) and watch that
-same step fail.
+route; they flash a fake UNO bootloader through ``-t upload``; then they break a copy of the
+project (a failing CHECK, an ASan error, a warning, a blown budget) and watch the step fail.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from native import GLOVE, ROOT, list_cases, make
 from stk500_fake import FakeBootloader, intel_hex_image
 
 PIO_OFFLINE = GLOVE / "pio-offline" / "pio_offline.py"
-TIMEOUT_S = 900  # a cold build on a loaded 2-core machine; it normally takes well under a minute
+TIMEOUT_S = 900  # cold, the CI step takes ~45 s of CPU; far more on a loaded 2-core machine
 
 
 def _network_namespace_works() -> bool:
