@@ -15,9 +15,16 @@ deviation and estimates its rate (% per second). Then:
   ``-contracted_below_pct``, ``regular`` between, each boundary with ``shape_hysteresis_pct``;
 - *trend*: ``increasing`` above ``trend_deadband_pct_per_s``, ``decreasing`` below minus that,
   ``constant`` between, with ``trend_hysteresis_pct_per_s``;
-- *debounce*: a new shape or trend is reported only after it has held for ``min_hold_s``;
+- *side*: how the obstacles displaced the formation (the mean over the drones of avoided minus
+  raw goal, :class:`~swarmtouch.obstacles.ObstaclePush`) across the heading: ``left`` above
+  ``side_threshold_m`` (the authors' 1 cm), ``right`` below minus that, ``none`` between, with
+  ``side_hysteresis_m``. The heading is ``operator_facing_deg`` when set (the direction the
+  operator faces, world yaw), else the hand's yaw;
+- *debounce*: a new shape, trend or side is reported only after it has held for ``min_hold_s``;
 - *pattern*: :class:`PatternMap` maps (shape, trend) to a glove pattern (default: the protocol's
-  ``CD CI CC ED EI EC``; regular -> none). A pattern is emitted when the mapped pattern changes,
+  ``CD CI CC ED EI EC``; regular -> none), and (shape, side) when a side is reported (default:
+  the protocol's side patterns ``CL CR EL ER``; regular -> none), which then wins over the
+  trend. A pattern is emitted when the mapped pattern changes,
   and again every ``refresh_s`` while it holds. Moving to a state without a pattern emits
   ``PatternId.NONE`` once, so the glove can stop.
 """
@@ -34,7 +41,7 @@ import numpy as np
 from swarmtouch.formation import Formation
 from swarmtouch.kinematic_filter import ConstantVelocityFilter
 from swarmtouch.linear_map import differences, row_norms_sq
-from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_non_negative, check_positive
+from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_finite, check_non_negative, check_positive
 from swarmtouch.protocol import BUILTIN_PATTERNS, CUSTOM_PATTERN_BASE, MAX_CUSTOM_PATTERNS, PatternId
 
 
@@ -52,6 +59,14 @@ class Trend(enum.StrEnum):
     DECREASING = "decreasing"
     CONSTANT = "constant"
     INCREASING = "increasing"
+
+
+class Side(enum.StrEnum):
+    """Which way the obstacles pushed the formation, across the heading (the protocol's pattern ``side`` names)."""
+
+    LEFT = "left"
+    NONE = "none"
+    RIGHT = "right"
 
 
 METRICS = ("mean_link_length", "span")
@@ -78,19 +93,20 @@ def parse_pattern(name: str) -> int:
                      f"'custom:0' .. 'custom:{MAX_CUSTOM_PATTERNS - 1}' for an uploaded pattern")
 
 
-def _default_pattern(shape: Shape, trend: Trend) -> str:
+def _default_pattern(shape: Shape, trend: Trend | None = None, side: Side = Side.NONE) -> str:
     for pattern in BUILTIN_PATTERNS.values():
-        if pattern.state == shape.value and pattern.trend == trend.value:
+        if pattern.state == shape.value and pattern.side == side.value and (trend is None or pattern.trend == trend.value):
             return pattern.name
     return "none"
 
 
 @dataclass(frozen=True)
 class PatternMap(ParamSet):
-    """Glove pattern per (shape, trend): a built-in name, ``"none"`` or ``"custom:N"``.
+    """Glove pattern per (shape, trend), and per (shape, side) when the obstacles push the
+    formation sideways: a built-in name, ``"none"`` or ``"custom:N"``.
 
-    The defaults come from the protocol spec's built-in patterns (``state``/``trend`` of each);
-    a regular formation has no pattern.
+    The defaults come from the protocol spec's built-in patterns (``state``/``trend``/``side`` of
+    each); a regular formation has no pattern. A side pattern set to ``"none"`` leaves the trend's.
     """
 
     config_path: ClassVar[str] = "controller.classifier.patterns"
@@ -104,6 +120,12 @@ class PatternMap(ParamSet):
     extended_decreasing: str = _default_pattern(Shape.EXTENDED, Trend.DECREASING)
     extended_constant: str = _default_pattern(Shape.EXTENDED, Trend.CONSTANT)
     extended_increasing: str = _default_pattern(Shape.EXTENDED, Trend.INCREASING)
+    contracted_left: str = _default_pattern(Shape.CONTRACTED, side=Side.LEFT)
+    contracted_right: str = _default_pattern(Shape.CONTRACTED, side=Side.RIGHT)
+    regular_left: str = "none"
+    regular_right: str = "none"
+    extended_left: str = _default_pattern(Shape.EXTENDED, side=Side.LEFT)
+    extended_right: str = _default_pattern(Shape.EXTENDED, side=Side.RIGHT)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -112,8 +134,12 @@ class PatternMap(ParamSet):
             except ValueError as exc:
                 raise ValueError(f"{f.name}: {exc}") from None
 
-    def pattern(self, shape: Shape, trend: Trend) -> int:
+    def pattern(self, shape: Shape, trend: Trend, side: Side = Side.NONE) -> int:
         """Pattern id for a state (``PatternId.NONE`` for no pattern)."""
+        if side is not Side.NONE:
+            sided = parse_pattern(getattr(self, f"{shape.value}_{side.value}"))
+            if sided != PatternId.NONE:
+                return sided
         return parse_pattern(getattr(self, f"{shape.value}_{trend.value}"))
 
 
@@ -145,8 +171,16 @@ class ClassifierParams(ParamSet):
         Corner of the deviation's rate estimate [Hz] (delay ``sqrt(2)/(2 pi f)``).
     measurement_std_pct : float
         Noise of one deviation sample [%] (drone position noise relative to the metric).
+    side_threshold_m : float
+        Sideways push of the formation's centroid by the obstacles beyond which it is ``left`` or
+        ``right`` [m] (the authors: 1 cm).
+    side_hysteresis_m : float
+        How far back inside the threshold the push must come to return to ``none`` [m].
+    operator_facing_deg : float, optional
+        The direction the operator faces (world yaw, 0 = +x, 90 = +y) [deg], which ``left`` and
+        ``right`` are relative to; default: the hand's yaw (+x until a hand orientation arrives).
     min_hold_s : float
-        A new shape or trend must hold this long before it is reported [s].
+        A new shape, trend or side must hold this long before it is reported [s].
     refresh_s : float
         Re-emit the current pattern this often while it holds [s] (0: only on changes).
     patterns : PatternMap
@@ -166,6 +200,9 @@ class ClassifierParams(ParamSet):
     trend_hysteresis_pct_per_s: float = 2.0
     filter_bandwidth_hz: float = 1.0
     measurement_std_pct: float = 1.0
+    side_threshold_m: float = 0.01
+    side_hysteresis_m: float = 0.005
+    operator_facing_deg: float | None = None
     min_hold_s: float = 0.2
     refresh_s: float = 3.0
     patterns: PatternMap = field(default_factory=PatternMap)
@@ -190,6 +227,12 @@ class ClassifierParams(ParamSet):
                              f"{self.trend_hysteresis_pct_per_s!r}")
         check_positive("filter_bandwidth_hz", self.filter_bandwidth_hz)
         check_positive("measurement_std_pct", self.measurement_std_pct)
+        check_positive("side_threshold_m", self.side_threshold_m)
+        check_non_negative("side_hysteresis_m", self.side_hysteresis_m)
+        if self.side_hysteresis_m >= self.side_threshold_m:
+            raise ValueError(f"side_hysteresis_m: must be smaller than side_threshold_m, got {self.side_hysteresis_m!r}")
+        if self.operator_facing_deg is not None:
+            check_finite("operator_facing_deg", self.operator_facing_deg)
         check_non_negative("min_hold_s", self.min_hold_s)
         check_non_negative("refresh_s", self.refresh_s)
 
@@ -212,6 +255,8 @@ class FormationState:
         Reported (debounced) shape.
     trend : Trend
         Reported (debounced) trend.
+    side : Side
+        Reported (debounced) side the obstacles pushed the formation to.
     pattern : int or None
         Pattern to send to the glove this tick: a :class:`~swarmtouch.protocol.PatternId` or a
         custom id; ``PatternId.NONE`` to stop; ``None`` to send nothing.
@@ -227,6 +272,8 @@ class FormationState:
     trend: Trend
     pattern: int | None
     valid: bool
+    side: Side = Side.NONE
+    side_push_m: float = 0.0
 
 
 class _Hysteresis:
@@ -332,8 +379,13 @@ class FormationClassifier:
                                   (Trend.DECREASING, Trend.CONSTANT, Trend.INCREASING))
         self._shape_out = _Debounce(Shape.REGULAR, params.min_hold_s)
         self._trend_out = _Debounce(Trend.CONSTANT, params.min_hold_s)
-        self._pattern_of = {(shape, trend): params.patterns.pattern(shape, trend)
-                            for shape in Shape for trend in Trend}
+        self._side = _Hysteresis(-params.side_threshold_m, params.side_threshold_m, params.side_hysteresis_m,
+                                 (Side.RIGHT, Side.NONE, Side.LEFT))
+        self._side_out = _Debounce(Side.NONE, params.min_hold_s)
+        self._pattern_of = {(shape, trend, side): params.patterns.pattern(shape, trend, side)
+                            for shape in Shape for trend in Trend for side in Side}
+        facing = params.operator_facing_deg
+        self._facing_left = None if facing is None else (-math.sin(math.radians(facing)), math.cos(math.radians(facing)))
         self._emitted = PatternId.NONE
         self._emitted_at_s = -math.inf
         self._last_time_s = -math.inf
@@ -368,8 +420,8 @@ class FormationClassifier:
         finite = np.isfinite(lengths)
         return float(lengths[finite].mean()) if finite.any() else math.nan
 
-    def update(self, time_s: float, drone_pos_m: np.ndarray, hand_pos_m: np.ndarray | None = None
-               ) -> FormationState:
+    def update(self, time_s: float, drone_pos_m: np.ndarray, hand_pos_m: np.ndarray | None = None,
+               push_xy_m: np.ndarray | None = None, hand_yaw_rad: float = math.nan) -> FormationState:
         """Classify this tick's measured positions; return the state and the pattern to send.
 
         Parameters
@@ -380,6 +432,10 @@ class FormationClassifier:
             Measured drone positions [m; world]; NaN rows are left out of the metric.
         hand_pos_m : ndarray, shape (3,), optional
             Hand position, for ``include_hand_links``.
+        push_xy_m : ndarray, shape (2,), optional
+            The formation's centroid displacement by the obstacles this tick [m; world x-y].
+        hand_yaw_rad : float
+            The hand's yaw (the heading for the side, unless ``operator_facing_deg`` is set).
         """
         metric = self.metric_m(drone_pos_m, hand_pos_m)
         valid = math.isfinite(metric)
@@ -398,11 +454,23 @@ class FormationClassifier:
         else:
             deviation_pct, rate = math.nan, math.nan
             shape, trend = self._shape_out.value, self._trend_out.value
+        lateral = self._lateral_m(push_xy_m, hand_yaw_rad)
+        side = self._side_out.update(time_s, self._side.classify(lateral))
         return FormationState(metric, self.nominal_m, deviation_pct, rate, shape, trend,
-                              self._emit(time_s, shape, trend), valid)
+                              self._emit(time_s, shape, trend, side), valid, side, lateral)
 
-    def _emit(self, time_s: float, shape: Shape, trend: Trend) -> int | None:
-        wanted = self._pattern_of[shape, trend]
+    def _lateral_m(self, push_xy_m: np.ndarray | None, hand_yaw_rad: float) -> float:
+        """The push across the heading, positive to the left [m]."""
+        if push_xy_m is None:
+            return 0.0
+        left = self._facing_left
+        if left is None:
+            yaw = hand_yaw_rad if math.isfinite(hand_yaw_rad) else 0.0
+            left = (-math.sin(yaw), math.cos(yaw))
+        return float(push_xy_m[0] * left[0] + push_xy_m[1] * left[1])
+
+    def _emit(self, time_s: float, shape: Shape, trend: Trend, side: Side = Side.NONE) -> int | None:
+        wanted = self._pattern_of[shape, trend, side]
         refresh = self.params.refresh_s
         due = refresh > 0 and wanted != PatternId.NONE and time_s - self._emitted_at_s >= refresh
         if wanted == self._emitted and not due:

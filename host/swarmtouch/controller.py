@@ -5,8 +5,9 @@ the hand's velocity, the formation stretches along the motion when pulled, displ
 the distance from the hand) is defined in :mod:`swarmtouch.goals`.
 
 Per tick (:meth:`FormationController.step`): hand velocity estimate -> impedance links (exact
-discretisation, limit without wind-up) -> goals -> safety (finite, geofence, separation, step) ->
-formation state and glove pattern from the measured positions.
+discretisation, limit without wind-up) -> goals -> obstacles (:mod:`swarmtouch.obstacles`: round
+them, never through) -> safety (finite, geofence, separation, step) -> formation state (shape,
+trend, and the side the obstacles pushed it to) and glove pattern from the measured positions.
 
 The per-tick records (:class:`ControllerTick` and what it holds) are snapshots for the caller to
 read and log, never written again by the controller. They are plain slotted dataclasses rather
@@ -16,7 +17,7 @@ than frozen ones because building a frozen dataclass costs about 2 us more, five
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -28,6 +29,8 @@ from swarmtouch.formation import Formation, formation_from_mapping
 from swarmtouch.goals import GoalComposer
 from swarmtouch.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
 from swarmtouch.impedance import ImpedanceBank
+from swarmtouch.obstacles import AvoidanceParams, ObstacleAvoider, ObstacleField, ObstaclePush, ObstacleSpec
+from swarmtouch.obstacle_field import obstacles_from_config
 from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_positive, read_toml, require_mapping
 from swarmtouch.safety import GoalGuard, SafetyFlags, SafetyParams
 
@@ -61,6 +64,9 @@ class ControllerParams(ParamSet):
         Goal limits (``[controller.safety]``).
     classifier : ClassifierParams
         Formation state and patterns (``[controller.classifier]``).
+    obstacles : AvoidanceParams
+        Obstacle margin and avoidance (``[controller.obstacles]``; the obstacles themselves are
+        the config's ``[[obstacles]]``).
     """
 
     config_path: ClassVar[str] = "controller"
@@ -73,6 +79,7 @@ class ControllerParams(ParamSet):
     hand: HandVelocityParams = field(default_factory=HandVelocityParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     classifier: ClassifierParams = field(default_factory=ClassifierParams)
+    obstacles: AvoidanceParams = field(default_factory=AvoidanceParams)
 
     def __post_init__(self) -> None:
         check_positive("tick_s", self.tick_s)
@@ -119,7 +126,7 @@ class ControllerTick:
     goals_m : ndarray, shape (n_drones, 3)
         Goals to send [m; world], safe (finite, inside the geofence, rate-limited).
     raw_goals_m : ndarray, shape (n_drones, 3)
-        Goals before the safety layer [m; world] (may hold NaN).
+        Goals of the formation, before the obstacles and the safety layer [m; world] (may hold NaN).
     hand : HandEstimate
         Hand position and velocity as used this tick.
     links : LinkTerms
@@ -127,7 +134,11 @@ class ControllerTick:
     safety : SafetyFlags
         What the safety layer did, per drone.
     formation : FormationState
-        Shape, trend, metric and the glove pattern to send (or None).
+        Shape, trend, side, metric and the glove pattern to send (or None).
+    obstacles : ObstaclePush
+        Which obstacle moved which drone's goal, and by how much.
+    obstacle_names : tuple of str
+        Names of the obstacles (:attr:`ObstaclePush.obstacle` indexes them).
     """
 
     time_s: float
@@ -138,6 +149,8 @@ class ControllerTick:
     links: LinkTerms
     safety: SafetyFlags
     formation: FormationState
+    obstacles: ObstaclePush
+    obstacle_names: tuple[str, ...] = ()
 
     def __iter__(self) -> Iterator[Any]:
         return iter((self.goals_m, self.safety, self.formation))
@@ -167,6 +180,9 @@ class ControllerTick:
             "rate_pct_per_s": f.rate_pct_per_s,
             "shape": f.shape.value,
             "trend": f.trend.value,
+            "side": f.side.value,
+            "obstacle": [None if k < 0 else self.obstacle_names[k] for k in self.obstacles.obstacle.tolist()],
+            "obstacle_push_m": self.obstacles.push_m.tolist(),
             "pattern": None if f.pattern is None else int(f.pattern),
         }
 
@@ -182,6 +198,8 @@ class FormationController:
         Everything else.
     initial_goals_m : array_like, shape (n_drones, 3), optional
         Safe goals to start from; default: the drone positions given to the first :meth:`step`.
+    obstacles : sequence of ObstacleSpec
+        Obstacles to fly round (the config's ``[[obstacles]]``).
 
     Raises
     ------
@@ -190,7 +208,7 @@ class FormationController:
     """
 
     def __init__(self, formation: Formation, params: ControllerParams = ControllerParams(),
-                 initial_goals_m=None) -> None:
+                 initial_goals_m=None, obstacles: Sequence[ObstacleSpec] = ()) -> None:
         self.formation = formation
         self.params = params
         self.bank = ImpedanceBank([link.impedance for link in formation.links], params.tick_s)
@@ -201,15 +219,20 @@ class FormationController:
         self._model_time_s = math.nan
         self.composer = GoalComposer(formation, params.parent_positions)
         self._yaw0_rad = math.nan
+        self.obstacle_field = ObstacleField(obstacles, params.obstacles.margin_m)
+        self.avoider = ObstacleAvoider(self.obstacle_field, params.obstacles, params.safety.max_goal_step_m,
+                                       formation.n_drones)
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any] | str | Path) -> FormationController:
         """A controller from a config with ``[formation]`` and ``[controller]`` tables (see
         :func:`load_controller_config`)."""
-        formation, params = load_controller_config(config)
-        return cls(formation, params)
+        document = read_toml(config) if isinstance(config, (str, Path)) else config
+        formation, params = load_controller_config(document)
+        return cls(formation, params, obstacles=obstacles_from_config(document.get("obstacles")))
 
-    def step(self, time_s: float, hand_pose: HandPose | None, drone_positions_m) -> ControllerTick:
+    def step(self, time_s: float, hand_pose: HandPose | None, drone_positions_m,
+             obstacle_positions_m: Mapping[str, Any] | None = None) -> ControllerTick:
         """Run one control tick.
 
         Parameters
@@ -222,6 +245,9 @@ class FormationController:
             Measured drone positions [m; world], rows in :attr:`Formation.drones` order; a row
             with NaN marks a drone not tracked this tick (so does a position far outside the
             geofence, see :attr:`SafetyParams.position_margin_m`).
+        obstacle_positions_m : mapping, optional
+            This frame's positions of tracked obstacles, ``{body: (x, y, z)}`` [m; world] (a
+            body missing keeps its last position).
 
         Returns
         -------
@@ -263,10 +289,14 @@ class FormationController:
         else:
             # No hand frame yet: nothing to follow, so every drone holds its goal.
             raw = np.full((n, 3), np.nan)
-        goals, flags = self._guard.apply(raw, missing)
-        state = self.classifier.update(time_s, measured, hand.pos_m)
+        if obstacle_positions_m is not None:
+            self.obstacle_field.update_bodies(obstacle_positions_m)
+        avoided, pushed = self.avoider.apply(raw, self._guard.last_goals_m, hand.vel_mps)
+        goals, flags = self._guard.apply(avoided, missing)
+        state = self.classifier.update(time_s, measured, hand.pos_m, pushed.mean_push_xy_m(), hand.yaw_rad)
         links = LinkTerms(force, bank.pos_m, bank.vel_mps, bank.limited)
-        return ControllerTick(time_s, advanced, goals, raw, hand, links, flags, state)
+        return ControllerTick(time_s, advanced, goals, raw, hand, links, flags, state, pushed,
+                              self.obstacle_field.names)
 
     def _start(self, time_s: float, pos: np.ndarray) -> None:
         initial = pos if self._initial_goals is None else self._initial_goals

@@ -230,7 +230,7 @@ def emit(spec: Spec, banner: str) -> str:
 
     out += ["/// Built-in pattern ids; custom slot s plays as CUSTOM_PATTERN_BASE + s.", "namespace pattern_id {",
             "constexpr uint8_t NONE = 0;"]
-    out += [f"constexpr uint8_t {p.name} = {p.id};  ///< {p.state}, {p.trend}" for p in spec.patterns]
+    out += [f"constexpr uint8_t {p.name} = {p.id};  ///< {p.describe}" for p in spec.patterns]
     out += ["/// Pattern id reported in Status while a TestMotor command plays.", "constexpr uint8_t TEST_MOTOR = 255;",
             "}  // namespace pattern_id", ""]
 
@@ -266,7 +266,7 @@ def emit(spec: Spec, banner: str) -> str:
     first = 0
     index_rows = []
     for p in spec.patterns:
-        out.append(f"    // {p.name}: {p.state}, {p.trend}")
+        out.append(f"    // {p.name}: {p.describe}")
         for s in p.steps:
             out.append(f"    {{{{{', '.join(map(str, s.levels))}}}, {s.duration_ms}, {s.gap_ms}}},")
         index_rows.append(f"    {{pattern_id::{p.name}, {first}, {len(p.steps)}}},")

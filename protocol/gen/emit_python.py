@@ -158,20 +158,23 @@ def emit(spec: Spec, banner: str) -> str:
     out += [
         "@dataclass(frozen=True)",
         "class BuiltinPattern:",
-        '    """A built-in pattern as the firmware plays it: formation state, trend and steps."""',
+        '    """A built-in pattern as the firmware plays it: formation state, trend, steps, and the side',
+        '    the obstacles pushed the formation to ("none" for the paper\'s six)."""',
         "",
         "    id: int",
         "    name: str",
         "    state: str",
         "    trend: str",
         "    steps: tuple[Step, ...]",
+        '    side: str = "none"',
         "",
         "",
         "BUILTIN_PATTERNS: dict[str, BuiltinPattern] = {",
     ]
     for p in spec.patterns:
         steps = ", ".join(f"Step({s.levels!r}, {s.duration_ms}, {s.gap_ms})" for s in p.steps)
-        out.append(f"    {p.name!r}: BuiltinPattern({p.id}, {p.name!r}, {p.state!r}, {p.trend!r}, ({steps},)),")
+        side = "" if p.side == "none" else f", {p.side!r}"
+        out.append(f"    {p.name!r}: BuiltinPattern({p.id}, {p.name!r}, {p.state!r}, {p.trend!r}, ({steps},){side}),")
     out += ["}", "", ""]
 
     for m in spec.all_messages:

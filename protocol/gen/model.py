@@ -160,6 +160,12 @@ class Pattern:
     state: str
     trend: str
     steps: tuple[PatternStep, ...]
+    side: str = "none"
+
+    @property
+    def describe(self) -> str:
+        """'contracted, decreasing' or 'contracted, left'."""
+        return f"{self.state}, {self.side if self.side != 'none' else self.trend}"
 
 
 @dataclass(frozen=True)
@@ -352,6 +358,9 @@ def _parse_patterns(raw, constants, fingers, levels) -> tuple[Pattern, ...]:
             raise SpecError(f"{pw}.state: must be 'contracted' or 'extended', not '{state}'")
         if trend not in ("increasing", "constant", "decreasing"):
             raise SpecError(f"{pw}.trend: must be 'increasing', 'constant' or 'decreasing', not '{trend}'")
+        side = entry.get("side", "none")
+        if side not in ("left", "right", "none"):
+            raise SpecError(f"{pw}.side: must be 'left', 'right' or 'none', not '{side}'")
         raw_steps = _require(entry, "steps", pw, list)
         if not 1 <= len(raw_steps) <= constants["max_steps"]:
             raise SpecError(f"{pw}: {len(raw_steps)} steps; a pattern has 1..max_steps ({constants['max_steps']})")
@@ -374,7 +383,7 @@ def _parse_patterns(raw, constants, fingers, levels) -> tuple[Pattern, ...]:
                 raise SpecError(f"{sw}.duration_ms: a step must vibrate for at least 1 ms")
             levels_per_finger = tuple(level.value if f.number in numbers else 0 for f in fingers)
             steps.append(PatternStep(levels_per_finger, duration, gap))
-        out.append(Pattern(pid, name, state, trend, tuple(steps)))
+        out.append(Pattern(pid, name, state, trend, tuple(steps), side))
     for attr in ("id", "name"):
         values = [getattr(p, attr) for p in out]
         dups = {v for v in values if values.count(v) > 1}

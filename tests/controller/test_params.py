@@ -59,8 +59,8 @@ def test_unknown_keys_are_rejected_listing_the_known_ones(cls):
     ({"classifier": {"metric": "area"}}, r"controller\.classifier\.metric: must be one of 'mean_link_length', 'span'"),
     ({"classifier": {"shape_hysteresis_pct": 20}}, r"controller\.classifier\.shape_hysteresis_pct: must be smaller"),
     ({"classifier": {"span_drones": ["cf1"]}}, r"controller\.classifier\.span_drones: must have 2 items"),
-    ({"classifier": {"patterns": {"extended_rising": "EI"}}},
-     r"controller\.classifier\.patterns\.extended_rising: unknown key; did you mean 'extended_increasing'\?"),
+    ({"classifier": {"patterns": {"extended_increasng": "EI"}}},
+     r"controller\.classifier\.patterns\.extended_increasng: unknown key; did you mean 'extended_increasing'\?"),
     ({"classifier": {"patterns": {"extended_increasing": "XX"}}},
      r"controller\.classifier\.patterns\.extended_increasing: unknown pattern 'XX'; use one of CD, CI, CC, ED, EI, EC"),
 ])

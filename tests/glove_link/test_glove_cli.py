@@ -41,7 +41,10 @@ def test_patterns_lists_every_builtin_with_its_steps(capsys):
     assert swarmtouch("glove", "patterns") == 0
     out = capsys.readouterr().out
     for name in protocol.BUILTIN_PATTERNS:
-        assert re.search(rf"^  {name} \(id \d\)", out, re.M)
+        assert re.search(rf"^  {name} \(id \d+\)", out, re.M)
+    # The obstacle side patterns: "left" on thumb and index, "right" on ring and little.
+    assert re.search(r"^  CL \(id 7\)  contracted constant   left   1:mid 300/600 ms  \|  2:mid", out, re.M)
+    assert re.search(r"^  ER \(id 10\)  extended   constant   right  3:mid 300/600 ms  \|  4:mid", out, re.M)
     assert "3:low 200/600 ms  |  2:mid 4:mid 300/600 ms  |  1:high 5:high 300/600 ms" in out  # EI
 
 

@@ -65,7 +65,17 @@ def test_a_custom_pattern_named_like_a_builtin_is_refused():
 def test_more_than_nine_patterns_need_their_own_keys():
     many = parse_custom_patterns({"patterns": [{"slot": s, "name": f"n{s}", "steps": [{"fingers": [3], "level": "low"}]}
                                                for s in range(protocol.MAX_CUSTOM_PATTERNS)]})
-    names = [*protocol.BUILTIN_PATTERNS, *(p.name for p in many)]
+    paper_six = [name for name, p in protocol.BUILTIN_PATTERNS.items() if p.side == "none"]
+    names = [*paper_six, *(p.name for p in many)]
     with pytest.raises(StudyPatternError, match="need --keys"):
         study_patterns(names, many)
     assert len(study_patterns(names, many, keys="abcdefghij")) == 10
+
+
+def test_default_study_is_the_papers_six_and_side_patterns_are_chosen_by_name():
+    assert [p.name for p in study_patterns(None)] == ["CD", "CI", "CC", "ED", "EI", "EC"]
+    sides = study_patterns(["CL", "CR", "EL", "ER"])
+    assert [p.key for p in sides] == ["1", "2", "3", "4"]
+    assert [p.description for p in sides] == ["contracted, pushed left", "contracted, pushed right",
+                                              "extended, pushed left", "extended, pushed right"]
+    assert sides[0].steps == protocol.BUILTIN_PATTERNS["CL"].steps

@@ -138,9 +138,11 @@ def run_patterns(args: argparse.Namespace) -> int:
                 print(f"    {{ levels = [{levels}], duration_ms = {s.duration_ms}, gap_ms = {s.gap_ms} }},")
             print("]")
         return 0
-    print("Built-in patterns (finger:level per step, then on-time / gap; fingers 1 thumb .. 5 little):")
+    print("Built-in patterns (finger:level per step, then on-time / gap; fingers 1 thumb .. 5 little; side: where "
+          "obstacles pushed the formation, left = thumb and index, right = ring and little):")
     for p in patterns:
-        print(f"  {p.name} (id {p.id})  {p.state:<10} {p.trend:<10}  " + "  |  ".join(map(describe_step, p.steps)))
+        print(f"  {p.name} (id {p.id})  {p.state:<10} {p.trend:<10} {p.side:<5}  "
+              + "  |  ".join(map(describe_step, p.steps)))
     levels = ", ".join(f"{lv.name} {lv.frequency_hz} Hz (duty {lv.default_duty})" for lv in protocol.LEVELS if lv.value)
     print(f"Levels: {levels}.")
     print(f"Custom slots custom0..custom{protocol.MAX_CUSTOM_PATTERNS - 1}: `swarmtouch glove define FILE`.")

@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     print("\nBuilt-in patterns (finger:level per step, then on-time / gap):")
     for p in protocol.BUILTIN_PATTERNS.values():
         steps = "  |  ".join(f"{_finger_levels(s.levels)} {s.duration_ms}/{s.gap_ms} ms" for s in p.steps)
-        print(f"  {p.name}  {p.state:10s} {p.trend:10s}  {steps}")
+        print(f"  {p.name}  {p.state:10s} {p.trend:10s} {p.side:5s}  {steps}")
     print("\nMessages:")
     for cls in protocol.MESSAGES_BY_NAME.values():
         kind = "universal " if cls.UNIVERSAL else ""

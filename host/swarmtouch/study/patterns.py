@@ -2,7 +2,8 @@
 
 ::
 
-    patterns = study_patterns(None)                                  # the six built-ins, keys 1..6
+    patterns = study_patterns(None)                                  # the paper's six, keys 1..6
+    patterns = study_patterns(["CL", "CR", "EL", "ER"])              # the obstacle side patterns
     patterns = study_patterns(["CD", "EI"], keys="fj")               # a subset, on keys f and j
     patterns = study_patterns(None, load_custom_patterns("new.toml"))  # every pattern of a file
 """
@@ -97,7 +98,8 @@ def study_patterns(names: Sequence[str] | None, custom: Sequence[CustomPattern] 
     ----------
     names : sequence of str, optional
         Built-in names ("CD"), names from the custom file ("EI-stronger") or custom slots
-        ("custom0"). By default every custom pattern when ``custom`` is given, else every built-in.
+        ("custom0"). By default every custom pattern when ``custom`` is given, else the paper's six
+        built-ins (the obstacle side patterns ``CL CR EL ER`` are chosen by name).
     custom : sequence of CustomPattern
         Patterns of a custom pattern file (they are uploaded to the glove before the study).
     keys : str, optional
@@ -110,7 +112,8 @@ def study_patterns(names: Sequence[str] | None, custom: Sequence[CustomPattern] 
     """
     by_name: dict[str, tuple[int, tuple[Step, ...], str, int | None]] = {}
     for p in sorted(BUILTIN_PATTERNS.values(), key=lambda p: p.id):
-        by_name[p.name.upper()] = (p.id, p.steps, f"{p.state}, {p.trend}", None)
+        described = f"{p.state}, {p.trend}" if p.side == "none" else f"{p.state}, pushed {p.side}"
+        by_name[p.name.upper()] = (p.id, p.steps, described, None)
     custom_names = []
     for c in custom:
         if c.name.upper() in by_name:
@@ -121,7 +124,8 @@ def study_patterns(names: Sequence[str] | None, custom: Sequence[CustomPattern] 
         by_name[c.name.upper()] = entry
         custom_names.append(c.name)
     if names is None:
-        names = custom_names or [p.name for p in sorted(BUILTIN_PATTERNS.values(), key=lambda p: p.id)]
+        names = custom_names or [p.name for p in sorted(BUILTIN_PATTERNS.values(), key=lambda p: p.id)
+                                 if p.side == "none"]
     if len(names) < 2:
         raise StudyPatternError(f"{len(names)} pattern(s): a recognition study needs at least two, "
                                 "e.g. --patterns CD,EI")
