@@ -291,12 +291,37 @@ class FormationController:
             raw = np.full((n, 3), np.nan)
         if obstacle_positions_m is not None:
             self.obstacle_field.update_bodies(obstacle_positions_m)
-        avoided, pushed = self.avoider.apply(raw, self._guard.last_goals_m, hand.vel_mps)
+        last = self._guard.last_goals_m
+        avoided, pushed = self.avoider.apply(raw, last, hand.vel_mps)
         goals, flags = self._guard.apply(avoided, missing)
+        if len(self.obstacle_field) and flags.separation_pushed.any():
+            goals = self._keep_out_beats_separation(goals, avoided, last, flags)
         state = self.classifier.update(time_s, measured, hand.pos_m, pushed.mean_push_xy_m(), hand.yaw_rad)
         links = LinkTerms(force, bank.pos_m, bank.vel_mps, bank.limited)
         return ControllerTick(time_s, advanced, goals, raw, hand, links, flags, state, pushed,
                               self.obstacle_field.names)
+
+    def _keep_out_beats_separation(self, goals: np.ndarray, avoided: np.ndarray, last: np.ndarray,
+                                   flags: SafetyFlags) -> np.ndarray:
+        """Undo a separation push that moved a goal into a keep-out circle.
+
+        The avoided goal's walk from the last safe goal is clear of every keep-out circle, so its
+        first ``max_goal_step_m`` is too: that is the goal instead, and the drone is flagged
+        ``too_close`` (the runtime reacts to that). Measured on the shared flights without this:
+        the push ate up to 2 cm of the 10 cm margin, with drones squeezed between two obstacles.
+        """
+        field = self.obstacle_field
+        inside = field.inside(goals, field.keep_out_m - 1e-3).any(axis=1) & flags.separation_pushed
+        if not inside.any():
+            return goals
+        step = np.where(np.isfinite(avoided), avoided, last) - last
+        length = np.sqrt((step ** 2).sum(axis=1, keepdims=True))
+        limit = self.params.safety.max_goal_step_m
+        fallback = last + step * np.minimum(1.0, limit / np.maximum(length, 1e-12))
+        goals = np.where(inside[:, None], fallback, goals)
+        self._guard.last_goals_m = goals
+        flags.too_close = flags.too_close | inside
+        return goals
 
     def _start(self, time_s: float, pos: np.ndarray) -> None:
         initial = pos if self._initial_goals is None else self._initial_goals

@@ -12,7 +12,9 @@ the drone's last safe goal and never enters a keep-out circle:
    *along* it (an arc, never a chord through it) towards the raw goal's bearing, and straight on
    from the tangent point once the raw goal can be seen. A raw goal inside the circle thus ends on
    the boundary at its bearing, reached in small steps (the authors' code jumps there, and flips
-   to the far side when the goal crosses the centre).
+   to the far side when the goal crosses the centre); within half the radius of the centre,
+   where the bearing is mostly noise, the slide slows with the square of the goal's distance
+   from the centre (1 cm of noise at the centre moves it 0.15 mm a tick, not a random walk).
 3. Which way round (the *side*) is the shorter arc, unless the raw goal sits almost diametrically
    opposite (within ``side_hysteresis_deg`` of it), where the shorter arc would flip from tick to
    tick: there the drone keeps the side it has; a new contact there takes the side another drone
@@ -301,6 +303,9 @@ class ObstacleAvoider:
             if togo > TWO_PI - 1e-9:
                 togo = 0.0
             arc = min(togo, budget / R)
+            if not goal_outside:
+                # Near the centre the goal's bearing is noise: slide slower the deeper it sits.
+                arc = min(arc, budget / R * (dist_g / (0.5 * R)) ** 2)
             end, blocker = self._arc_end(z, k, phi_p, side, arc)
             phi = phi_p + side * end
             px, py = cx + R * math.cos(phi), cy + R * math.sin(phi)
