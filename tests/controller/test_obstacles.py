@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from swarmtouch.classifier import Side
-from swarmtouch.controller import ControllerParams, FormationController
+from swarmtouch.controller import ControllerParams, FormationController, load_controller_config
 from swarmtouch.formation import triangle
 from swarmtouch.hand_velocity import HandPose
 from swarmtouch.obstacle_field import ObstacleField, ObstacleSpec, read_obstacles_csv
 from swarmtouch.obstacles import AvoidanceParams, ObstacleAvoider
+from swarmtouch.paramsets import ConfigError
 from swarmtouch.protocol import BUILTIN_PATTERNS
 from swarmtouch_sim.data import flight_obstacle_paths
 
@@ -184,3 +185,72 @@ def test_the_tick_record_says_which_obstacle_pushed_which_drone_and_by_how_much(
     assert record["obstacle"][0] == "post" and record["obstacle"][1] is None
     assert record["obstacle_push_m"][0] == pytest.approx(0.5 - STEP_M) and record["obstacle_push_m"][1] == 0.0
     assert record["side"] in ("left", "right", "none")
+
+
+@pytest.mark.parametrize("entries, message", [
+    ([{"name": "a", "radius_m": 0.27}], r"obstacles\[0\]\.center_m: give exactly one of center_m"),
+    ([{"name": "a", "radius_m": 0.27, "center_m": [0, 0], "body": "b"}], r"obstacles\[0\]\.center_m: give exactly one"),
+    ([{"name": "a", "radius_m": -1, "center_m": [0, 0]}], r"obstacles\[0\]\.radius_m: must be > 0"),
+    ([{"name": "a", "radius_m": 0.2, "center_m": [0, 0, 1]}], r"obstacles\[0\]\.center_m: must have 2 items"),
+    ([{"name": "a", "radius_m": 0.2, "centre_m": [0, 0]}], r"obstacles\[0\]\.centre_m: unknown key; did you mean 'center_m'"),
+    ([{"name": "a", "radius_m": 0.2, "center_m": [0, 0]}, {"name": "a", "radius_m": 0.2, "body": "o"}],
+     r"obstacles\[1\]\.name: 'a' is used twice"),
+    ({"name": "a"}, r"obstacles: must be an array of tables"),
+])
+def test_bad_obstacles_config_names_the_key_and_the_fix(entries, message):
+    with pytest.raises(ConfigError, match=message):
+        FormationController.from_config({"formation": {"builtin": "triangle"}, "obstacles": entries})
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"margin_m": -0.1}, r"controller\.obstacles\.margin_m: must be >= 0"),
+    ({"side_hysteresis_deg": 95.0}, r"controller\.obstacles\.side_hysteresis_deg: must be below 90"),
+    ({"margin": 0.1}, r"controller\.obstacles\.margin: unknown key; did you mean 'margin_m'"),
+])
+def test_bad_avoidance_parameters_name_the_key_and_the_fix(table, message):
+    with pytest.raises(ConfigError, match=message):
+        load_controller_config({"formation": {"builtin": "triangle"}, "controller": {"obstacles": table}})
+
+
+def test_obstacles_from_a_config_reach_the_controller():
+    controller = FormationController.from_config({
+        "formation": {"builtin": "triangle"},
+        "controller": {"obstacles": {"margin_m": 0.15}, "classifier": {"operator_facing_deg": 90.0,
+                                                                        "patterns": {"contracted_left": "custom:1"}}},
+        "obstacles": [{"name": "pillar", "center_m": [1.0, 2.0], "radius_m": 0.3, "height_m": 2.0},
+                      {"name": "box", "body": "obstacle3", "radius_m": 0.27}],
+    })
+    field = controller.obstacle_field
+    assert field.names == ("pillar", "box") and field.bodies == ("obstacle3",)
+    assert field.keep_out_m == pytest.approx([0.45, 0.42])
+    assert field.tops_m[0] == 2.0 and math.isinf(field.tops_m[1])
+
+
+def test_an_obstacle_csv_row_that_is_not_numbers_names_the_line(tmp_path):
+    path = tmp_path / "obstacles.csv"
+    path.write_text("name,x_m,y_m\npost,1.0,2.0\nbad,one,2.0\n")
+    with pytest.raises(ConfigError, match=r"obstacles\.csv: line 3: .* each row needs name,x_m,y_m"):
+        read_obstacles_csv(path)
+    path.write_text("name,x_m,y_m,radius_m\npost,1.0,2.0,0.1\n")
+    assert read_obstacles_csv(path)[0] == ObstacleSpec("post", 0.1, (1.0, 2.0))
+
+
+def test_side_is_debounced_relative_to_the_heading_and_selects_the_side_pattern():
+    from swarmtouch.classifier import ClassifierParams, FormationClassifier, PatternMap
+
+    formation = triangle()
+    contracted = formation.nominal_m * 0.8  # 20 % short: contracted
+    facing_y = ClassifierParams(operator_facing_deg=90.0)  # facing +y: left is -x
+    classifier = FormationClassifier(formation, facing_y)
+    states = [classifier.update(k / 80.0, contracted, None, np.array([-0.03, 0.0])) for k in range(80)]
+    assert states[5].side is Side.NONE, "reported before min_hold_s"
+    assert states[-1].side is Side.LEFT and states[-1].side_push_m == pytest.approx(0.03)
+    assert BUILTIN_PATTERNS["CL"].id in [s.pattern for s in states]
+    # Without a configured facing, the hand's yaw is the heading: yaw 0 faces +x, so +y is left.
+    by_hand = FormationClassifier(formation, ClassifierParams())
+    right = [by_hand.update(k / 80.0, contracted, None, np.array([0.0, -0.02]), 0.0) for k in range(80)]
+    assert right[-1].side is Side.RIGHT and BUILTIN_PATTERNS["CR"].id in [s.pattern for s in right]
+    # A side mapped to "none" leaves the trend's pattern.
+    plain = FormationClassifier(formation, ClassifierParams(patterns=PatternMap(contracted_left="none")))
+    sent = [plain.update(k / 80.0, contracted, None, np.array([0.0, 0.05]), 0.0).pattern for k in range(80)]
+    assert BUILTIN_PATTERNS["CL"].id not in sent and BUILTIN_PATTERNS["CC"].id in sent
