@@ -10,6 +10,11 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 - ``kill-drone I``: drone I stops answering its link (fault tests);
 - ``kill-glove``: the XBee emulator stops delivering (fault tests);
 - ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
+
+With ``--obstacles FILE.csv`` (``name,x_m,y_m[,z_m,radius_m,height_m]``, e.g. a shared flight's
+``obstacles.csv``) the fake Motive also streams every obstacle as a rigid body of its name, and
+``truth.csv`` flags, per drone and sample, a *collision*: the drone's true position inside an
+obstacle's cylinder (``<drone>_collision``, the obstacle's index + 1, 0 for none).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 
 from swarmtouch.formation import formation_from_mapping
 from swarmtouch.mocap.trajectory import Looped, Pose, SweepTrajectory, hand_trajectory
+from swarmtouch.obstacle_field import ObstacleField, read_obstacles_csv
 from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig
 from swarmtouch_sim.mocap.server import FakeMotiveConfig, FakeMotiveServer
 from swarmtouch_sim.swarm.config import SwarmConfig
@@ -48,6 +54,11 @@ def formation_table(spec: str) -> dict:
     if size:
         raise ValueError(f"formation {spec!r}: use rhombus, triangle, line:N or grid:RxC")
     return {"builtin": kind}
+
+
+def _obstacle_marker_z(spec) -> float:
+    """Where a tracked obstacle's markers sit: halfway up (1 m for one that reaches the ceiling)."""
+    return 1.0 if spec.height_m is None else spec.height_m / 2.0
 
 
 def demo_sweep(peak_speed_mps: float = 1.5) -> Looped:
@@ -172,11 +183,13 @@ class SimWorld:
         ``"xbee"`` (glove emulator behind the XBee emulator), ``"serial"`` or None.
     noise_m : float
         Motion-capture position noise (standard deviation) [m].
+    obstacles : str or Path, optional
+        An obstacle CSV: streamed as rigid bodies, and drones inside a cylinder flagged as collisions.
     """
 
     def __init__(self, *, formation: str = "rhombus", hand: str = "sweep", peak_speed_mps: float = 1.5,
                  mocap_rate_hz: float = 80.0, natnet_version: tuple[int, int] = (4, 1), glove: str | None = "xbee",
-                 noise_m: float = 0.0) -> None:
+                 noise_m: float = 0.0, obstacles: str | Path | None = None) -> None:
         self.formation = formation_from_mapping(formation_table(formation), "formation")
         inner = demo_sweep(peak_speed_mps) if hand == "sweep" else hand_trajectory(
             hand, peak_speed_mps=peak_speed_mps, center_m=HAND_START_M, loop=True)
@@ -186,7 +199,11 @@ class SimWorld:
         start[:, 2] = 0.0
         self.swarm = SimulatedSwarm(SwarmConfig(n_drones=self.formation.n_drones, base_port=0,
                                                 initial_positions_m=tuple(map(tuple, start.tolist()))))
-        self.scene = MocapScene(self.hand, extra_bodies=self.swarm.body_poses,
+        self.obstacles = ObstacleField(read_obstacles_csv(obstacles) if obstacles else (), 0.0)
+        self._obstacle_bodies = {o.name: ((*o.center_m, _obstacle_marker_z(o)), (0.0, 0.0, 0.0, 1.0))
+                                 for o in self.obstacles.specs}
+        self.collisions = 0
+        self.scene = MocapScene(self.hand, extra_bodies=self._bodies,
                                 config=SceneConfig(position_noise_m=noise_m) if noise_m else None)
         # No marker stream: the runtime reads rigid bodies only, and (as the README advises for
         # Motive) markers would quadruple the natnet decode cost of a large swarm.
@@ -197,6 +214,12 @@ class SimWorld:
         self._truth: list[list[float]] = []
         self._truth_lock = threading.Lock()
 
+    def _bodies(self) -> dict:
+        poses = self.swarm.body_poses()
+        if self._obstacle_bodies:
+            poses.update(self._obstacle_bodies)
+        return poses
+
     def start(self) -> dict:
         """Start everything; returns how to reach it (URIs, ``[mocap]`` settings, ``[glove]`` settings)."""
         self.swarm.start()
@@ -204,15 +227,23 @@ class SimWorld:
         self.server.start()
         info = {"uris": list(self.swarm.uris), "mocap": self.server.natnet_source_settings(),
                 "drones": list(self.formation.drones), "formation": self.formation_spec, "glove": None}
+        info["obstacles"] = [{"name": o.name, "radius_m": o.radius_m, "height_m": o.height_m}
+                             for o in self.obstacles.specs]
         if self.glove_kind is not None:
             self.glove = SimGlove(self.glove_kind)
             info["glove"] = self.glove.settings
         return info
 
     def _record_truth(self, state) -> None:
+        pos = np.asarray(state.pos_m)
+        collision = np.zeros(len(pos))
+        if len(self.obstacles):
+            inside = self.obstacles.inside(pos)
+            collision = np.where(inside.any(axis=1), inside.argmax(axis=1) + 1, 0)
         with self._truth_lock:
-            self._truth.append([state.t_s, *np.asarray(state.pos_m).ravel().tolist(),
-                                *np.asarray(state.crashed, float).tolist()])
+            self.collisions += int(np.count_nonzero(collision))
+            self._truth.append([state.t_s, *pos.ravel().tolist(), *np.asarray(state.crashed, float).tolist(),
+                                *np.asarray(collision, float).tolist()])
 
     def command(self, line: str) -> str:
         """Carry out one stdin command; returns a reply line."""
@@ -236,7 +267,8 @@ class SimWorld:
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
             names = self.formation.drones
-            header = ["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
+            header = (["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
+                      + [f"{n}_collision" for n in names])
             with self._truth_lock:
                 rows = list(self._truth)
             with open(out / "truth.csv", "w") as f:
@@ -258,12 +290,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--glove", choices=("xbee", "serial", "none"), default="xbee")
     parser.add_argument("--noise", type=float, default=0.0, help="mocap position noise [m]")
     parser.add_argument("--out", type=Path, help="where to write truth.csv and the glove's motor events on quit")
+    parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m,...): streamed as bodies, "
+                        "drones inside flagged as collisions")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the world ends on "quit" (or its stdin closing)
     major, minor = (int(p) for p in args.natnet.split("."))
     world = SimWorld(formation=args.formation, hand=args.hand, peak_speed_mps=args.peak_speed,
                      mocap_rate_hz=args.mocap_rate, natnet_version=(major, minor),
-                     glove=None if args.glove == "none" else args.glove, noise_m=args.noise)
+                     glove=None if args.glove == "none" else args.glove, noise_m=args.noise, obstacles=args.obstacles)
     try:
         print(json.dumps(world.start()), flush=True)
         for line in sys.stdin:

@@ -19,6 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="sweep (paper, back and forth), figure8, hold, or a recorded hand CSV")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak speed of synthetic hands [m/s]")
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
+    parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
     parser.set_defaults(func=run)
 
@@ -31,11 +32,23 @@ def run(args: argparse.Namespace) -> int:
     print("swarmtouch demo: simulated swarm + fake Motive + glove emulator, flown through cflib, natnet "
           "and digi-xbee\n")
     result, _ = run_demo(guidance_s=args.guidance, hand=args.hand, peak_speed_mps=args.peak_speed,
-                         glove=not args.no_glove, run_root=args.runs)
+                         glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
     print()
     print(describe(result.summary))
     if result.summary.get("guidance_s"):
         plots = plot_run(result.run_dir)
         print(f"figures: {plots[0].parent}")
     print(f"run directory: {result.run_dir}")
-    return 0 if result.ok else 1
+    collisions = _obstacle_collisions(result.run_dir / "world_truth.csv") if args.obstacles else 0
+    if args.obstacles:
+        print(f"obstacle collisions (the world's flags): {collisions}")
+    return 0 if result.ok and not collisions else 1
+
+
+def _obstacle_collisions(truth_csv: Path) -> int:
+    """Samples of the world's record with a drone inside an obstacle's cylinder."""
+    import csv
+
+    with open(truth_csv, newline="") as handle:
+        rows = csv.DictReader(handle)
+        return sum(1 for row in rows for key, value in row.items() if key.endswith("_collision") and float(value))

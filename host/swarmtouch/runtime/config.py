@@ -24,13 +24,14 @@ from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
 from swarmtouch.controller import ControllerParams, load_controller_config
+from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
 from swarmtouch.formation import Formation
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
 from swarmtouch.mocap import parse_source_config
 from swarmtouch.paramsets import (ConfigError, ParamSet, check_non_negative, check_positive, from_mapping,
                                   reject_unknown_keys, require_mapping)
 
-SECTIONS = ("run", "loop", "flight", "mocap", "drones", "formation", "controller", "swarm_link", "glove")
+SECTIONS = ("run", "loop", "flight", "mocap", "drones", "formation", "controller", "swarm_link", "glove", "obstacles")
 
 
 @dataclass(frozen=True)
@@ -154,6 +155,7 @@ class RuntimeConfig:
     swarm_link: SwarmLinkConfig
     glove: GloveSettings | None
     text: str = field(default="", repr=False)
+    obstacles: tuple[ObstacleSpec, ...] = ()
 
     @property
     def uris(self) -> list[str]:
@@ -294,4 +296,5 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         name=name, log_dir=Path(run.get("log_dir", "runs")), loop=loop, flight=flight, mocap=mocap,
         hand_body=str(hand_body), drones=drones, formation=formation, controller=controller,
         swarm_link=swarm_link, glove=_glove(document.get("glove")), text=text or "",
+        obstacles=obstacles_from_config(document.get("obstacles")),
     )

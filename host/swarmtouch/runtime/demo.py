@@ -46,11 +46,21 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> st
     parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}))
     if info.get("glove"):
         parts.append(_table("glove", info["glove"]))
+    if info.get("obstacles"):
+        # The simulated Crazyflie lags its setpoint by ~0.2 s and cuts inside an arc: at the
+        # sweep's 1.5 m/s it came 10 cm inside a goal held 0.1 m off a 0.15 m post (measured).
+        parts.append(_table("controller.obstacles", {"margin_m": 0.25}))
+    for obstacle in info.get("obstacles", ()):
+        # Tracked by the fake Motive, as a lab's obstacles would be: the controller reads every frame.
+        parts.append("[[obstacles]]\n" + "".join(
+            f"{k} = {_toml_value(v)}\n" for k, v in (("name", obstacle["name"]), ("body", obstacle["name"]),
+                                                     ("radius_m", obstacle["radius_m"]),
+                                                     ("height_m", obstacle.get("height_m"))) if v is not None))
     return "\n".join(parts)
 
 
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
-             formation: str = "rhombus",
+             formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
@@ -68,6 +78,9 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Run the glove emulator behind the XBee emulator.
     formation : str
         ``rhombus`` (the paper's four drones), ``triangle``, ``line:N`` or ``grid:RxC``.
+    obstacles : Path, optional
+        Obstacle CSV: the world streams them as rigid bodies and flags collisions, the runtime
+        flies round them.
     run_root : Path
         Where the run directory goes.
     console : callable, optional
@@ -84,7 +97,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
 
     out_dir = run_root / ".world"
     world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
-                         formation=formation)
+                         formation=formation, **({"obstacles": obstacles} if obstacles else {}))
     stderr = ""
     try:
         cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)

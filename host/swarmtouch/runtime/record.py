@@ -6,8 +6,9 @@ Column names carry their units (``_m``, ``_mps``, ``_ms``) so a CSV is readable 
 - ``hand_x_m`` .. ``hand_z_m`` (measured), ``hand_tracked``, ``hand_vx_mps`` .. (estimated);
 - per link ``imp_<child>_<parent>_{x,y,z}_m`` (the impedance term x_imp);
 - per drone ``goal_<name>_{x,y,z}_m``, ``pos_<name>_{x,y,z}_m`` (measured), ``flags_<name>``
-  (safety bits);
-- ``metric_m``, ``deviation_pct``, ``shape``, ``trend``, ``pattern`` (sent this tick, by name);
+  (safety bits), ``obstacle_<name>`` (the obstacle that moved its goal, or empty) and
+  ``obstacle_push_<name>_m`` (by how much);
+- ``metric_m``, ``deviation_pct``, ``shape``, ``trend``, ``side``, ``pattern`` (sent this tick, by name);
 - ``latency_ms`` (mocap arrival to last setpoint sent), ``period_ms``, ``overrun``.
 """
 
@@ -40,7 +41,9 @@ def columns(formation: Formation) -> list[str]:
     for name in formation.drones:
         cols += [f"pos_{name}_{a}_m" for a in AXES]
     cols += [f"flags_{name}" for name in formation.drones]
-    cols += ["metric_m", "deviation_pct", "shape", "trend", "pattern", "latency_ms", "period_ms", "overrun"]
+    cols += [f"obstacle_{name}" for name in formation.drones]
+    cols += [f"obstacle_push_{name}_m" for name in formation.drones]
+    cols += ["metric_m", "deviation_pct", "shape", "trend", "side", "pattern", "latency_ms", "period_ms", "overrun"]
     return cols
 
 
@@ -79,9 +82,13 @@ def row(state: TickState, formation: Formation) -> list:
     values: list = [round(state.t_s, 6), state.phase, *hand, int(state.hand_pos_m is not None), *rest]
     values += tick.safety.bits.astype(int).tolist() if tick is not None else [0] * n
     if tick is not None:
+        names = tick.obstacle_names
+        values += ["" if k < 0 else names[k] for k in tick.obstacles.obstacle.tolist()]
+        values += np.round(tick.obstacles.push_m, 4).tolist()
         f = tick.formation
-        values += [round(f.metric_m, 5), round(f.deviation_pct, 3), f.shape.value, f.trend.value]
+        values += [round(f.metric_m, 5), round(f.deviation_pct, 3), f.shape.value, f.trend.value, f.side.value]
     else:
-        values += [math.nan, math.nan, "", ""]
+        values += [""] * n + [0.0] * n
+        values += [math.nan, math.nan, "", "", ""]
     values += [state.pattern_sent, round(state.latency_ms, 4), round(state.period_ms, 4), int(state.overrun)]
     return values

@@ -127,6 +127,7 @@ class Runtime:
         self._t0 = 0.0
         n = len(config.drones)
         self._drone_pos = np.full((n, 3), np.nan)
+        self._obstacle_pos: dict[str, tuple[float, float, float]] = {}
         self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         self._drone_seen_s = np.full(n, -math.inf)
         self._hand_seen_s = -math.inf
@@ -235,11 +236,15 @@ class Runtime:
         take far longer than a tick; doing that here keeps the first guidance tick on time.
         """
         cfg = self.config
-        scratch = FormationController(cfg.formation, cfg.controller)
+        scratch = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
         nominal = np.asarray(cfg.formation.nominal_m) + (0.0, 0.0, 1.0)
         for k in range(3):
             scratch.step(k * cfg.loop.period_s, HandPose(np.array([0.0, 0.0, 1.0]), stamp_s=k * cfg.loop.period_s), nominal)
-        self._controller = FormationController(cfg.formation, cfg.controller)
+        self._controller = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
+        if cfg.obstacles:
+            self._event("obstacles", obstacles=[
+                {"name": o.name, "center_m": o.center_m, "body": o.body, "radius_m": o.radius_m, "height_m": o.height_m}
+                for o in cfg.obstacles])
 
     def _close(self) -> None:
         for name in ("glove", "swarm", "mocap"):
@@ -265,6 +270,10 @@ class Runtime:
         if hand is not None:
             self._hand_pose = HandPose(np.asarray(hand.pos_m, float), np.asarray(hand.quat_xyzw, float), frame.timestamp_s)
             self._hand_seen_s = arrival
+        for body in self._controller.obstacle_field.bodies if self._controller is not None else ():
+            pose = frame.tracked(body)
+            if pose is not None:
+                self._obstacle_pos[body] = pose.pos_m
         for i, body in enumerate(self.config.bodies):
             pose = frame.tracked(body)
             if pose is not None:
@@ -318,7 +327,7 @@ class Runtime:
             return ""
         # Only a fresh frame is the hand's pose now; an older one would look like a hand at rest.
         fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
-        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos)
+        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos, self._obstacle_pos)
         self._last_tick = tick
         self._goals = tick.goals_m
         return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
