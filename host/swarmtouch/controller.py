@@ -221,7 +221,7 @@ class FormationController:
         self._yaw0_rad = math.nan
         self.obstacle_field = ObstacleField(obstacles, params.obstacles.margin_m)
         self.avoider = ObstacleAvoider(self.obstacle_field, params.obstacles, params.safety.max_goal_step_m,
-                                       formation.n_drones)
+                                       formation.n_drones, params.tick_s)
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any] | str | Path) -> FormationController:

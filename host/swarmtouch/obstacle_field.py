@@ -71,6 +71,11 @@ class AvoidanceParams(ParamSet):
     side_hysteresis_deg : float
         Within this angle of diametrically opposite, a drone keeps the side it goes round by
         (so a goal crossing an obstacle's centre does not flip it from side to side) [deg].
+    max_arc_speed_mps : float
+        Fastest a goal walks along a keep-out circle [m/s]. A drone lags its goal (the shared
+        flights: ~0.2 s) and cuts inside a curve: a first-order lag of 0.18 s on a 0.37 m circle
+        keeps 93 % of the radius at 0.8 m/s, and came 0.17 m from a centre at the 4 m/s of
+        ``max_goal_step_m`` (measured on the shared flights).
     max_passes : int
         Straight and arc segments one goal may walk per tick (a goal rounding a blob of
         overlapping obstacles needs one per circle).
@@ -80,6 +85,7 @@ class AvoidanceParams(ParamSet):
 
     margin_m: float = 0.1
     side_hysteresis_deg: float = 30.0
+    max_arc_speed_mps: float = 0.8
     max_passes: int = 4
 
     def __post_init__(self) -> None:
@@ -87,6 +93,7 @@ class AvoidanceParams(ParamSet):
         hysteresis = check_non_negative("side_hysteresis_deg", self.side_hysteresis_deg)
         if hysteresis >= 90.0:
             raise ValueError(f"side_hysteresis_deg: must be below 90, got {hysteresis!r}")
+        check_positive("max_arc_speed_mps", self.max_arc_speed_mps)
         if self.max_passes < 1:
             raise ValueError(f"max_passes: must be >= 1, got {self.max_passes!r}")
 

@@ -19,10 +19,14 @@ the drone's last safe goal and never enters a keep-out circle:
    opposite (within ``side_hysteresis_deg`` of it), where the shorter arc would flip from tick to
    tick: there the drone keeps the side it has; a new contact there takes the side another drone
    already uses on that obstacle, else the side the formation moves to (the hand's velocity
-   across the line to the obstacle), else the side the formation stands on.
+   across the line to the obstacle), else the side the formation stands on. A drone whose goal
+   lies behind the obstacle (more than 90 degrees round) follows the side others already use.
 4. Overlapping keep-out circles (the shared flights' obstacles stand 0.18 m apart, far closer than
-   two keep-out radii) are one blob: an arc that runs into a neighbour continues on it in the same
-   sense of rotation. A goal caught in a pocket stops there.
+   two keep-out radii) are one *blob*: an arc that runs into a neighbour continues on it in the
+   same sense of rotation (that follows the blob's outline), and the side round a blob is chosen
+   once, at first contact, for the whole blob: the side another drone already rounds it by, else
+   the side on which the blob reaches out less across the line to the goal, else rule 3's
+   preference; it is kept while the drone touches the blob.
 5. A last safe goal already inside a keep-out circle (a drone that started there, or a goal the
    separation push moved in) walks radially out at ``max_step_m`` per tick.
 
@@ -99,16 +103,21 @@ class ObstacleAvoider:
         Longest walk of one goal per tick [m] (the safety layer's ``max_goal_step_m``).
     n_drones : int
         Number of drones.
+    tick_s : float
+        Control period [s] (for ``max_arc_speed_mps``).
     """
 
-    def __init__(self, field: ObstacleField, params: AvoidanceParams, max_step_m: float, n_drones: int) -> None:
+    def __init__(self, field: ObstacleField, params: AvoidanceParams, max_step_m: float, n_drones: int,
+                 tick_s: float = 1.0 / 80.0) -> None:
         self.field = field
         self.params = params
         self.max_step_m = float(max_step_m)
+        self.max_arc_step_m = min(self.max_step_m, params.max_arc_speed_mps * tick_s)
         self._ambiguous_rad = math.pi - math.radians(params.side_hysteresis_deg)
         m = len(field)
         self._side = np.zeros((n_drones, m), dtype=np.int8)
         self._obstacle_side = np.zeros(m, dtype=np.int8)
+        self._blob = np.arange(m)
         self._none = ObstaclePush.none(n_drones)
 
     def apply(self, raw_goals_m: np.ndarray, last_goals_m: np.ndarray, formation_vel_mps: np.ndarray | None = None
@@ -140,6 +149,7 @@ class ObstacleAvoider:
                 self._side[:] = 0
                 self._obstacle_side[:] = 0
             return raw_goals_m, self._none
+        self._blob = self._blobs()
         goals = raw_goals_m.copy()
         n = len(goals)
         obstacle = np.full(n, -1, dtype=int)
@@ -212,31 +222,77 @@ class ObstacleAvoider:
         inside = (dx * dx + dy * dy < r * r) & (z < f.tops_m)
         return int(np.argmax(inside)) if inside.any() else -1
 
+    def _blobs(self) -> np.ndarray:
+        """Label per obstacle: obstacles whose keep-out circles overlap (in a chain) share one."""
+        f = self.field
+        delta = f.centers_m[:, None, :] - f.centers_m[None, :, :]
+        reach = f.keep_out_m[:, None] + f.keep_out_m[None, :]
+        with np.errstate(invalid="ignore"):
+            overlap = (delta ** 2).sum(axis=2) < reach ** 2
+        label = np.arange(len(f))
+        for a, b in zip(*np.nonzero(np.triu(overlap, 1))):
+            old, new = max(label[a], label[b]), min(label[a], label[b])
+            label[label == old] = new
+        return label
+
+    def _members(self, k: int) -> np.ndarray:
+        return np.flatnonzero(self._blob == self._blob[k])
+
+    def _blob_side(self, members: np.ndarray, px: float, py: float, gx: float, gy: float) -> int:
+        """The side round a blob on which it reaches out less across the line to the goal (0: a tie)."""
+        f = self.field
+        ux, uy = gx - px, gy - py
+        norm = math.hypot(ux, uy) or 1.0
+        lateral = (-uy * (f.centers_m[members, 0] - px) + ux * (f.centers_m[members, 1] - py)) / norm
+        left = float((lateral + f.keep_out_m[members]).max())
+        right = float((f.keep_out_m[members] - lateral).max())
+        if abs(left - right) < 0.05:
+            return 0
+        return -1 if left < right else 1
+
     def _choose_side(self, i: int, k: int, px: float, py: float, phi_p: float, phi_g: float,
-                     vel: tuple[float, float], centroid: np.ndarray) -> int:
+                     vel: tuple[float, float], centroid: np.ndarray, goal: tuple[float, float]) -> int:
         """+1 counter-clockwise, -1 clockwise round obstacle k (the rules in the module docs)."""
+        members = self._members(k)
         delta = _wrap(phi_g - phi_p)
-        if abs(delta) < self._ambiguous_rad and delta != 0.0:
+        if len(members) > 1:
+            # A blob: the side is kept while the drone touches it (its shorter way can only be
+            # judged from the whole blob, not from the circle it happens to touch).
+            side = int(self._side[i, k] or self._obstacle_side[k] or self._blob_side(members, px, py, *goal))
+            if side == 0:
+                side = self._preferred_side(k, px, py, vel, centroid)
+            self._side[i, members] = side
+            self._obstacle_side[members] = np.where(self._obstacle_side[members] == 0, side, self._obstacle_side[members])
+            return side
+        if self._obstacle_side[k] and not self._side[i, k] and abs(delta) > 0.5 * math.pi:
+            # The goal is behind it and others already go round one way: follow them, as a train
+            # (two drones rounding one post in opposite senses jam each other's separation).
+            side = int(self._obstacle_side[k])
+        elif abs(delta) < self._ambiguous_rad and delta != 0.0:
             side = 1 if delta > 0.0 else -1
         elif self._side[i, k]:
             side = int(self._side[i, k])
         elif self._obstacle_side[k]:
             side = int(self._obstacle_side[k])
         else:
-            cx, cy = self.field.centers_m[k]
-            ux, uy = cx - px, cy - py
-            norm_u = math.hypot(ux, uy) or 1.0
-            across = (ux * vel[1] - uy * vel[0]) / norm_u
-            if abs(across) > 0.02:
-                left = across > 0.0
-            else:
-                left = ux * (centroid[1] - cy) - uy * (centroid[0] - cx) > 0.0
-            # Passing with the obstacle on the right (going left) turns clockwise about it.
-            side = -1 if left else 1
+            side = self._preferred_side(k, px, py, vel, centroid)
         self._side[i, k] = side
         if not self._obstacle_side[k]:
             self._obstacle_side[k] = side
         return side
+
+    def _preferred_side(self, k: int, px: float, py: float, vel: tuple[float, float], centroid: np.ndarray) -> int:
+        """The side the formation moves to across the line to obstacle k, else the side it stands on."""
+        cx, cy = self.field.centers_m[k]
+        ux, uy = cx - px, cy - py
+        norm_u = math.hypot(ux, uy) or 1.0
+        across = (ux * vel[1] - uy * vel[0]) / norm_u
+        if abs(across) > 0.02:
+            left = across > 0.0
+        else:
+            left = ux * (centroid[1] - cy) - uy * (centroid[0] - cx) > 0.0
+        # Passing with the obstacle on the right (going left) turns clockwise about it.
+        return -1 if left else 1
 
     def _route(self, i: int, last: np.ndarray, goal: np.ndarray, vel: tuple[float, float], centroid: np.ndarray,
                touched: np.ndarray) -> tuple[np.ndarray, int]:
@@ -245,6 +301,7 @@ class ObstacleAvoider:
         px, py, z = float(last[0]), float(last[1]), float(last[2])
         gx, gy = float(goal[0]), float(goal[1])
         budget = self.max_step_m
+        arc_budget = self.max_arc_step_m
         pushed_by = -1
         on: int | None = None
         side = 0
@@ -262,7 +319,7 @@ class ObstacleAvoider:
                         px, py = px + dx * budget / length, py + dy * budget / length
                     break
                 pushed_by = k
-                touched[k] = True
+                touched[self._members(k)] = True
                 cx, cy = f.centers_m[k]
                 R = float(f.keep_out_m[k])
                 if inside:
@@ -287,7 +344,7 @@ class ObstacleAvoider:
                 px, py = px + dx * t, py + dy * t
                 budget -= entry
                 phi_p = math.atan2(py - cy, px - cx)
-                side = self._choose_side(i, k, px, py, phi_p, math.atan2(gy - cy, gx - cx), vel, centroid)
+                side = self._choose_side(i, k, px, py, phi_p, math.atan2(gy - cy, gx - cx), vel, centroid, (gx, gy))
                 on = k
             k = on
             cx, cy = f.centers_m[k]
@@ -302,7 +359,7 @@ class ObstacleAvoider:
                 togo += TWO_PI
             if togo > TWO_PI - 1e-9:
                 togo = 0.0
-            arc = min(togo, budget / R)
+            arc = min(togo, min(budget, arc_budget) / R)
             if not goal_outside:
                 # Near the centre the goal's bearing is noise: slide slower the deeper it sits.
                 arc = min(arc, budget / R * (dist_g / (0.5 * R)) ** 2)
@@ -310,13 +367,14 @@ class ObstacleAvoider:
             phi = phi_p + side * end
             px, py = cx + R * math.cos(phi), cy + R * math.sin(phi)
             budget -= end * R
+            arc_budget -= end * R
             if blocker >= 0 and goal_outside:
                 # A neighbour overlaps: go on round it in the same sense (one blob).
                 on = pushed_by = blocker
-                touched[blocker] = True
-                self._side[i, blocker] = side
+                touched[self._members(blocker)] = True
+                self._side[i, self._members(blocker)] = side
                 continue
-            if end < togo - 1e-12 or not goal_outside:
+            if end < togo - 1e-12 or not goal_outside or arc_budget <= 1e-12:
                 break
             on = None
         out = goal.copy()

@@ -74,7 +74,9 @@ def test_every_flights_hand_flies_the_formation_round_its_own_obstacles(flight):
 
 
 def test_a_sweep_straight_at_an_obstacle_goes_round_it_and_the_formation_recovers_its_shape():
-    stamps = jittery_stamps(9.0)
+    # The formation waits at the post while drone 1 (its leader) is jammed between the post and
+    # drone 3's separation, then flows round; 6 s after the hand stops it has its shape back.
+    stamps = jittery_stamps(12.5)
     speed = 0.5
     travel = np.clip(stamps - 0.5, 0.0, 6.0) * speed  # 3 m along -x, then rest
     hand = np.column_stack([2.0 - travel, np.zeros_like(travel), np.full_like(travel, 1.2)])

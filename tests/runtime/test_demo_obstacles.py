@@ -40,3 +40,14 @@ def test_the_obstacles_were_tracked_and_pushed_the_goals(flown):
         goals = np.column_stack([flown.run.column(f"goal_{drone}_{a}_m")[guidance] for a in "xy"])
         gaps = np.sqrt(((goals[:, None, :] - centres[None]) ** 2).sum(axis=2))
         assert gaps.min() >= 0.15 + 0.25 - 1e-3, f"{drone}'s goal came inside the demo's 0.25 m margin"
+
+
+def test_the_plots_draw_the_obstacles_from_above(flown, tmp_path):
+    from swarmtouch.runtime.plots import obstacles_of, plot_run
+
+    placed = obstacles_of(flown.run)
+    assert [o["center_m"] for o in placed] == [[0.5, 0.0], [-0.2, -0.3]]  # where the fake Motive put them
+    assert all(o["margin_m"] == 0.25 and o["radius_m"] == 0.15 for o in placed)
+    written = {p.name for p in plot_run(flown.result.run_dir, tmp_path)}
+    assert "fig5_obstacles.png" in written
+    assert (tmp_path / "fig5_obstacles.png").stat().st_size > 20_000

@@ -6,7 +6,10 @@
   sweep (Fig. 5);
 - ``fig6_distance_vs_velocity.png``: hand velocity and the drone 1 - last drone distance (Fig. 6);
 - ``fig7_positions.png``: positions of drone 1, the last drone and the hand (Fig. 7);
-- ``patterns.png``: the patterns sent to the glove over time, with the glove's own events.
+- ``patterns.png``: the patterns sent to the glove over time, with the glove's own events;
+- ``fig5_obstacles.png`` (runs with obstacles): Fig. 5 seen from above at the instants the
+  obstacles pushed the formation most, with every obstacle's cylinder (filled) and keep-out
+  circle (dashed), the drones' tracks, goals and the hand.
 
 The paper plots the Y axis; by default the axis along which the hand moved most is used.
 """
@@ -25,7 +28,7 @@ from swarmtouch.runlog import RunData, load_run  # noqa: E402
 
 AXES = "xyz"
 PATTERN_COLOURS = {"CD": "#1f77b4", "CI": "#aec7e8", "CC": "#9edae5", "ED": "#d62728", "EI": "#ff9896", "EC": "#ffbb78",
-                   "NONE": "#cccccc"}
+                   "CL": "#2ca02c", "CR": "#98df8a", "EL": "#9467bd", "ER": "#c5b0d5", "NONE": "#cccccc"}
 
 
 class PlotError(ValueError):
@@ -163,6 +166,53 @@ def pattern_timeline(run: RunData, ax) -> None:
     ax.set_title("Tactile patterns")
 
 
+def obstacles_of(run: RunData) -> list[dict]:
+    """The run's obstacles (name, radius_m, margin_m, center_m; tracked ones where first seen)."""
+    listed = run.events_of("obstacles")
+    if not listed:
+        return []
+    placed = run.events_of("obstacle_positions")
+    centres = placed[0]["centers_m"] if placed else [o["center_m"] for o in listed[0]["obstacles"]]
+    margin = float(listed[0].get("margin_m", 0.0))
+    return [{**o, "center_m": c, "margin_m": margin} for o, c in zip(listed[0]["obstacles"], centres) if c is not None]
+
+
+def fig5_obstacles(run: RunData, axes) -> None:
+    """Fig. 5 from above with the obstacles, at the three instants of the largest push."""
+    mask = _guidance(run)
+    drones = _drones(run)
+    t_all = run.column("t_s")
+    push = sum(np.nan_to_num(run.column(f"obstacle_push_{d}_m").astype(float)) for d in drones)
+    push = np.where(mask, push, -1.0)
+    peak = int(np.argmax(push))
+    rows = np.flatnonzero(mask)
+    span = max(1, len(rows) // 12)
+    picks = [max(rows[0], peak - 2 * span), peak, min(rows[-1], peak + 2 * span)]
+    tracks = {d: (run.column(f"pos_{d}_x_m")[mask], run.column(f"pos_{d}_y_m")[mask]) for d in drones}
+    obstacles = obstacles_of(run)
+    for ax, i in zip(axes, picks):
+        for o in obstacles:
+            (cx, cy), r = o["center_m"][:2], o["radius_m"]
+            ax.add_patch(plt.Circle((cx, cy), r, color="#888888", alpha=0.6, lw=0))
+            ax.add_patch(plt.Circle((cx, cy), r + o["margin_m"], fill=False, ls="--", color="#555555", lw=0.8))
+        for d in drones:
+            ax.plot(*tracks[d], lw=0.6, alpha=0.5)
+        goals = np.array([[run.column(f"goal_{d}_{a}_m")[i] for a in "xy"] for d in drones])
+        pos = np.array([[run.column(f"pos_{d}_{a}_m")[i] for a in "xy"] for d in drones])
+        ax.scatter(*pos.T, s=60, color="black", label="drones", zorder=3)
+        for (gx, gy), (px, py) in zip(goals, pos):
+            ax.annotate("", xy=(gx, gy), xytext=(px, py), arrowprops={"arrowstyle": "->", "color": "red"})
+        ax.scatter(*goals.T, s=20, color="red", label="goals", zorder=3)
+        ax.scatter([run.column("hand_x_m")[i]], [run.column("hand_y_m")[i]], marker="*", s=200, color="gold",
+                   edgecolor="k", label="hand", zorder=3)
+        side = run.column("side")[i] if "side" in run.ticks else ""
+        ax.set_title(f"t = {t_all[i]:.2f} s, push {push[i]:.2f} m" + (f", {side}" if side and side != "none" else ""))
+        ax.set_xlabel("x [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0].set_ylabel("y [m]")
+    axes[0].legend(loc="best", fontsize="small")
+
+
 def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None) -> list[Path]:
     """Draw every figure of a run; returns the PNG paths (in ``RUN_DIR/plots`` by default)."""
     run = load_run(run_dir)
@@ -197,4 +247,9 @@ def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None
     fig, ax = plt.subplots(figsize=(10, 3))
     pattern_timeline(run, ax)
     save(fig, "patterns.png")
+    if obstacles_of(run):
+        fig, axes = plt.subplots(1, 3, figsize=(14, 5))
+        fig5_obstacles(run, axes)
+        fig.suptitle("Fig. 5 from above, with obstacles (cylinders grey, keep-out dashed; drones black, goals red)")
+        save(fig, "fig5_obstacles.png")
     return written

@@ -128,6 +128,7 @@ class Runtime:
         n = len(config.drones)
         self._drone_pos = np.full((n, 3), np.nan)
         self._obstacle_pos: dict[str, tuple[float, float, float]] = {}
+        self._obstacles_placed = False
         self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         self._drone_seen_s = np.full(n, -math.inf)
         self._hand_seen_s = -math.inf
@@ -244,7 +245,7 @@ class Runtime:
         if cfg.obstacles:
             self._event("obstacles", obstacles=[
                 {"name": o.name, "center_m": o.center_m, "body": o.body, "radius_m": o.radius_m, "height_m": o.height_m}
-                for o in cfg.obstacles])
+                for o in cfg.obstacles], margin_m=cfg.controller.obstacles.margin_m)
 
     def _close(self) -> None:
         for name in ("glove", "swarm", "mocap"):
@@ -328,6 +329,10 @@ class Runtime:
         # Only a fresh frame is the hand's pose now; an older one would look like a hand at rest.
         fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
         tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos, self._obstacle_pos)
+        field = self._controller.obstacle_field
+        if len(field) and not self._obstacles_placed and not field.unknown:
+            self._obstacles_placed = True  # where they are once all are known: for the plots
+            self._event("obstacle_positions", centers_m=field.centers_m.round(4).tolist())
         self._last_tick = tick
         self._goals = tick.goals_m
         return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
