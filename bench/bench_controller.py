@@ -8,7 +8,10 @@ rhombus for 4 drones, grids for more. The baseline integrates every link and axi
 compare the ratios, which are measured in the same run.
 
 Also printed: the per-component cost for 4 and 1000 drones, the agreement between the exact
-discretisation and odeint, and the measured delay of the hand-velocity estimate.
+discretisation and odeint, the measured delay of the hand-velocity estimate, and the cost the
+obstacles add (4 drones, a shared flight's 26 obstacles, its own hand; drones lag their goals
+by 0.18 s so they meet the obstacles): a field the formation never touches (the vectorised clear
+test only) and the flight through the field (goals walked round the posts).
 
 Run: ``/work/venv/bin/python bench/bench_controller.py`` (about a minute; ``--quick`` for fewer
 ticks).
@@ -31,7 +34,8 @@ from swarmtouch.controller import ControllerParams, FormationController  # noqa:
 from swarmtouch.formation import Formation, grid, rhombus  # noqa: E402
 from swarmtouch.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams  # noqa: E402
 from swarmtouch.safety import SafetyParams  # noqa: E402
-from swarmtouch_sim.data import hand_trajectory_paths  # noqa: E402
+from swarmtouch.obstacle_field import read_obstacles_csv  # noqa: E402
+from swarmtouch_sim.data import flight_obstacle_paths, hand_trajectory_paths  # noqa: E402
 
 TICK_S = 1.0 / 80.0
 GRIDS = {16: (4, 4), 50: (5, 10), 200: (10, 20), 1000: (25, 40), 10000: (100, 100)}
@@ -151,6 +155,34 @@ def component_costs(n: int, stamps, pos, repeats: int) -> dict[str, float]:
     return costs
 
 
+def obstacle_costs(rounds: int) -> dict[str, tuple[float, float]]:
+    """Median tick cost [us] (and its p99) of 4 drones without obstacles, with 26 far away, and
+    flying through them, measured in interleaved rounds."""
+    name = [n for n in flight_obstacle_paths() if n.startswith("evgeny-with")][0]
+    field = read_obstacles_csv(flight_obstacle_paths()[name])
+    far = [type(o)(o.name, o.radius_m, (o.center_m[0] + 50.0, o.center_m[1])) for o in field]
+    path = [p for p in hand_trajectory_paths() if p.stem == name][0]
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    frames = hand_frames(data[:, 0], data[:, 1:4], int(data[-1, 0] / TICK_S))
+    alpha = 1.0 - np.exp(-TICK_S / 0.18)
+    costs: dict[str, list[float]] = {"none": [], "26 clear": [], "26 flown through": [], "ticks pushed": []}
+    for _ in range(rounds):
+        for label, obstacles in (("none", ()), ("26 clear", far), ("26 flown through", field)):
+            controller = FormationController(rhombus(), ControllerParams(), obstacles=obstacles)
+            drones = data[0, 1:4] + controller.formation.nominal_m
+            clock = time.perf_counter_ns
+            for k, frame in enumerate(frames):
+                start = clock()
+                tick = controller.step(k * TICK_S, frame, drones)
+                cost = (clock() - start) / 1e3
+                if k >= 40:
+                    costs[label].append(cost)
+                    if label == "26 flown through" and tick.obstacles.obstacle.max() >= 0:
+                        costs["ticks pushed"].append(cost)
+                drones = drones + alpha * (tick.goals_m - drones)
+    return {label: (statistics.median(v), float(np.percentile(v, 99))) for label, v in costs.items() if v}
+
+
 def measured_velocity_delay_s(params: HandVelocityParams, rate_hz: float) -> float:
     """Lag of the velocity estimate behind the true velocity under constant acceleration."""
     rng = np.random.default_rng(0)
@@ -205,6 +237,12 @@ def main() -> int:
           f"measured {measured_velocity_delay_s(default, 60.0) * 1e3:.0f} ms at 60 Hz, "
           f"{measured_velocity_delay_s(default, 80.0) * 1e3:.0f} ms at 80 Hz, "
           f"{measured_velocity_delay_s(default, 120.0) * 1e3:.0f} ms at 120 Hz")
+    obstacles = obstacle_costs(max(1, int(3 * scale)))
+    base = obstacles["none"][0]
+    print("\nObstacles (4 drones, rhombus; the evgeny-with-glove flight's hand and 26 obstacles):")
+    for label, (median, p99) in obstacles.items():
+        extra = "" if label == "none" else f"  (+{median - base:.1f} us, x{median / base:.2f})"
+        print(f"  {label:>17}: tick median {median:7.1f} us, p99 {p99:7.0f} us{extra}")
     numpy_call = min(_numpy_call_us() for _ in range(5))
     print(f"Reference: one tiny numpy operation costs {numpy_call:.2f} us on this machine.")
     print(f"Bench time {time.perf_counter() - started:.0f} s.")

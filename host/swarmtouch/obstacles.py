@@ -118,6 +118,9 @@ class ObstacleAvoider:
         self._side = np.zeros((n_drones, m), dtype=np.int8)
         self._obstacle_side = np.zeros(m, dtype=np.int8)
         self._blob = np.arange(m)
+        self._blob_key = b""
+        self._neighbours: list[list[tuple[int, float, float, float, float]]] = [[] for _ in range(m)]
+        self._geometry()
         self._none = ObstaclePush.none(n_drones)
 
     def apply(self, raw_goals_m: np.ndarray, last_goals_m: np.ndarray, formation_vel_mps: np.ndarray | None = None
@@ -143,13 +146,14 @@ class ObstacleAvoider:
         f = self.field
         if len(f) == 0:
             return raw_goals_m, self._none
+        if f.bodies:
+            self._geometry()
         blocked = self._blocked(raw_goals_m, last_goals_m)
         if not blocked.any():
             if self._side.any():
                 self._side[:] = 0
                 self._obstacle_side[:] = 0
             return raw_goals_m, self._none
-        self._blob = self._blobs()
         goals = raw_goals_m.copy()
         n = len(goals)
         obstacle = np.full(n, -1, dtype=int)
@@ -169,22 +173,23 @@ class ObstacleAvoider:
     # ------------------------------------------------------------------ vectorised test
 
     def _blocked(self, goals: np.ndarray, last: np.ndarray) -> np.ndarray:
-        """Drones whose straight walk from ``last`` to ``goals`` enters (or starts in) a keep-out circle."""
+        """Drones whose straight walk from ``last`` to ``goals`` enters (or starts in) a keep-out circle.
+
+        The walk's closest point to each centre, in plain array arithmetic (einsum's set-up cost
+        made this 60 us a tick for 4 x 26; this is the clear-field cost the bench measures).
+        """
         f = self.field
-        R = f.keep_out_m
-        p = last[:, None, :2] - f.centers_m[None, :, :]
-        d = goals[:, None, :2] - last[:, None, :2]
-        a = np.einsum("nmk,nmk->nm", d, d)
-        b = 2.0 * np.einsum("nmk,nmk->nm", p, d)
-        c = np.einsum("nmk,nmk->nm", p, p) - R * R
+        cx, cy = self._cx, self._cy
+        lx, ly = last[:, 0:1], last[:, 1:2]
+        dx, dy = goals[:, 0:1] - lx, goals[:, 1:2] - ly
+        px, py = lx - cx, ly - cy
         with np.errstate(invalid="ignore", divide="ignore"):
-            disc = b * b - 4.0 * a * c
-            t = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a)
-            enters = (b < 0.0) & (disc > 1e-12 * a) & (t <= 1.0)
-        # Inside at the start, or the far end inside even when the walk grazes.
-        hit = (c < -1e-9) | enters
-        active = np.minimum(last[:, None, 2], goals[:, None, 2]) < f.tops_m[None, :]
-        return (hit & active).any(axis=1)
+            t = np.clip(-(px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-18), 0.0, 1.0)
+        qx, qy = px + t * dx, py + t * dy
+        hit = qx * qx + qy * qy < self._r2_inner
+        if self._any_top:
+            hit &= np.minimum(last[:, 2:3], goals[:, 2:3]) < f.tops_m
+        return hit.any(axis=1)
 
     # ------------------------------------------------------------------ one drone
 
@@ -222,18 +227,30 @@ class ObstacleAvoider:
         inside = (dx * dx + dy * dy < r * r) & (z < f.tops_m)
         return int(np.argmax(inside)) if inside.any() else -1
 
-    def _blobs(self) -> np.ndarray:
-        """Label per obstacle: obstacles whose keep-out circles overlap (in a chain) share one."""
+    def _geometry(self) -> None:
+        """Cache the centres' arrays, the blobs and each circle's overlapping neighbours (again only
+        when a tracked obstacle has moved)."""
         f = self.field
+        key = f.centers_m.tobytes()
+        if key == self._blob_key:
+            return
+        self._blob_key = key
+        self._cx, self._cy = f.centers_m[:, 0].copy(), f.centers_m[:, 1].copy()
+        self._r2_inner = f.keep_out_m ** 2 - 1e-9
+        self._any_top = bool(np.isfinite(f.tops_m).any())
         delta = f.centers_m[:, None, :] - f.centers_m[None, :, :]
         reach = f.keep_out_m[:, None] + f.keep_out_m[None, :]
         with np.errstate(invalid="ignore"):
             overlap = (delta ** 2).sum(axis=2) < reach ** 2
+        np.fill_diagonal(overlap, False)
         label = np.arange(len(f))
         for a, b in zip(*np.nonzero(np.triu(overlap, 1))):
             old, new = max(label[a], label[b]), min(label[a], label[b])
             label[label == old] = new
-        return label
+        self._blob = label
+        self._neighbours = [[(int(j), float(f.centers_m[j, 0]), float(f.centers_m[j, 1]),
+                              float(f.keep_out_m[j] ** 2 - 1e-9), float(f.tops_m[j])) for j in np.flatnonzero(row)]
+                            for row in overlap]
 
     def _members(self, k: int) -> np.ndarray:
         return np.flatnonzero(self._blob == self._blob[k])
@@ -381,8 +398,8 @@ class ObstacleAvoider:
         out[0], out[1] = px, py
         if self._inside_any(px, py, z) >= 0 and self._inside_any(float(last[0]), float(last[1]), z) < 0:
             out[:2] = last[:2]
-        roofs = f.inside(out, f.keep_out_m)[0] & (last[2] >= f.tops_m)
-        if roofs.any():
+        roofs = f.inside(out, f.keep_out_m)[0] & (last[2] >= f.tops_m) if self._any_top else None
+        if roofs is not None and roofs.any():
             # Above a cylinder's top: stay above it while over its keep-out circle.
             out[2] = max(out[2], float(f.tops_m[roofs].max()))
             if pushed_by < 0:
@@ -414,10 +431,8 @@ class ObstacleAvoider:
         return lo, first
 
     def _other_inside(self, x: float, y: float, z: float, k: int) -> int:
-        """A keep-out circle other than k that contains (x, y), or -1."""
-        f = self.field
-        dx = x - f.centers_m[:, 0]
-        dy = y - f.centers_m[:, 1]
-        inside = (dx * dx + dy * dy < f.keep_out_m ** 2 - 1e-9) & (z < f.tops_m)
-        inside[k] = False
-        return int(np.argmax(inside)) if inside.any() else -1
+        """A keep-out circle overlapping k that contains (x, y), or -1 (only k's neighbours can)."""
+        for j, cx, cy, r2, top in self._neighbours[k]:
+            if (x - cx) ** 2 + (y - cy) ** 2 < r2 and z < top:
+                return j
+        return -1
