@@ -52,8 +52,11 @@ TEST_CASE("built-in CC plays the spec's timeline to the millisecond") { checkBui
 TEST_CASE("built-in ED plays the spec's timeline to the millisecond") { checkBuiltinTimeline(proto::pattern_id::ED); }
 TEST_CASE("built-in EI plays the spec's timeline to the millisecond") { checkBuiltinTimeline(proto::pattern_id::EI); }
 TEST_CASE("built-in EC plays the spec's timeline to the millisecond") { checkBuiltinTimeline(proto::pattern_id::EC); }
+TEST_CASE("built-in CL plays the spec's timeline to the millisecond") { checkBuiltinTimeline(proto::pattern_id::CL); }
+TEST_CASE("built-in ER plays the spec's timeline to the millisecond") { checkBuiltinTimeline(proto::pattern_id::ER); }
 
-// Pins the paper's Table/Fig. 10 values, so an edit of the spec cannot silently change them.
+// Pins the paper's Table/Fig. 10 values (and the side patterns), so an edit of the spec cannot
+// silently change them.
 TEST_CASE("built-in tables are the paper's patterns") {
   struct PaperStep {
     uint8_t fingers[2];  // finger numbers 1..5, 0 = unused
@@ -70,8 +73,13 @@ TEST_CASE("built-in tables are the paper's patterns") {
       {proto::pattern_id::ED, {{{3, 0}, H}, {{2, 4}, M}, {{1, 5}, L}}},
       {proto::pattern_id::EI, {{{3, 0}, L}, {{2, 4}, M}, {{1, 5}, H}}},
       {proto::pattern_id::EC, {{{3, 0}, M}, {{2, 4}, M}, {{1, 5}, M}}},
+      // The obstacle side patterns (issue 18): left on thumb and index, right on ring and little.
+      {proto::pattern_id::CL, {{{1, 0}, M}, {{2, 0}, M}, {{3, 0}, M}}},
+      {proto::pattern_id::CR, {{{5, 0}, M}, {{4, 0}, M}, {{3, 0}, M}}},
+      {proto::pattern_id::EL, {{{3, 0}, M}, {{2, 0}, M}, {{1, 0}, M}}},
+      {proto::pattern_id::ER, {{{3, 0}, M}, {{4, 0}, M}, {{5, 0}, M}}},
   };
-  CHECK(proto::BUILTIN_PATTERN_COUNT == 6);
+  CHECK(proto::BUILTIN_PATTERN_COUNT == 10);
   for (const auto& expected : paper) {
     CAPTURE(static_cast<int>(expected.id));
     proto::BuiltinPattern p;
