@@ -51,3 +51,15 @@ def test_the_plots_draw_the_obstacles_from_above(flown, tmp_path):
     written = {p.name for p in plot_run(flown.result.run_dir, tmp_path)}
     assert "fig5_obstacles.png" in written
     assert (tmp_path / "fig5_obstacles.png").stat().st_size > 20_000
+
+
+def test_demo_takes_an_obstacle_file_and_counts_the_worlds_collision_flags(tmp_path, capsys):
+    from swarmtouch import cli
+    from swarmtouch.commands.demo import _obstacle_collisions
+
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["demo", "--help"])
+    assert exit_.value.code == 0 and "--obstacles" in capsys.readouterr().out
+    truth = tmp_path / "world_truth.csv"
+    truth.write_text("t_s,cf1_x_m,cf1_crashed,cf1_collision,cf2_collision\n0.0,1.0,0,0,0\n0.02,1.0,0,3,0\n0.04,1.0,1,1,2\n")
+    assert _obstacle_collisions(truth) == 3
