@@ -22,7 +22,7 @@ def flown(tmp_path_factory):
 
 
 def test_the_swarm_flies_round_streamed_obstacles_with_no_collision(flown):
-    assert flown.result.ok, flown.summary()["faults"]
+    assert flown.result.ok and flown.summary()["faults"] == [], flown.summary()["faults"]
     for drone in DRONES:
         assert not flown.truth[f"{drone}_collision"].any(), f"{drone} flew into an obstacle"
         assert not flown.truth[f"{drone}_crashed"].any()

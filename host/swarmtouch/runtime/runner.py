@@ -129,6 +129,7 @@ class Runtime:
         self._drone_pos = np.full((n, 3), np.nan)
         self._obstacle_pos: dict[str, tuple[float, float, float]] = {}
         self._obstacles_placed = False
+        self._obstacles_warned = False
         self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         self._drone_seen_s = np.full(n, -math.inf)
         self._hand_seen_s = -math.inf
@@ -330,9 +331,14 @@ class Runtime:
         fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
         tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos, self._obstacle_pos)
         field = self._controller.obstacle_field
-        if len(field) and not self._obstacles_placed and not field.unknown:
-            self._obstacles_placed = True  # where they are once all are known: for the plots
-            self._event("obstacle_positions", centers_m=field.centers_m.round(4).tolist())
+        if len(field) and not self._obstacles_placed:
+            if not field.unknown:
+                self._obstacles_placed = True  # where they are once all are known: for the plots
+                self._event("obstacle_positions", centers_m=field.centers_m.round(4).tolist())
+            elif not self._obstacles_warned:
+                self._obstacles_warned = True
+                self._fault(f"obstacles not seen by the motion capture yet, not avoided until they are: "
+                            f"{', '.join(field.unknown)}; check their rigid-body names")
         self._last_tick = tick
         self._goals = tick.goals_m
         return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
