@@ -8,6 +8,8 @@ import subprocess
 import sys
 import tomllib
 
+import pytest
+
 from swarmtouch.mocap import open_source
 from swarmtouch_sim.mocap.server import free_udp_port
 
@@ -36,6 +38,37 @@ def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
             # machine): the hand must show up once they do.
             assert wait_until(lambda: source.stats().frames_received >= 20)
             assert wait_until(lambda: source.latest().frame.tracked("hand") is not None)
+        finally:
+            source.close()
+    finally:
+        process.terminate()
+        process.wait(5)
+
+
+def test_obstacles_of_a_shared_flight_stream_as_rigid_bodies():
+    from swarmtouch_sim.data import flight_obstacle_paths
+
+    path = next(iter(flight_obstacle_paths().values()))
+    port = free_udp_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--obstacles", str(path), "--command-port", str(port),
+         "--data-port", "0", "--duration", "20"],
+        stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+    )
+    try:
+        lines = []
+        while not (lines and lines[-1].startswith("Ctrl-C")):
+            line = process.stdout.readline()
+            assert line, f"the server exited before printing its settings:\n{''.join(lines)}"
+            lines.append(line)
+        text = "".join(lines)
+        source = open_source(tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"])
+        try:
+            assert wait_until(lambda: source.latest() is not None and source.latest().frame.tracked("obstacle3") is not None)
+            pose = source.latest().frame.tracked("obstacle3")
+            row = next(line for line in path.read_text().splitlines() if line.startswith("obstacle3,"))
+            x, y, z = (float(v) for v in row.split(",")[1:4])
+            assert pose.pos_m == pytest.approx((x, y, z), abs=1e-4)
         finally:
             source.close()
     finally:

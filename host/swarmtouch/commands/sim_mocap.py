@@ -38,6 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--dropout", type=float, default=0.0, metavar="P", help="chance a body is lost in a frame")
     parser.add_argument("--y-up", action="store_true", help="stream y-up like Motive's default (the source then needs up_axis = \"y\")")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after this many seconds")
+    parser.add_argument("--obstacles", metavar="CSV", help="also stream these obstacles as rigid bodies of their names "
+                        "(name,x_m,y_m[,z_m], e.g. a shared flight's obstacles.csv)")
     parser.set_defaults(func=run)
 
 
@@ -55,14 +57,28 @@ def _settings_toml(settings: dict, y_up: bool) -> str:
     return "\n".join(["[mocap]", *(f"{key} = {_toml_value(value)}" for key, value in settings.items())])
 
 
+def _obstacle_bodies(path: str):
+    """A scene body feed: every obstacle of the CSV at its x, y (and z, default 1 m), not moving."""
+    import csv
+
+    from swarmtouch.obstacle_field import read_obstacles_csv
+
+    specs = read_obstacles_csv(path)
+    with open(path, newline="") as handle:
+        heights = {row["name"]: float(row.get("z_m") or 1.0) for row in csv.DictReader(handle)}
+    poses = {o.name: ((*o.center_m, heights[o.name]), (0.0, 0.0, 0.0, 1.0)) for o in specs}
+    return lambda: poses
+
+
 def run(args: argparse.Namespace) -> int:
     from swarmtouch_sim.mocap import FakeMotiveConfig, FakeMotiveServer, MocapScene, SceneConfig
 
     try:
         trajectory = hand_trajectory(args.hand, peak_speed_mps=args.peak_speed, loop=True, speed=args.speed)
         major, minor = (int(part) for part in args.natnet.split("."))
+        obstacles = _obstacle_bodies(args.obstacles) if args.obstacles else None
         scene = MocapScene(
-            trajectory,
+            trajectory, extra_bodies=obstacles,
             config=SceneConfig(
                 position_noise_m=args.noise_mm / 1000.0, dropout_probability=args.dropout, up_axis="y" if args.y_up else "z"
             ),
@@ -71,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
             natnet_version=(major, minor), rate_hz=args.rate, multicast=args.multicast, host=args.host,
             command_port=args.command_port, data_port=args.data_port, multicast_address=args.multicast_address,
         )
-    except ValueError as exc:
+    except ValueError as exc:  # ConfigError (a bad obstacle file) is one too
         print(f"swarmtouch sim mocap: {exc}")
         return 2
     try:
