@@ -16,20 +16,29 @@ from swarmtouch_sim.mocap.server import free_udp_port
 from mocap_testkit import wait_until
 
 
-def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
-    port = free_udp_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--hand", "sweep", "--rate", "120", "--natnet", "3.1",
-         "--command-port", str(port), "--data-port", "0", "--duration", "20"],
+def _start_server(port: int, *options: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "swarmtouch", "sim", "mocap", *options, "--command-port", str(port),
+         "--data-port", "0", "--duration", "20"],
         stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
     )
+
+
+def _banner(process: subprocess.Popen) -> str:
+    """What the server prints up to its "Ctrl-C stops." line."""
+    lines = []
+    while not (lines and lines[-1].startswith("Ctrl-C")):
+        line = process.stdout.readline()
+        assert line, f"the server exited before printing its settings:\n{''.join(lines)}"
+        lines.append(line)
+    return "".join(lines)
+
+
+def test_standalone_server_prints_settings_that_a_natnet_source_can_use():
+    port = free_udp_port()
+    process = _start_server(port, "--hand", "sweep", "--rate", "120", "--natnet", "3.1")
     try:
-        lines = []
-        while not (lines and lines[-1].startswith("Ctrl-C")):
-            line = process.stdout.readline()
-            assert line, f"the server exited before printing its settings:\n{''.join(lines)}"
-            lines.append(line)
-        text = "".join(lines)
+        text = _banner(process)
         assert re.search(rf"NatNet 3\.1, unicast\) on 127\.0\.0\.1: command port {port}", text)
         settings = tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"]
         source = open_source(settings)
@@ -49,19 +58,9 @@ def test_obstacles_of_a_shared_flight_stream_as_rigid_bodies():
     from swarmtouch_sim.data import flight_obstacle_paths
 
     path = next(iter(flight_obstacle_paths().values()))
-    port = free_udp_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "swarmtouch", "sim", "mocap", "--obstacles", str(path), "--command-port", str(port),
-         "--data-port", "0", "--duration", "20"],
-        stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
-    )
+    process = _start_server(free_udp_port(), "--obstacles", str(path))
     try:
-        lines = []
-        while not (lines and lines[-1].startswith("Ctrl-C")):
-            line = process.stdout.readline()
-            assert line, f"the server exited before printing its settings:\n{''.join(lines)}"
-            lines.append(line)
-        text = "".join(lines)
+        text = _banner(process)
         source = open_source(tomllib.loads(text[text.index("[mocap]") : text.index("Ctrl-C")])["mocap"])
         try:
             assert wait_until(lambda: source.latest() is not None and source.latest().frame.tracked("obstacle3") is not None)
