@@ -175,18 +175,19 @@ class ObstacleAvoider:
     def _blocked(self, goals: np.ndarray, last: np.ndarray) -> np.ndarray:
         """Drones whose straight walk from ``last`` to ``goals`` enters (or starts in) a keep-out circle.
 
-        The walk's closest point to each centre, in plain array arithmetic (einsum's set-up cost
-        made this 60 us a tick for 4 x 26; this is the clear-field cost the bench measures).
+        The walk's closest point to each centre, in plain complex arithmetic (einsum's set-up
+        cost made this 60 us a tick for 4 x 26; this is the clear-field cost the bench measures).
         """
         f = self.field
-        cx, cy = self._cx, self._cy
-        lx, ly = last[:, 0:1], last[:, 1:2]
-        dx, dy = goals[:, 0:1] - lx, goals[:, 1:2] - ly
-        px, py = lx - cx, ly - cy
+        # x + iy: half the array operations of separate x and y (measured 35 -> ~15 us).
+        start = last[:, 0:1] + 1j * last[:, 1:2]
+        walk = (goals[:, 0:1] + 1j * goals[:, 1:2]) - start
+        rel = start - self._c
+        length2 = (walk * walk.conj()).real
         with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.clip(-(px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-18), 0.0, 1.0)
-        qx, qy = px + t * dx, py + t * dy
-        hit = qx * qx + qy * qy < self._r2_inner
+            t = np.clip(-(rel * walk.conj()).real / np.maximum(length2, 1e-18), 0.0, 1.0)
+        q = rel + t * walk
+        hit = (q * q.conj()).real < self._r2_inner
         if self._any_top:
             hit &= np.minimum(last[:, 2:3], goals[:, 2:3]) < f.tops_m
         return hit.any(axis=1)
@@ -235,7 +236,7 @@ class ObstacleAvoider:
         if key == self._blob_key:
             return
         self._blob_key = key
-        self._cx, self._cy = f.centers_m[:, 0].copy(), f.centers_m[:, 1].copy()
+        self._c = f.centers_m[:, 0] + 1j * f.centers_m[:, 1]
         self._r2_inner = f.keep_out_m ** 2 - 1e-9
         self._any_top = bool(np.isfinite(f.tops_m).any())
         delta = f.centers_m[:, None, :] - f.centers_m[None, :, :]
