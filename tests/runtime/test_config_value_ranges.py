@@ -185,9 +185,12 @@ def test_the_shipped_example_is_inside_every_range():
     load_runtime_config(EXAMPLE)
 
 
+from swarmtouch.obstacle_field import AvoidanceParams, ObstacleSpec  # noqa: E402
+
 README_SECTIONS = [("loop", LoopParams), ("flight", FlightParams), ("controller", ControllerParams),
                    ("controller.hand", HandVelocityParams), ("controller.safety", SafetyParams),
                    ("controller.classifier", ClassifierParams), ("formation.impedance", ImpedanceParams),
+                   ("controller.obstacles", AvoidanceParams), ("obstacles", ObstacleSpec),
                    ("swarm_link", SwarmLinkConfig), ("glove", GloveLinkConfig)]
 
 
