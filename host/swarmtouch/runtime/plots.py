@@ -1,42 +1,84 @@
-"""The paper's figures from a run directory, as PNG (``swarmtouch plot RUN_DIR``).
+"""The paper's figures from a run directory (``swarmtouch plot RUN_DIR``).
 
-- ``fig3_velocity_vs_impedance.png``: hand velocity and the hand->drone-1 impedance term (Fig. 3);
-- ``fig4_hand_goal_actual.png``: hand, drone 1 goal and drone 1 actual position (Fig. 4);
-- ``fig5_formation_snapshots.png``: the formation and its goals at three instants of the fastest
-  sweep (Fig. 5);
-- ``fig6_distance_vs_velocity.png``: hand velocity and the drone 1 - last drone distance (Fig. 6);
-- ``fig7_positions.png``: positions of drone 1, the last drone and the hand (Fig. 7);
-- ``patterns.png``: the patterns sent to the glove over time, with the glove's own events.
+- ``fig3_velocity_vs_impedance``: hand velocity [m/s, left axis] and the hand->drone-1
+  impedance term [m, right axis] (Fig. 3);
+- ``fig4_hand_goal_actual``: hand, drone 1 goal and drone 1 actual position (Fig. 4);
+- ``fig5_formation_snapshots``: the formation at three instants of the fastest sweep, on shared
+  axes with equal aspect: drones, their links as edges, goals, the hand and its velocity arrow,
+  obstacles when the run has any (Fig. 5);
+- ``fig6_distance_vs_velocity``: hand velocity [m/s, left] and the drone 1 - last drone distance
+  [m, right] (Fig. 6);
+- ``fig7_positions``: positions of drone 1, the last drone and the hand (Fig. 7);
+- ``patterns``: the patterns sent to the glove over time, with the glove's own events.
 
-The paper plots the Y axis; by default the axis along which the hand moved most is used.
+Each is written in every format of :class:`~swarmtouch.figures.FigureOptions` (PNG, PDF, SVG),
+without a "Fig. N" title: the caption is the paper's; the file name keeps the number.
+
+Time is seconds since guidance started (so runs line up in :func:`plot_compare`). By default
+the figures show guidance only, without the still tail after the hand's last move
+(:func:`default_window`); ``--from/--to`` choose any window on that clock (negative times show
+takeoff). The paper plots the Y axis; by default the axis along which the hand moved most is used.
 """
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Mapping, Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only: no display needed (CI, SSH)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
+from swarmtouch.figures import FigureOptions  # noqa: E402
 from swarmtouch.runlog import RunData, load_run  # noqa: E402
 
 AXES = "xyz"
 PATTERN_COLOURS = {"CD": "#1f77b4", "CI": "#aec7e8", "CC": "#9edae5", "ED": "#d62728", "EI": "#ff9896", "EC": "#ffbb78",
                    "NONE": "#cccccc"}
+HAND_STILL_MPS = 0.05
+"""The hand counts as still below this speed (the estimator's noise at rest is ~0.01 m/s)."""
+SETTLE_S = 3.0
+"""Shown after the hand's last move: the formation contracts back within ~2 s (K/M = 11 s^-2)."""
+VELOCITY_ARROW_S = 0.5
+"""Fig. 5's hand arrow is the distance the hand covers in this time at its current velocity."""
+FIGURE_STEMS = ("fig3_velocity_vs_impedance", "fig4_hand_goal_actual", "fig5_formation_snapshots",
+                "fig6_distance_vs_velocity", "fig7_positions", "patterns")
+COMPARE_STEMS = ("compare_fig3_velocity_vs_impedance", "compare_fig4_hand_goal_actual",
+                 "compare_fig6_distance_vs_velocity", "compare_fig7_positions")
+_VELOCITY_COLOUR, _SECOND_COLOUR = "C0", "C3"
 
 
 class PlotError(ValueError):
     """The run cannot be plotted (e.g. it never reached guidance); the message says why."""
 
 
+@dataclass(frozen=True)
+class Window:
+    """The part of a run a figure shows.
+
+    Attributes
+    ----------
+    mask : ndarray of bool
+        Ticks inside the window.
+    t0_s : float
+        Run time at which guidance started: the figures' time zero [s].
+    """
+
+    mask: np.ndarray
+    t0_s: float
+
+
 def _drones(run: RunData) -> list[str]:
     return [c[len("goal_"):-len("_x_m")] for c in run.ticks if c.startswith("goal_") and c.endswith("_x_m")]
 
 
-def _guidance(run: RunData) -> np.ndarray:
+def _guidance_mask(run: RunData) -> np.ndarray:
     mask = run.column("phase") == "guidance"
     if not mask.any():
         raise PlotError(f"{run.path}: the run has no guidance ticks to plot (phases: "
@@ -44,15 +86,54 @@ def _guidance(run: RunData) -> np.ndarray:
     return mask
 
 
+def _hand_speed(run: RunData) -> np.ndarray:
+    return np.sqrt(sum(np.nan_to_num(run.column(f"hand_v{a}_mps")) ** 2 for a in AXES))
+
+
+def default_window(run: RunData) -> Window:
+    """Guidance only, ending :data:`SETTLE_S` after the hand's last move (not on a long still tail)."""
+    mask = _guidance_mask(run)
+    t = run.column("t_s")
+    t0 = float(t[mask][0])
+    moving = mask & (_hand_speed(run) > HAND_STILL_MPS)
+    if moving.any():
+        end = float(t[moving][-1]) + SETTLE_S
+        mask = mask & (t <= end)
+    return Window(mask, t0)
+
+
+def time_window(run: RunData, from_s: float | None = None, to_s: float | None = None) -> Window:
+    """The ticks from ``from_s`` to ``to_s`` [s since guidance started]; :func:`default_window` where not given.
+
+    Raises
+    ------
+    PlotError
+        When the window is empty or reversed.
+    """
+    window = default_window(run)
+    if from_s is None and to_s is None:
+        return window
+    if from_s is not None and to_s is not None and to_s <= from_s:
+        raise PlotError(f"--from {from_s:g} --to {to_s:g}: the window must end after it starts")
+    t = run.column("t_s") - window.t0_s
+    start = from_s if from_s is not None else float(t[window.mask][0])
+    end = to_s if to_s is not None else float(t[window.mask][-1])
+    shown = (t >= start) & (t <= end)
+    if not shown.any():
+        raise PlotError(f"{run.path}: no ticks from {start:g} s to {end:g} s after guidance started (the run "
+                        f"spans {t[0]:.1f} to {t[-1]:.1f} s on that clock)")
+    return Window(shown, window.t0_s)
+
+
 def main_axis(run: RunData) -> str:
     """The axis along which the hand moved most during guidance."""
-    mask = _guidance(run)
+    mask = _guidance_mask(run)
     spans = [np.nanmax(run.column(f"hand_{a}_m")[mask]) - np.nanmin(run.column(f"hand_{a}_m")[mask]) for a in AXES]
     return AXES[int(np.nanargmax(spans))]
 
 
-def _series(run: RunData, column: str, mask: np.ndarray) -> np.ndarray:
-    return run.column(column)[mask]
+def _t(run: RunData, w: Window) -> np.ndarray:
+    return run.column("t_s")[w.mask] - w.t0_s
 
 
 def _root_link(run: RunData, first: str) -> str:
@@ -62,31 +143,85 @@ def _root_link(run: RunData, first: str) -> str:
     return prefix
 
 
-def fig3(run: RunData, axis: str, ax) -> None:
-    mask = _guidance(run)
-    t = _series(run, "t_s", mask)
+def links(run: RunData) -> list[tuple[str, str]]:
+    """The formation's links ``(child, parent)`` (parent a drone or ``"hand"``), from the tick columns."""
+    names = [*_drones(run), "hand"]
+    pattern = re.compile(rf"^imp_({'|'.join(map(re.escape, names))})_({'|'.join(map(re.escape, names))})_x_m$")
+    return [(m.group(1), m.group(2)) for c in run.ticks if (m := pattern.match(c))]
+
+
+# ---------------------------------------------------------------------------------- time series
+
+
+def _twin(ax, left_label: str, right_label: str):
+    """A right-hand y axis; each axis's label and ticks in its line's colour, so it is clear which is which."""
+    right = ax.twinx()
+    ax.set_ylabel(left_label, color=_VELOCITY_COLOUR)
+    ax.tick_params(axis="y", colors=_VELOCITY_COLOUR)
+    right.set_ylabel(right_label, color=_SECOND_COLOUR)
+    right.tick_params(axis="y", colors=_SECOND_COLOUR)
+    return right
+
+
+def _joint_legend(ax, *others) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    for other in others:
+        h, lab = other.get_legend_handles_labels()
+        handles, labels = handles + h, labels + lab
+    ax.legend(handles, labels, loc="best")
+
+
+def fig3(run: RunData, axis: str, ax, w: Window) -> None:
+    t = _t(run, w)
     first = _drones(run)[0]
-    ax.plot(t, _series(run, f"hand_v{axis}_mps", mask), label=f"hand velocity {axis} [m/s]")
-    ax.plot(t, _series(run, f"{_root_link(run, first)}{axis}_m", mask), label=f"impedance term hand-{first} {axis} [m]")
-    ax.set_title("Fig. 3: hand velocity and impedance correction")
+    ax.plot(t, run.column(f"hand_v{axis}_mps")[w.mask], color=_VELOCITY_COLOUR, label=f"hand velocity {axis}")
+    right = _twin(ax, f"hand velocity {axis} [m/s]", f"impedance term {axis} [m]")
+    right.plot(t, run.column(f"{_root_link(run, first)}{axis}_m")[w.mask], color=_SECOND_COLOUR,
+               label=f"impedance term hand-{first}")
+    _joint_legend(ax, right)
 
 
-def fig4(run: RunData, axis: str, ax) -> None:
-    mask = _guidance(run)
-    t = _series(run, "t_s", mask)
+def fig4(run: RunData, axis: str, ax, w: Window) -> None:
+    t = _t(run, w)
     first = _drones(run)[0]
-    ax.plot(t, _series(run, f"hand_{axis}_m", mask), label=f"hand {axis}")
-    ax.plot(t, _series(run, f"goal_{first}_{axis}_m", mask), label=f"{first} goal {axis}")
-    ax.plot(t, _series(run, f"pos_{first}_{axis}_m", mask), color="gray", label=f"{first} actual {axis}")
-    ax.set_ylabel("position [m]")
-    ax.set_title("Fig. 4: hand, drone goal and drone position")
+    ax.plot(t, run.column(f"hand_{axis}_m")[w.mask], label="hand")
+    ax.plot(t, run.column(f"goal_{first}_{axis}_m")[w.mask], "--", label=f"{first} goal")
+    ax.plot(t, run.column(f"pos_{first}_{axis}_m")[w.mask], color="gray", label=f"{first} actual")
+    ax.set_ylabel(f"position {axis} [m]")
+    ax.legend(loc="best")
 
 
-def _snapshot_times(run: RunData, axis: str) -> list[float]:
-    """Start, peak and end of the fastest hand move."""
-    mask = _guidance(run)
-    t = _series(run, "t_s", mask)
-    speed = np.abs(_series(run, f"hand_v{axis}_mps", mask))
+def _distance(run: RunData, axis: str, mask: np.ndarray) -> np.ndarray:
+    drones = _drones(run)
+    return np.abs(run.column(f"pos_{drones[0]}_{axis}_m")[mask] - run.column(f"pos_{drones[-1]}_{axis}_m")[mask])
+
+
+def fig6(run: RunData, axis: str, ax, w: Window) -> None:
+    t = _t(run, w)
+    drones = _drones(run)
+    ax.plot(t, run.column(f"hand_v{axis}_mps")[w.mask], color=_VELOCITY_COLOUR, label=f"hand velocity {axis}")
+    right = _twin(ax, f"hand velocity {axis} [m/s]", f"distance {drones[0]}-{drones[-1]} along {axis} [m]")
+    right.plot(t, _distance(run, axis, w.mask), color=_SECOND_COLOUR, label=f"distance {drones[0]}-{drones[-1]}")
+    _joint_legend(ax, right)
+
+
+def fig7(run: RunData, axis: str, ax, w: Window) -> None:
+    t = _t(run, w)
+    drones = _drones(run)
+    for d in (drones[0], drones[-1]):
+        ax.plot(t, run.column(f"pos_{d}_{axis}_m")[w.mask], label=d)
+    ax.plot(t, run.column(f"hand_{axis}_m")[w.mask], color="gray", label="hand")
+    ax.set_ylabel(f"position {axis} [m]")
+    ax.legend(loc="best")
+
+
+# ---------------------------------------------------------------------------------- Fig. 5
+
+
+def snapshot_times(run: RunData, axis: str, w: Window) -> list[float]:
+    """Run times of the start, peak and end of the fastest hand move inside the window."""
+    t = run.column("t_s")[w.mask]
+    speed = np.abs(run.column(f"hand_v{axis}_mps")[w.mask])
     if not np.isfinite(speed).any():
         return [float(t[0]), float(t[len(t) // 2]), float(t[-1])]
     peak = int(np.nanargmax(speed))
@@ -100,101 +235,269 @@ def _snapshot_times(run: RunData, axis: str) -> list[float]:
     return [float(t[start]), float(t[peak]), float(t[min(end + int(0.3 * (end - start)), len(t) - 1)])]
 
 
-def fig5(run: RunData, axis: str, axes) -> None:
+def run_obstacles(run: RunData) -> list[Mapping[str, Any]]:
+    """The run's obstacle cylinders from its config (``[[obstacles]]`` with ``center_m`` and ``radius_m``).
+
+    A run without obstacles gives ``[]``. The one place that knows where obstacles are stored.
+    """
+    found = run.config.get("obstacles", [])
+    return [o for o in found if isinstance(o, Mapping) and "center_m" in o and "radius_m" in o] \
+        if isinstance(found, list) else []
+
+
+def draw_obstacles(ax, obstacles: Sequence[Mapping[str, Any]], plane: tuple[str, str]) -> int:
+    """Draw obstacle cylinders seen along the formation's plane ``plane`` (two of x, y, z).
+
+    Vertical cylinders are circles in the x-y plane, bands seen from the side. Draws nothing
+    (and returns 0) when there are none; returns how many were drawn.
+    """
+    from matplotlib.patches import Circle
+
+    drawn = 0
+    for k, obstacle in enumerate(obstacles):
+        centre = dict(zip("xy", map(float, obstacle["center_m"][:2])))
+        radius = float(obstacle["radius_m"])
+        label = "obstacle" if k == 0 else None
+        if "z" not in plane:
+            ax.add_patch(Circle((centre[plane[0]], centre[plane[1]]), radius, color="tab:brown", alpha=0.35,
+                                label=label, zorder=1))
+        else:
+            across = plane[0] if plane[0] != "z" else plane[1]
+            ax.axvspan(centre[across] - radius, centre[across] + radius, color="tab:brown", alpha=0.25, label=label)
+        drawn += 1
+    return drawn
+
+
+def _plane(axis: str) -> tuple[str, str]:
+    """Fig. 5's plane: the hand's main axis up the page, the other horizontal axis across."""
+    return ("x", axis) if axis != "x" else ("y", "x")
+
+
+def _point(run: RunData, body: str, i: int, plane: tuple[str, str], kind: str = "pos") -> np.ndarray:
+    prefix = "hand" if body == "hand" else f"{kind}_{body}"
+    return np.array([run.column(f"{prefix}_{a}_m")[i] for a in plane])
+
+
+def fig5(run: RunData, axis: str, axes, w: Window) -> None:
     drones = _drones(run)
+    plane = _plane(axis)
     t_all = run.column("t_s")
-    other = "x" if axis != "x" else "y"
-    for ax, t in zip(axes, _snapshot_times(run, axis)):
+    edges = links(run)
+    obstacles = run_obstacles(run)
+    shown = []
+    size = plt.rcParams["lines.markersize"] ** 2  # scatter sizes follow the style's marker size
+    for ax, t in zip(axes, snapshot_times(run, axis, w)):
         i = int(np.argmin(np.abs(t_all - t)))
-        hand = [run.column(f"hand_{a}_m")[i] for a in (other, axis)]
-        goals = np.array([[run.column(f"goal_{d}_{a}_m")[i] for a in (other, axis)] for d in drones])
-        pos = np.array([[run.column(f"pos_{d}_{a}_m")[i] for a in (other, axis)] for d in drones])
-        ax.scatter(*pos.T, s=60, color="black", label="drones")
-        for (gx, gy), (px, py) in zip(goals, pos):
-            ax.annotate("", xy=(gx, gy), xytext=(px, py), arrowprops={"arrowstyle": "->", "color": "red"})
-        ax.scatter(*goals.T, s=20, color="red", label="goals")
-        ax.scatter([hand[0]], [hand[1]], marker="*", s=200, color="gold", edgecolor="k", label="hand")
-        ax.set_title(f"t = {t:.2f} s")
-        ax.set_xlabel(f"{other} [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-    axes[0].set_ylabel(f"{axis} [m]")
-    axes[0].legend(loc="best", fontsize="small")
+        pos = {d: _point(run, d, i, plane) for d in drones}
+        pos["hand"] = _point(run, "hand", i, plane)
+        goals = np.array([_point(run, d, i, plane, "goal") for d in drones])
+        labelled = set()
+        for child, parent in edges:
+            kind = "link to the hand" if parent == "hand" else "link"
+            ax.plot(*np.array([pos[child], pos[parent]]).T, ":" if parent == "hand" else "-", color="0.55", lw=1.0,
+                    zorder=2, label=None if kind in labelled else kind)
+            labelled.add(kind)
+        drone_xy = np.array([pos[d] for d in drones])
+        for (gx, gy), (px, py) in zip(goals, drone_xy):
+            ax.annotate("", xy=(gx, gy), xytext=(px, py), arrowprops={"arrowstyle": "->", "color": "red", "lw": 0.8})
+        ax.scatter(*drone_xy.T, s=0.9 * size, color="black", zorder=4, label="drone")
+        ax.scatter(*goals.T, s=0.8 * size, marker="x", color="red", zorder=4, label="goal")
+        ax.scatter(*pos["hand"], marker="*", s=3.5 * size, color="gold", edgecolor="k", linewidths=0.5, zorder=5, label="hand")
+        velocity = np.array([run.column(f"hand_v{a}_mps")[i] for a in plane]) * VELOCITY_ARROW_S
+        if np.all(np.isfinite(velocity)):
+            ax.quiver(*pos["hand"], *velocity, angles="xy", scale_units="xy", scale=1.0, color="darkorange",
+                      width=0.012, zorder=5, label=f"hand velocity x {VELOCITY_ARROW_S:g} s")
+        draw_obstacles(ax, obstacles, plane)
+        ax.set_title(f"t = {t - w.t0_s:.2f} s")
+        ax.set_xlabel(f"{plane[0]} [m]")
+        shown += [*drone_xy, *goals, pos["hand"], pos["hand"] + np.nan_to_num(velocity)]
+    points = np.array(shown)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    low, high = points.min(axis=0), points.max(axis=0)
+    centre, half = (low + high) / 2, (high - low).max() / 2 + 0.12
+    for ax in axes:  # the same square window in every snapshot: shared axes, equal aspect
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_aspect("equal", adjustable="box")
+    axes[0].set_ylabel(f"{plane[1]} [m]")
+    handles, labels = axes[0].get_legend_handles_labels()
+    axes[-1].figure.legend(handles, labels, loc="outside lower center", ncol=len(labels))
 
 
-def fig6(run: RunData, axis: str, ax) -> None:
-    mask = _guidance(run)
-    t = _series(run, "t_s", mask)
-    drones = _drones(run)
-    first, last = drones[0], drones[-1]
-    distance = np.abs(_series(run, f"pos_{first}_{axis}_m", mask) - _series(run, f"pos_{last}_{axis}_m", mask))
-    ax.plot(t, _series(run, f"hand_v{axis}_mps", mask), label=f"hand velocity {axis} [m/s]")
-    ax.plot(t, distance, label=f"distance {first}-{last} along {axis} [m]")
-    ax.set_title("Fig. 6: hand velocity and inter-drone distance")
+# ---------------------------------------------------------------------------------- patterns
 
 
-def fig7(run: RunData, axis: str, ax) -> None:
-    mask = _guidance(run)
-    t = _series(run, "t_s", mask)
-    drones = _drones(run)
-    for d in (drones[0], drones[-1]):
-        ax.plot(t, _series(run, f"pos_{d}_{axis}_m", mask), label=f"{d} {axis}")
-    ax.plot(t, _series(run, f"hand_{axis}_m", mask), color="gray", label=f"hand {axis}")
-    ax.set_ylabel("position [m]")
-    ax.set_title("Fig. 7: drone and hand positions")
-
-
-def pattern_timeline(run: RunData, ax) -> None:
+def pattern_timeline(run: RunData, ax, w: Window) -> None:
     sent = run.events_of("pattern")
-    end = float(run.column("t_s")[-1]) if len(run.column("t_s")) else 0.0
+    t = run.column("t_s")
+    start, end = float(t[w.mask][0]), float(t[w.mask][-1])
+    seen: dict[str, str] = {}
     for k, e in enumerate(sent):
-        stop = sent[k + 1]["t_s"] if k + 1 < len(sent) else end
-        ax.barh(1, stop - e["t_s"], left=e["t_s"], color=PATTERN_COLOURS.get(e["pattern"].upper(), "#888888"), edgecolor="k")
-        ax.text(e["t_s"], 1, f" {e['pattern']}", va="center", fontsize="small")
-    for e in run.events_of("glove_event"):
-        ax.plot([e["t_s"]], [0], marker="|" if e["event"] != "STARTED" else "^", color="k")
-        if e["event"] == "STARTED":
-            ax.text(e["t_s"], -0.25, e["pattern"], fontsize="x-small", ha="center")
-    for e in run.events_of("phase"):
-        ax.axvline(e["t_s"], color="gray", lw=0.5)
-        ax.text(e["t_s"], 1.45, e["name"], fontsize="x-small", rotation=30)
+        stop = min(sent[k + 1]["t_s"] if k + 1 < len(sent) else end, end)
+        begin = max(e["t_s"], start)
+        if stop <= begin:
+            continue
+        colour = PATTERN_COLOURS.get(e["pattern"].upper(), "#888888")
+        seen.setdefault(e["pattern"], colour)
+        ax.barh(1, stop - begin, left=begin - w.t0_s, color=colour, edgecolor="k", linewidth=0.4)
+    glove = [e for e in run.events_of("glove_event") if start <= e["t_s"] <= end]
+    starts = [e["t_s"] - w.t0_s for e in glove if e["event"] == "STARTED"]
+    others = [e["t_s"] - w.t0_s for e in glove if e["event"] != "STARTED"]
+    ax.plot(starts, [0] * len(starts), "^", color="k", markersize=5, linestyle="none")
+    ax.plot(others, [0] * len(others), "|", color="k", markersize=9, linestyle="none")
+    phases = [e for e in run.events_of("phase") if start <= e["t_s"] <= end]
+    for e in phases:
+        ax.axvline(e["t_s"] - w.t0_s, color="gray", lw=0.6, ls="--")
+        ax.text(e["t_s"] - w.t0_s, 1.5, f" {e['name']}", fontsize="small", va="bottom")
+    handles = [Patch(facecolor=c, edgecolor="k", linewidth=0.4, label=f"sent: {name}") for name, c in seen.items()]
+    handles += [Line2D([], [], marker="^", color="k", linestyle="none", label="glove: pattern started"),
+                Line2D([], [], marker="|", color="k", markersize=9, linestyle="none",
+                       label="glove: pattern ended (finished, preempted, stopped)")]
+    if phases:
+        handles.append(Line2D([], [], color="gray", lw=0.6, ls="--", label="phase change"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=4)
     ax.set_yticks([0, 1], ["glove events", "patterns sent"])
-    ax.set_ylim(-0.6, 1.8)
-    ax.set_xlabel("time [s]")
-    ax.set_title("Tactile patterns")
+    ax.set_ylim(-0.6, 1.9)
+    ax.set_xlim(start - w.t0_s, end - w.t0_s)
+    ax.set_xlabel("time since guidance started [s]")
 
 
-def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None) -> list[Path]:
-    """Draw every figure of a run; returns the PNG paths (in ``RUN_DIR/plots`` by default)."""
-    run = load_run(run_dir)
-    axis = axis or main_axis(run)
+# ---------------------------------------------------------------------------------- files
+
+
+def _finish(fig, out_dir: Path, stem: str, options: FigureOptions, written: list[Path]) -> None:
+    for ax in fig.axes:
+        if ax.get_label() != "<colorbar>":
+            ax.grid(True, alpha=0.3)
+    written += options.save(fig, out_dir, stem)
+    plt.close(fig)
+
+
+def _check_axis(axis: str) -> str:
     if axis not in AXES:
         raise PlotError(f"axis must be x, y or z, not {axis!r}")
+    return axis
+
+
+def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None,
+             options: FigureOptions = FigureOptions(), from_s: float | None = None,
+             to_s: float | None = None) -> list[Path]:
+    """Draw every figure of a run; returns the files (in ``RUN_DIR/plots`` by default).
+
+    Parameters
+    ----------
+    run_dir : Path
+    out_dir : Path, optional
+    axis : {"x", "y", "z"}, optional
+        Default: the axis the hand moved along most.
+    options : FigureOptions
+        Formats, PNG resolution, screen or paper sizes.
+    from_s, to_s : float, optional
+        The time window [s since guidance started]; default :func:`default_window`.
+    """
+    run = load_run(run_dir)
+    axis = _check_axis(axis or main_axis(run))
+    w = time_window(run, from_s, to_s)
     out_dir = Path(out_dir) if out_dir is not None else Path(run_dir) / "plots"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-
-    def save(fig, name: str) -> None:
-        for ax in fig.axes:
-            if ax.get_legend_handles_labels()[0] and ax.get_legend() is None:
-                ax.legend(loc="best", fontsize="small")
-            ax.grid(True, alpha=0.3)
-        fig.tight_layout()
-        path = out_dir / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
-
-    for name, draw in (("fig3_velocity_vs_impedance.png", fig3), ("fig4_hand_goal_actual.png", fig4),
-                       ("fig6_distance_vs_velocity.png", fig6), ("fig7_positions.png", fig7)):
-        fig, ax = plt.subplots(figsize=(8, 4))
-        draw(run, axis, ax)
-        ax.set_xlabel("time [s]")
-        save(fig, name)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4.5))
-    fig5(run, axis, axes)
-    fig.suptitle("Fig. 5: formation following the hand (drones black, goals red, hand star)")
-    save(fig, "fig5_formation_snapshots.png")
-    fig, ax = plt.subplots(figsize=(10, 3))
-    pattern_timeline(run, ax)
-    save(fig, "patterns.png")
+    written: list[Path] = []
+    with options.context():
+        for stem, draw in zip((FIGURE_STEMS[0], FIGURE_STEMS[1], FIGURE_STEMS[3], FIGURE_STEMS[4]),
+                              (fig3, fig4, fig6, fig7)):
+            fig, ax = plt.subplots(figsize=options.size_in(1, 0.62 if options.paper else 0.5), layout="constrained")
+            draw(run, axis, ax, w)
+            ax.set_xlabel("time since guidance started [s]")
+            _finish(fig, out_dir, stem, options, written)
+        fig, axes = plt.subplots(1, 3, figsize=options.size_in(2, 0.42), sharey=True, layout="constrained")
+        fig5(run, axis, axes, w)
+        _finish(fig, out_dir, FIGURE_STEMS[2], options, written)
+        fig, ax = plt.subplots(figsize=options.size_in(2, 0.36), layout="constrained")
+        pattern_timeline(run, ax, w)
+        _finish(fig, out_dir, FIGURE_STEMS[5], options, written)
     return written
+
+
+# ---------------------------------------------------------------------------------- --compare
+
+
+def run_label(path: Path) -> str:
+    """A run's name without the UTC stamp of its directory (``20261215-072704-demo`` -> ``demo``)."""
+    return re.sub(r"^\d{8}-\d{6}-", "", Path(path).name) or Path(path).name
+
+
+def _labels(paths: Sequence[Path], labels: Sequence[str] | None) -> list[str]:
+    if labels:
+        if len(labels) != len(paths):
+            raise PlotError(f"--labels gives {len(labels)} names for {len(paths)} runs: give one per run")
+        return list(labels)
+    short = [run_label(p) for p in paths]
+    return short if len(set(short)) == len(short) else [Path(p).name for p in paths]
+
+
+def _compare_panels(runs, windows, names, axis, panels, options, out_dir, stem, written) -> None:
+    fig, axes = plt.subplots(len(panels), 1, figsize=options.size_in(1, 0.45 * len(panels) + 0.2), sharex=True,
+                             layout="constrained", squeeze=False)
+    for ax, (ylabel, series) in zip(axes[:, 0], panels):
+        for k, (run, w, name) in enumerate(zip(runs, windows, names)):
+            for style, (what, values) in zip(("-", "--", ":"), series(run, w)):
+                ax.plot(_t(run, w), values, style, color=f"C{k}", label=f"{name}: {what}" if what else name)
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="best")
+    axes[-1, 0].set_xlabel("time since guidance started [s]")
+    _finish(fig, out_dir, stem, options, written)
+
+
+def plot_compare(run_dirs: Sequence[Path], out_dir: Path | None = None, axis: str | None = None,
+                 options: FigureOptions = FigureOptions(), from_s: float | None = None, to_s: float | None = None,
+                 labels: Sequence[str] | None = None) -> list[Path]:
+    """Overlay several runs (e.g. with and without the glove): Fig. 3, 4, 6 and 7 with one colour per run.
+
+    Twin axes would double with every run, so each quantity gets its own panel on a shared time
+    axis instead. Written to ``out_dir`` (default ``FIRST_RUN/plots/compare``).
+    """
+    if len(run_dirs) < 2:
+        raise PlotError("--compare needs at least two run directories")
+    runs = [load_run(p) for p in run_dirs]
+    names = _labels(run_dirs, labels)
+    axis = _check_axis(axis or main_axis(runs[0]))
+    windows = [time_window(r, from_s, to_s) for r in runs]
+    out_dir = Path(out_dir) if out_dir is not None else Path(run_dirs[0]) / "plots" / "compare"
+    written: list[Path] = []
+
+    def hand_v(run, w):
+        return [("", run.column(f"hand_v{axis}_mps")[w.mask])]
+
+    def root_imp(run, w):
+        return [("", run.column(f"{_root_link(run, _drones(run)[0])}{axis}_m")[w.mask])]
+
+    def first_track(run, w):
+        first = _drones(run)[0]
+        return [("hand", run.column(f"hand_{axis}_m")[w.mask]), (f"{first} actual", run.column(f"pos_{first}_{axis}_m")[w.mask])]
+
+    def tracking_error(run, w):
+        first = _drones(run)[0]
+        return [("", np.abs(run.column(f"goal_{first}_{axis}_m")[w.mask] - run.column(f"pos_{first}_{axis}_m")[w.mask]))]
+
+    def distance(run, w):
+        return [("", _distance(run, axis, w.mask))]
+
+    def ends(run, w):
+        drones = _drones(run)
+        return [(d, run.column(f"pos_{d}_{axis}_m")[w.mask]) for d in (drones[0], drones[-1])]
+
+    with options.context():
+        _compare_panels(runs, windows, names, axis, [(f"hand velocity {axis} [m/s]", hand_v),
+                                                     (f"impedance term {axis} [m]", root_imp)],
+                        options, out_dir, COMPARE_STEMS[0], written)
+        _compare_panels(runs, windows, names, axis, [(f"position {axis} [m]", first_track),
+                                                     (f"|goal - actual| {axis} [m]", tracking_error)],
+                        options, out_dir, COMPARE_STEMS[1], written)
+        _compare_panels(runs, windows, names, axis, [(f"hand velocity {axis} [m/s]", hand_v),
+                                                     (f"first-last distance {axis} [m]", distance)],
+                        options, out_dir, COMPARE_STEMS[2], written)
+        _compare_panels(runs, windows, names, axis, [(f"position {axis} [m]", ends)],
+                        options, out_dir, COMPARE_STEMS[3], written)
+    return written
+
+
+__all__ = ["PlotError", "Window", "default_window", "draw_obstacles", "links", "main_axis", "plot_compare",
+           "plot_run", "run_obstacles", "snapshot_times", "time_window"]
