@@ -14,6 +14,7 @@ from datetime import datetime
 from pathlib import Path
 
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, link_config
+from swarmtouch.figures import add_figure_options
 from swarmtouch.links.glove import GloveConnectError
 from swarmtouch.links.glove_config import GloveConfigError, parse_glove_config
 from swarmtouch.links.glove_patterns import PatternFileError, load_custom_patterns
@@ -36,11 +37,13 @@ Keys: one per pattern (shown on screen), p pauses (an unanswered trial is played
 """
 
 ANALYZE_HELP = """\
-FILES are session CSVs (a directory stands for the .csv files in it). Prints the report in
-Markdown (or JSON with --json); with --out it also writes report.md, confusion.png and
-recognition.png there.
+FILES are session CSVs (a directory stands for the .csv files in it; practice blocks,
+*.practice.csv, are never analysed). Prints the report in Markdown (or JSON with --json);
+with --out it also writes report.md, results.json and the confusion and recognition figures
+there (and confusion.tex with --latex).
 
   swarmtouch study analyze study-data/ --out study-report
+  swarmtouch study analyze study-data/ --out paper --format pdf,png --style paper --latex
   swarmtouch study analyze study-data/*.csv --json --correction bonferroni
 """
 
@@ -91,7 +94,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze.add_argument("--paper-method", action="store_true",
                          help="also compute the statistics the way the paper did (between-subjects ANOVA, "
                               "one-tailed t-tests), to compare with its F(5, 30) = 3.09")
-    analyze.add_argument("--no-plots", action="store_true", help="with --out: skip the PNGs")
+    analyze.add_argument("--no-plots", action="store_true", help="with --out: skip the figures")
+    analyze.add_argument("--latex", action="store_true", help="the confusion matrix as a LaTeX table: with --out "
+                                                              "in confusion.tex, else printed instead of Markdown")
+    add_figure_options(analyze)
     analyze.set_defaults(func=analyze_study)
 
 
@@ -289,25 +295,33 @@ def _session(args: argparse.Namespace, log, stimulus, where: str) -> int:
 
 def analyze_study(args: argparse.Namespace) -> int:
     """``swarmtouch study analyze``."""
+    from swarmtouch.figures import options_from_args
     from swarmtouch.study.analysis import analyze
-    from swarmtouch.study.report import markdown_report, write_report
+    from swarmtouch.study.report import latex_confusion, markdown_report, write_report
+    from swarmtouch.study.statistics import study_statistics
     from swarmtouch.study.trials import StudyDataError, load_trials
 
     try:
+        options = options_from_args(args)
         trials = load_trials(args.files)
         result = analyze(trials, correction=args.correction, alpha=args.alpha, paper_method=args.paper_method)
-    except (StudyDataError, ValueError) as exc:
+        statistics = study_statistics(result)
+    except (StudyDataError, ValueError) as exc:  # FigureOptionError is a ValueError
         print(f"swarmtouch study analyze: {exc}", file=sys.stderr)
         return 2
+    results = {**result.to_dict(), "statistics": statistics.to_dict()}
     if args.out is not None:
-        report = write_report(result, args.out, plots=not args.no_plots)
-        (args.out / "results.json").write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
-        print(f"wrote {report}" + ("" if args.no_plots else " with confusion.png and recognition.png")
-              + " and results.json", file=sys.stderr)
+        report = write_report(result, args.out, plots=not args.no_plots, statistics=statistics, options=options,
+                              latex=args.latex)
+        (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
+        figures = "" if args.no_plots else f" with confusion and recognition ({', '.join(options.formats)})"
+        print(f"wrote {report}{figures}{', confusion.tex' if args.latex else ''} and results.json", file=sys.stderr)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
+        print(json.dumps(results, indent=1))
+    elif args.latex and args.out is None:
+        print(latex_confusion(result), end="")
     else:
-        print(markdown_report(result))
+        print(markdown_report(result, statistics=statistics))
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     return 0
