@@ -3,6 +3,8 @@ digi-xbee, and the world's own records say what really happened."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -97,3 +99,25 @@ def test_the_loop_kept_time_and_the_log_lost_no_tick(nominal):
     t = nominal.run.column("t_s")
     assert np.all(np.diff(t) < 0.1), "a gap in the tick log"
     assert len(t) == timing["ticks"]
+
+
+def test_versions_json_names_the_code_and_every_firmware(nominal):
+    import subprocess
+    from importlib import metadata
+    from pathlib import Path
+
+    from swarmtouch import protocol
+
+    versions = json.loads((nominal.result.run_dir / "versions.json").read_text())
+    source = Path(__file__).resolve().parents[2]
+    head = subprocess.run(["git", "-C", str(source), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert versions["git_commit"] == head and isinstance(versions["git_dirty"], bool)
+    assert versions["packages"]["numpy"] == metadata.version("numpy")
+    assert versions["packages"]["cflib"] == metadata.version("cflib") and len(versions["packages"]) > 20
+    assert [d["uri"] for d in versions["drones"]] == [d["uri"] for d in nominal.run.config["drones"]]
+    for drone in versions["drones"]:  # the simulator's firmware.revision0/1 and modified parameters
+        assert drone["firmware_revision"] == "53574d540000" and drone["firmware_modified"] is False
+        assert drone["protocol_version"] == 12
+    assert versions["glove"]["firmware"] == ".".join(map(str, protocol.FIRMWARE_VERSION))
+    assert versions["glove"]["schema_hash"] == f"0x{protocol.SCHEMA_HASH:08X}"
+

@@ -52,18 +52,23 @@ def new_run_dir(root: Path, name: str) -> Path:
     raise FileExistsError(f"could not create a new run directory under {root}")
 
 
-def versions() -> dict[str, str]:
-    """Versions of SwarmTouch, its protocol and the libraries a run depends on."""
-    from swarmtouch import protocol
+def versions() -> dict[str, Any]:
+    """Versions of SwarmTouch (and its git commit), its protocol, Python and every installed package.
 
-    out = {"python": platform.python_version(), "platform": platform.platform(),
-           "protocol_schema": f"0x{protocol.SCHEMA_HASH:08X}"}
+    The drones' and the glove's firmware are added once they are connected
+    (:func:`swarmtouch.provenance.add_to_json`).
+    """
+    from swarmtouch import protocol
+    from swarmtouch.provenance import software_versions
+
+    out: dict[str, Any] = {"python": platform.python_version(), "platform": platform.platform(),
+                           "protocol_schema": f"0x{protocol.SCHEMA_HASH:08X}"}
     for package in _PACKAGES:
         try:
             out[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             out[package] = "not installed"
-    return out
+    return {**out, **software_versions()}
 
 
 def _json_value(value: Any) -> Any:

@@ -33,6 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from swarmtouch import provenance
 from swarmtouch.controller import ControllerTick, FormationController
 from swarmtouch.hand_velocity import HandPose
 from swarmtouch.links.glove_patterns import pattern_name
@@ -216,6 +217,7 @@ class Runtime:
         self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost)
         report = self.swarm.connect()
         self._say(f"  drones: {report.summary()}")
+        provenance.add_to_json(self.log.path / "versions.json", {"drones": provenance.swarm_firmware(self.swarm)})
         if cfg.glove is not None:
             self.glove = self._factories["glove"](cfg.glove.link, on_event=self._on_glove_event,
                                                   on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored)
@@ -223,6 +225,7 @@ class Runtime:
                 identity = self.glove.connect()
                 self._say(f"  glove: schema 0x{identity.schema_hash:08X}, firmware "
                           f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}")
+                provenance.add_to_json(self.log.path / "versions.json", {"glove": provenance.glove_identity(identity)})
             except Exception as exc:
                 if cfg.glove.required:
                     raise
