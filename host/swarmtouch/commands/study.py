@@ -66,11 +66,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                            "built-ins, or every pattern of --pattern-file)")
     design.add_argument("--pattern-file", type=Path, help="custom patterns (TOML, as `swarmtouch glove define`); "
                                                           "they are uploaded to the glove first")
-    design.add_argument("--keys", help="one answer key per pattern, e.g. 'asdjkl' (default 1, 2, 3, ...)")
+    design.add_argument("--keys", help="this participant's answer keys: one per pattern in order ('asdjkl'), a "
+                                       "mapping ('CD=a,CI=s,...'), or 'rotate' (1, 2, 3, ... shifted by the "
+                                       "--counterbalance number); default 1, 2, 3, ...")
     design.add_argument("--repeats", type=int, help="presentations of each pattern (default 10, as in the paper)")
     design.add_argument("--seed", type=int, help="seed of the trial order (default: a random one, saved)")
     design.add_argument("--order", choices=ORDER_MODES, help="shuffled: one random sequence (default); blocked: "
-                                                             "each pattern once per block")
+                                                             "each pattern once per block; latin: blocks from the "
+                                                             "rows of a balanced Latin square")
+    design.add_argument("--counterbalance", type=int, metavar="N",
+                        help="the participant's counterbalancing number, from 1: the Latin square's first row and "
+                             "the --keys rotate shift (default: the number the subject id ends in)")
+    design.add_argument("--practice", type=int, default=0, metavar="N",
+                        help="a scored practice block of N trials (answers shown) before the trials, saved to "
+                             "SUBJECT_SESSION.practice.csv and never analysed")
     pacing = run.add_argument_group("pacing")
     pacing.add_argument("--training", action=argparse.BooleanOptionalAction,
                         help="feel each pattern with its name first (default: yes for a new session, no on --resume)")
@@ -106,24 +115,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _new_plan(args: argparse.Namespace):
     from swarmtouch.study.design import trial_order
-    from swarmtouch.study.patterns import study_patterns
+    from swarmtouch.study.patterns import resolve_keys, study_patterns
     from swarmtouch.study.session import SessionPlan
+    from swarmtouch.study.sitting import counterbalance_number, practice_order
 
     repeats = 10 if args.repeats is None else args.repeats
     if repeats < 1:
         raise CommandError(f"--repeats {repeats}: give at least 1", 2)
+    if args.practice < 0:
+        raise CommandError(f"--practice {args.practice}: give a number of trials (0 for none)", 2)
     custom = load_custom_patterns(args.pattern_file) if args.pattern_file is not None else []
     names = None if args.patterns is None else [n for n in (s.strip() for s in args.patterns.split(",")) if n]
-    patterns = study_patterns(names, custom, args.keys)
-    seed = secrets.randbelow(2 ** 31) if args.seed is None else args.seed
     mode = args.order or "shuffled"
-    order = trial_order([p.name for p in patterns], repeats, seed, mode)
+    number = counterbalance_number(args.subject, args.counterbalance)
+    if mode == "latin" and number is None:
+        raise CommandError(f"--order latin needs the participant's --counterbalance number (subject "
+                           f"{args.subject!r} does not end in one)", 2)
+    keys = resolve_keys(args.keys, names or [p.name for p in study_patterns(None, custom)], number)
+    patterns = study_patterns(names, custom, keys)
+    seed = secrets.randbelow(2 ** 31) if args.seed is None else args.seed
+    pattern_names = [p.name for p in patterns]
+    order = trial_order(pattern_names, repeats, seed, mode, row=(number or 1) - 1)
     return SessionPlan(args.subject, args.session, seed, repeats, mode, order, patterns,
-                       datetime.now().astimezone().isoformat(timespec="seconds"))
+                       datetime.now().astimezone().isoformat(timespec="seconds"), counterbalance=number,
+                       practice_order=practice_order(pattern_names, args.practice, seed))
 
 
 def _check_resume_options(args: argparse.Namespace, plan) -> None:
-    given = {"repeats": plan.repeats, "seed": plan.seed, "order": plan.order_mode}
+    from swarmtouch.study.patterns import resolve_keys
+
+    given = {"repeats": plan.repeats, "seed": plan.seed, "order": plan.order_mode, "counterbalance": plan.counterbalance}
     for option, planned in given.items():
         value = getattr(args, option)
         if value is not None and value != planned:
@@ -134,7 +155,8 @@ def _check_resume_options(args: argparse.Namespace, plan) -> None:
         if names != [p.name.upper() for p in plan.patterns]:
             raise CommandError(f"--patterns {args.patterns}: this session was planned with "
                                f"{','.join(p.name for p in plan.patterns)}; drop the option to resume it", 2)
-    if args.keys is not None and args.keys.lower() != "".join(p.key for p in plan.patterns):
+    keys = resolve_keys(args.keys, [p.name for p in plan.patterns], plan.counterbalance) if args.keys else None
+    if keys is not None and keys.lower() != "".join(p.key for p in plan.patterns):
         raise CommandError(f"--keys {args.keys}: this session uses {''.join(p.key for p in plan.patterns)}; "
                            "drop the option to resume it", 2)
 
@@ -194,6 +216,7 @@ def run_study(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from swarmtouch.study.session import SessionLog, session_paths
+    from swarmtouch.study.sitting import append_to_plan, glove_facts, sitting, with_first_sitting
 
     _check_sim_options(args)
     if args.iti_ms < 0:
@@ -222,11 +245,14 @@ def _run(args: argparse.Namespace) -> int:
                 settings = simulated.start()
             except RuntimeError as exc:
                 raise CommandError(f"the glove emulator did not start: {exc}") from None
-        stimulus = _connect(_glove_config(args, settings), plan.patterns)
+        stimulus, identity = _connect(_glove_config(args, settings), plan.patterns)
+        record = sitting(args.iti_ms, args.feedback, glove_facts(stimulus, identity), len(plan.practice_order))
         if log is None:  # only now: a glove that cannot be reached leaves no half-started session behind
-            log = SessionLog.create(csv_path, plan_path, plan)
+            log = SessionLog.create(csv_path, plan_path, with_first_sitting(plan, record))
+        else:
+            append_to_plan(plan_path, "resumed", {**record, "first_trial": log.next_trial})
         where = simulated.describe() if simulated is not None else stimulus.describe()
-        return _session(args, log, stimulus, where)
+        return _session(args, log, stimulus, where, plan_path)
     finally:
         if stimulus is not None:
             stimulus.close()
@@ -241,18 +267,19 @@ def _connect(config, patterns):
 
     stimulus = GloveStimulus(config, patterns)
     try:
-        stimulus.connect()
+        identity = stimulus.connect()
     except GloveConnectError as exc:
         raise CommandError(str(exc)) from None
     except StimulusError as exc:
         stimulus.close()
         raise CommandError(str(exc)) from None
-    return stimulus
+    return stimulus, identity
 
 
-def _session(args: argparse.Namespace, log, stimulus, where: str) -> int:
+def _session(args: argparse.Namespace, log, stimulus, where: str, plan_path: Path) -> int:
     from swarmtouch.study.keys import KeyInput
     from swarmtouch.study.runner import RunOptions, StudyRunner, StudyStopped
+    from swarmtouch.study.sitting import TrainingLog, open_practice, training_path
 
     plan = log.plan
     total = len(plan.order)
@@ -269,12 +296,22 @@ def _session(args: argparse.Namespace, log, stimulus, where: str) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     training = args.training if args.training is not None else not log.completed
+    training_log = TrainingLog(training_path(log.csv_path), plan_path) if training else None
+    practice = open_practice(log.csv_path, plan)
     try:
         with KeyInput(sys.stdin.fileno()) as keys:
             runner = StudyRunner(stimulus, log, keys, sys.stdout, RunOptions(iti_ms=args.iti_ms, feedback=args.feedback),
-                                 stop)
-            if training:
-                runner.train()
+                                 stop, training_log=training_log)
+            if training_log is not None:
+                try:
+                    runner.train()
+                finally:
+                    training_log.close()
+            if practice is not None:
+                try:
+                    runner.run_practice(practice)
+                finally:
+                    practice.close()
             runner.run_trials()
     except StudyStopped as exc:
         print(f"\nstopped ({exc}) with {len(log.completed)} of {total} trials recorded in {log.csv_path}. Continue "

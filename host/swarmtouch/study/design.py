@@ -10,6 +10,11 @@ Two designs:
   time as well, so fatigue and learning spread evenly across patterns), with no repeat across a
   block boundary.
 
+- ``"latin"``: ``repeats`` blocks, each a row of a balanced Latin square (Williams design: every
+  pattern takes every position once, and follows every other pattern equally often, so order
+  and carry-over effects cancel across participants). The participant's counterbalancing
+  number picks the first row; later blocks take the rows after it. The seed is not used.
+
 The same seed always gives the same order (it uses only :class:`random.Random` draws whose
 algorithm Python keeps stable), and the order is also stored with the session, so a resumed
 session continues the very same sequence.
@@ -20,7 +25,7 @@ from __future__ import annotations
 import random
 from collections.abc import Mapping, Sequence
 
-ORDER_MODES = ("shuffled", "blocked")
+ORDER_MODES = ("shuffled", "blocked", "latin")
 
 
 def can_follow(counts: Mapping[str, int], previous: str | None) -> bool:
@@ -79,7 +84,42 @@ def _blocked(names: Sequence[str], repeats: int, rng: random.Random) -> list[str
     return order
 
 
-def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuffled") -> tuple[str, ...]:
+def williams_square(n: int) -> list[list[int]]:
+    """A balanced Latin square of ``n`` conditions (Williams 1949), as rows of indices.
+
+    ``n`` rows for even ``n``; for odd ``n`` no single square is balanced, so the ``2n`` rows of a
+    square and its mirror image. Every index is at every position equally often, and every
+    ordered pair of neighbours occurs equally often.
+    """
+    if n < 1:
+        raise ValueError("a Latin square needs at least one condition")
+    first, low, high = [0], 1, n - 1
+    while len(first) < n:  # 0, 1, n-1, 2, n-2, ...
+        first.append(low)
+        low += 1
+        if len(first) < n:
+            first.append(high)
+            high -= 1
+    rows = [[(c + r) % n for c in first] for r in range(n)]
+    return rows if n % 2 == 0 else rows + [row[::-1] for row in rows]
+
+
+def _latin(names: Sequence[str], repeats: int, row: int) -> list[str]:
+    square = williams_square(len(names))
+    order: list[str] = []
+    index = row % len(square)
+    for _ in range(repeats):
+        for step in range(len(square)):  # the next row that does not repeat the last pattern
+            candidate = square[(index + step) % len(square)]
+            if not order or len(names) < 3 or names[candidate[0]] != order[-1]:
+                break
+        order.extend(names[i] for i in candidate)
+        index = (index + step + 1) % len(square)
+    return order
+
+
+def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuffled",
+                row: int = 0) -> tuple[str, ...]:
     """The session's pattern for every trial, in order.
 
     Parameters
@@ -90,8 +130,11 @@ def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuf
         Presentations of each pattern (the paper: 10).
     seed : int
         Seeds :class:`random.Random`; record it to reproduce the order.
-    mode : {"shuffled", "blocked"}
+    mode : {"shuffled", "blocked", "latin"}
         See the module docstring.
+    row : int
+        For ``"latin"``: the first row of the Latin square (the participant's counterbalancing
+        number minus one).
 
     Returns
     -------
@@ -112,4 +155,6 @@ def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuf
         return tuple(_shuffled(names, repeats, rng))
     if mode == "blocked":
         return tuple(_blocked(names, repeats, rng))
+    if mode == "latin":
+        return tuple(_latin(names, repeats, row))
     raise ValueError(f"order {mode!r}: expected one of {', '.join(ORDER_MODES)}")

@@ -89,6 +89,47 @@ def _keys(keys: str | None, count: int) -> list[str]:
     return chosen[:count]
 
 
+def resolve_keys(keys: str | None, names: Sequence[str], counterbalance: int | None = None) -> str | None:
+    """``--keys`` as one key per pattern, in the order of ``names``.
+
+    ``keys`` is one of: None (the default keys), a key per pattern in order (``"fj"``), a mapping
+    ``"CD=f,EI=j"`` naming every pattern, or ``"rotate"``: the default keys shifted by the
+    participant's counterbalancing number, so that across participants every pattern is
+    answered with every key position equally often.
+
+    Raises
+    ------
+    StudyPatternError
+        For a mapping that misses or repeats a pattern, or ``rotate`` without a number.
+    """
+    if keys is None or ("=" not in keys and keys.strip().lower() != "rotate"):
+        return keys
+    if keys.strip().lower() == "rotate":
+        if counterbalance is None:
+            raise StudyPatternError("--keys rotate needs the participant's --counterbalance number (or a subject id "
+                                    "ending in one, e.g. P3)")
+        if len(names) > len(DEFAULT_KEYS):
+            raise StudyPatternError(f"--keys rotate works for up to {len(DEFAULT_KEYS)} patterns: give the keys")
+        base = DEFAULT_KEYS[:len(names)]
+        shift = (counterbalance - 1) % len(names)
+        return base[shift:] + base[:shift]
+    mapping: dict[str, str] = {}
+    for part in keys.split(","):
+        name, _, key = part.partition("=")
+        if not name.strip() or len(key.strip()) != 1:
+            raise StudyPatternError(f"--keys {keys!r}: write PATTERN=KEY pairs, one key each, e.g. CD=f,EI=j")
+        if name.strip().upper() in mapping:
+            raise StudyPatternError(f"--keys {keys!r} maps {name.strip()} twice")
+        mapping[name.strip().upper()] = key.strip()
+    missing = [n for n in names if n.strip().upper() not in mapping]
+    extra = sorted(set(mapping) - {n.strip().upper() for n in names})
+    if missing or extra:
+        raise StudyPatternError(f"--keys {keys!r}: " + "; ".join(
+            ([f"no key for {', '.join(missing)}"] if missing else []) +
+            ([f"{', '.join(extra)} not among the patterns"] if extra else [])))
+    return "".join(mapping[n.strip().upper()] for n in names)
+
+
 def study_patterns(names: Sequence[str] | None, custom: Sequence[CustomPattern] = (),
                    keys: str | None = None) -> tuple[StudyPattern, ...]:
     """The patterns to present, in the order their keys are assigned.

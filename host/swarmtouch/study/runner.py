@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from typing import Callable, TextIO
 
 from swarmtouch.study.keys import EndOfInput, KeyInput, KeyPress
 from swarmtouch.study.patterns import StudyPattern
 from swarmtouch.study.session import SessionLog, TrialRecord
+from swarmtouch.study.sitting import TrainingLog
 from swarmtouch.study.stimulus import GloveStimulus, LinkDown, Onset, StimulusError
 
 PAUSE_KEY = "p"
@@ -81,12 +82,17 @@ class StudyRunner:
         Set (by a signal handler) to stop at the next safe point.
     now : callable
         Wall-clock time of an answer, for the CSV's timestamp.
+    training_log : TrainingLog, optional
+        Gets every pattern felt in training.
     """
 
     def __init__(self, stimulus: GloveStimulus, log: SessionLog, keys: KeyInput, out: TextIO,
                  options: RunOptions = RunOptions(), stop_requested: threading.Event | None = None,
-                 now: Callable[[], datetime] = lambda: datetime.now().astimezone()) -> None:
+                 now: Callable[[], datetime] = lambda: datetime.now().astimezone(),
+                 training_log: TrainingLog | None = None) -> None:
         self._stimulus = stimulus
+        self._training_log = training_log
+        self._label = "trial"
         self._log = log
         self._keys = keys
         self._out = out
@@ -136,31 +142,61 @@ class StudyRunner:
                 raise StudyStopped("stopped with q during training")
             if press.key == PLAY_ALL_KEY and play_all:
                 for pattern in self._patterns:
-                    if not self._train_on(pattern) or not self._idle(self._options.iti_ms / 1000.0, until_key=True):
+                    if not self._train_on(pattern, "all") or not self._idle(self._options.iti_ms / 1000.0,
+                                                                            until_key=True):
                         break
                 continue
             pattern = self._by_key.get(press.key)
             if pattern is not None:
-                self._train_on(pattern)
+                self._train_on(pattern, "key")
 
-    def _train_on(self, pattern: StudyPattern) -> bool:
+    def _train_on(self, pattern: StudyPattern, via: str) -> bool:
         """Play one training pattern to its end; False if a key (left to be read) cut it short."""
         onset = self._present(pattern)
         self._say(f"  feeling {pattern.name} ({pattern.description})")
-        deadline = time.monotonic() + pattern.duration_ms / 1000.0 + self._options.end_margin_s
-        while not self._stimulus.ended(onset, pattern) and time.monotonic() < deadline:
-            self._check_stop()
-            if self._stimulus.link_down is not None:
-                self._wait_for_link()
-                return False
-            if self._key_waiting(self._options.poll_s):
-                return False
-        return True
+        whole = False
+        try:
+            deadline = time.monotonic() + pattern.duration_ms / 1000.0 + self._options.end_margin_s
+            while not self._stimulus.ended(onset, pattern) and time.monotonic() < deadline:
+                self._check_stop()
+                if self._stimulus.link_down is not None:
+                    self._wait_for_link()
+                    return False
+                if self._key_waiting(self._options.poll_s):
+                    return False
+            whole = True
+            return True
+        finally:
+            if self._training_log is not None:  # a whole play was felt whole; a cut one until the key
+                cut_ms = (time.monotonic() - onset.t_s) * 1000.0
+                felt_ms = float(pattern.duration_ms) if whole else min(cut_ms, float(pattern.duration_ms))
+                self._training_log.felt(pattern.name, felt_ms, whole, via)
+
+    # ------------------------------------------------------------------ practice
+
+    def run_practice(self, practice: SessionLog) -> None:
+        """The scored practice block: its trials go to ``practice`` (their own CSV), with the answer shown.
+
+        Raises
+        ------
+        StudyStopped
+            As :meth:`run_trials`; answered practice trials are saved and a resume continues them.
+        """
+        main, feedback = self._log, self._options.feedback
+        self._log, self._label = practice, "practice"
+        self._options = replace(self._options, feedback=True)
+        try:
+            self._say(f"Practice: {len(practice.plan.order)} trials with the right answer shown after each; "
+                      "they are saved apart and not analysed.")
+            self.run_trials(end=f"end of practice ({len(practice.plan.order)} trials).")
+        finally:
+            self._log, self._label = main, "trial"
+            self._options = replace(self._options, feedback=feedback)
 
     # ------------------------------------------------------------------ trials
 
-    def run_trials(self) -> None:
-        """Run every trial not yet in the log.
+    def run_trials(self, end: str = "done.") -> None:
+        """Run every trial not yet in the log; ``end`` is shown after the last one.
 
         Raises
         ------
@@ -181,7 +217,7 @@ class StudyRunner:
             number = self._log.next_trial
             pattern = self._log.plan.pattern(self._log.plan.order[number - 1])
             self._run_trial(number, total, pattern)
-        self._say(f"{progress_bar(total, total)}  done.")
+        self._say(f"{progress_bar(total, total)}  {end}")
 
     def _run_trial(self, number: int, total: int, pattern: StudyPattern) -> None:
         presentations = 0
@@ -191,7 +227,7 @@ class StudyRunner:
             onset = self._present(pattern)
             presentations += 1
             self._discard_keys()  # a key typed before the onset must not answer it
-            self._say(f"{progress_bar(number - 1, total)}  trial {number}/{total}: which pattern? ", end="")
+            self._say(f"{progress_bar(number - 1, total)}  {self._label} {number}/{total}: which pattern? ", end="")
             answer = self._answer(onset, pattern)
             if answer is None:
                 continue  # paused or the link was lost: the trial is played again

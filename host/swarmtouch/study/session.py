@@ -29,6 +29,8 @@ ONSET_DEFINITION = ("rt_ms runs from the host's receipt of the glove's Ack of th
                     "firmware sends right after switching on the pattern's first motors")
 
 _ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+_PLAN_KEYS = {"format", "subject", "session", "seed", "repeats", "order_mode", "created", "onset", "iti_ms", "feedback",
+              "counterbalance", "patterns", "order", "practice_order"}
 
 
 class SessionError(Exception):
@@ -62,6 +64,18 @@ class SessionPlan:
         ISO 8601 time the session started.
     onset : str
         What ``rt_ms`` is measured from.
+    iti_ms : int or None
+        Inter-trial interval of the first sitting [ms] (None in plans of older versions).
+    feedback : bool or None
+        Whether the right answer was shown after each trial.
+    counterbalance : int or None
+        The participant's counterbalancing number (Latin-square row, key rotation).
+    practice_order : tuple of str
+        The scored practice block's patterns (``--practice N``), saved apart and never analysed.
+    provenance : dict
+        ``glove`` (firmware, protocol, calibration duties), ``software`` (SwarmTouch version, git
+        commit, Python), ``training`` and ``resumed`` (later sittings), as
+        :mod:`swarmtouch.study.sitting` records them.
     """
 
     subject: str
@@ -73,10 +87,15 @@ class SessionPlan:
     patterns: tuple[StudyPattern, ...]
     created: str
     onset: str = ONSET_DEFINITION
+    iti_ms: int | None = None
+    feedback: bool | None = None
+    counterbalance: int | None = None
+    practice_order: tuple[str, ...] = ()
+    provenance: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         names = {p.name for p in self.patterns}
-        unknown = sorted(set(self.order) - names)
+        unknown = sorted(set(self.order) - names) + sorted(set(self.practice_order) - names)
         if unknown:
             raise SessionError(f"the plan's order names {unknown}, which is not among its patterns")
 
@@ -88,7 +107,10 @@ class SessionPlan:
         return json.dumps({"format": PLAN_FORMAT, "subject": self.subject, "session": self.session,
                            "seed": self.seed, "repeats": self.repeats, "order_mode": self.order_mode,
                            "created": self.created, "onset": self.onset,
-                           "patterns": [p.to_dict() for p in self.patterns], "order": list(self.order)}, indent=1)
+                           "iti_ms": self.iti_ms, "feedback": self.feedback, "counterbalance": self.counterbalance,
+                           **{k: v for k, v in self.provenance.items() if k not in _PLAN_KEYS},
+                           "patterns": [p.to_dict() for p in self.patterns], "order": list(self.order),
+                           "practice_order": list(self.practice_order)}, indent=1)
 
     @classmethod
     def from_json(cls, text: str, source: str) -> "SessionPlan":
@@ -98,7 +120,9 @@ class SessionPlan:
                 raise SessionError(f"{source}: plan format {raw.get('format')!r}, this version reads {PLAN_FORMAT}")
             return cls(raw["subject"], raw["session"], int(raw["seed"]), int(raw["repeats"]), raw["order_mode"],
                        tuple(raw["order"]), tuple(StudyPattern.from_dict(p) for p in raw["patterns"]),
-                       raw["created"], raw.get("onset", ONSET_DEFINITION))
+                       raw["created"], raw.get("onset", ONSET_DEFINITION), raw.get("iti_ms"), raw.get("feedback"),
+                       raw.get("counterbalance"), tuple(raw.get("practice_order", ())),
+                       {k: v for k, v in raw.items() if k not in _PLAN_KEYS})
         except (ValueError, KeyError, TypeError) as exc:
             raise SessionError(f"{source} is not a readable session plan ({exc}); it was edited or damaged") from None
 

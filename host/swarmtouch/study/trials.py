@@ -54,12 +54,18 @@ class Trial:
         return self.pattern == self.response
 
 
+PRACTICE_SUFFIX = ".practice.csv"
+"""``study run --practice`` blocks: never analysed (see :mod:`swarmtouch.study.sitting`)."""
+
+
 def csv_files(paths: Iterable[Path]) -> list[Path]:
-    """The CSV files named, with a directory standing for the ``*.csv`` files in it."""
+    """The CSV files named, with a directory standing for the ``*.csv`` files in it (practice blocks left out)."""
     files: list[Path] = []
     for path in paths:
+        if path.name.endswith(PRACTICE_SUFFIX) and not path.is_dir():
+            raise StudyDataError(f"{path} is a practice block: practice trials are not analysed (leave the file out)")
         if path.is_dir():
-            found = sorted(path.glob("*.csv"))
+            found = sorted(p for p in path.glob("*.csv") if not p.name.endswith(PRACTICE_SUFFIX))
             if not found:
                 raise StudyDataError(f"{path}: no .csv files in this directory")
             files.extend(found)
