@@ -79,7 +79,7 @@ def test_can_follow_agrees_with_trying_every_arrangement(counts, previous):
     ([], 10, "shuffled", "at least one"),
     (["CD", "CD"], 10, "shuffled", "each named once"),
     (["CD", "EI"], 0, "shuffled", "at least 1"),
-    (["CD", "EI"], 2, "latin", "expected one of shuffled, blocked"),
+    (["CD", "EI"], 2, "williams", "expected one of shuffled, blocked, latin"),
 ])
 def test_bad_design_arguments_say_what_is_wrong(names, repeats, mode, message):
     with pytest.raises(ValueError, match=message):
