@@ -19,6 +19,7 @@ from swarmtouch.study.sitting import counterbalance_number, practice_order
 
 from pty_driver import PtyCommand
 
+
 SHORT = """
 [[patterns]]
 slot = 0
@@ -44,20 +45,6 @@ def pattern_file(tmp_path) -> Path:
     path = tmp_path / "short.toml"
     path.write_text(SHORT)
     return path
-
-
-@pytest.fixture
-def commands(tmp_path):
-    started: list[PtyCommand] = []
-
-    def start(*args: str) -> PtyCommand:
-        command = PtyCommand(*args, stderr_path=tmp_path / f"stderr{len(started)}.txt", cwd=tmp_path)
-        started.append(command)
-        return command
-
-    yield start
-    for command in started:
-        command.close()
 
 
 def rows(path: Path) -> list[dict]:

@@ -72,20 +72,6 @@ def glove(emulator_path):
         yield emulator
 
 
-@pytest.fixture
-def commands(tmp_path):
-    started: list[PtyCommand] = []
-
-    def start(*args: str) -> PtyCommand:
-        command = PtyCommand(*args, stderr_path=tmp_path / f"stderr{len(started)}.txt", cwd=tmp_path)
-        started.append(command)
-        return command
-
-    yield start
-    for command in started:
-        command.close()
-
-
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
