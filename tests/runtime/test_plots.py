@@ -60,7 +60,7 @@ import numpy as np  # noqa: E402
 
 from figure_files import pdf_vector_facts  # noqa: E402
 from swarmtouch.figures import FigureOptionError, FigureOptions  # noqa: E402
-from swarmtouch.runtime import plots  # noqa: E402
+from swarmtouch.runtime import compare_plots, plots  # noqa: E402
 
 STEMS = [name[:-len(".png")] for name in FIGURES]
 
@@ -221,10 +221,10 @@ def test_compare_overlays_several_runs(short_run, tmp_path):
                             env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert result.returncode == 0, result.stdout + result.stderr
     out = first / "plots" / "compare"
-    assert sorted(p.name for p in out.iterdir()) == sorted(f"{s}.{f}" for s in plots.COMPARE_STEMS for f in ("png", "pdf"))
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"{s}.{f}" for s in compare_plots.COMPARE_STEMS for f in ("png", "pdf"))
     text = pdf_vector_facts(out / "compare_fig6_distance_vs_velocity.pdf")["text"]
     assert "glove" in text and "no-glove" in text  # one legend entry per run, named after the run
     with pytest.raises(plots.PlotError, match="at least two"):
-        plots.plot_compare([first])
+        compare_plots.plot_compare([first])
     with pytest.raises(plots.PlotError, match="one per run"):
-        plots.plot_compare([first, second], labels=["a"])
+        compare_plots.plot_compare([first, second], labels=["a"])

@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from swarmtouch.figures import FigureOptionError, options_from_args
     from swarmtouch.runlog.reader import RunLogError
-    from swarmtouch.runtime.plots import PlotError, plot_compare, plot_run
+    from swarmtouch.runtime.compare_plots import plot_compare
+    from swarmtouch.runtime.plots import PlotError, plot_run
 
     try:
         options = options_from_args(args)

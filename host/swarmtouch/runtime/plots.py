@@ -11,10 +11,12 @@
 - ``fig7_positions``: positions of drone 1, the last drone and the hand (Fig. 7);
 - ``patterns``: the patterns sent to the glove over time, with the glove's own events.
 
+Several runs overlaid: :mod:`swarmtouch.runtime.compare_plots`.
+
 Each is written in every format of :class:`~swarmtouch.figures.FigureOptions` (PNG, PDF, SVG),
 without a "Fig. N" title: the caption is the paper's; the file name keeps the number.
 
-Time is seconds since guidance started (so runs line up in :func:`plot_compare`). By default
+Time is seconds since guidance started (so overlaid runs line up). By default
 the figures show guidance only, without the still tail after the hand's last move
 (:func:`default_window`); ``--from/--to`` choose any window on that clock (negative times show
 takeoff). The paper plots the Y axis; by default the axis along which the hand moved most is used.
@@ -49,8 +51,6 @@ VELOCITY_ARROW_S = 0.5
 """Fig. 5's hand arrow is the distance the hand covers in this time at its current velocity."""
 FIGURE_STEMS = ("fig3_velocity_vs_impedance", "fig4_hand_goal_actual", "fig5_formation_snapshots",
                 "fig6_distance_vs_velocity", "fig7_positions", "patterns")
-COMPARE_STEMS = ("compare_fig3_velocity_vs_impedance", "compare_fig4_hand_goal_actual",
-                 "compare_fig6_distance_vs_velocity", "compare_fig7_positions")
 _VELOCITY_COLOUR, _SECOND_COLOUR = "C0", "C3"
 
 
@@ -74,7 +74,7 @@ class Window:
     t0_s: float
 
 
-def _drones(run: RunData) -> list[str]:
+def drone_names(run: RunData) -> list[str]:
     return [c[len("goal_"):-len("_x_m")] for c in run.ticks if c.startswith("goal_") and c.endswith("_x_m")]
 
 
@@ -132,11 +132,11 @@ def main_axis(run: RunData) -> str:
     return AXES[int(np.nanargmax(spans))]
 
 
-def _t(run: RunData, w: Window) -> np.ndarray:
+def times(run: RunData, w: Window) -> np.ndarray:
     return run.column("t_s")[w.mask] - w.t0_s
 
 
-def _root_link(run: RunData, first: str) -> str:
+def root_link(run: RunData, first: str) -> str:
     prefix = f"imp_{first}_hand_"
     if not any(c.startswith(prefix) for c in run.ticks):
         raise PlotError(f"{run.path}: no impedance link from the hand to {first}")
@@ -145,7 +145,7 @@ def _root_link(run: RunData, first: str) -> str:
 
 def links(run: RunData) -> list[tuple[str, str]]:
     """The formation's links ``(child, parent)`` (parent a drone or ``"hand"``), from the tick columns."""
-    names = [*_drones(run), "hand"]
+    names = [*drone_names(run), "hand"]
     pattern = re.compile(rf"^imp_({'|'.join(map(re.escape, names))})_({'|'.join(map(re.escape, names))})_x_m$")
     return [(m.group(1), m.group(2)) for c in run.ticks if (m := pattern.match(c))]
 
@@ -172,18 +172,18 @@ def _joint_legend(ax, *others) -> None:
 
 
 def fig3(run: RunData, axis: str, ax, w: Window) -> None:
-    t = _t(run, w)
-    first = _drones(run)[0]
+    t = times(run, w)
+    first = drone_names(run)[0]
     ax.plot(t, run.column(f"hand_v{axis}_mps")[w.mask], color=_VELOCITY_COLOUR, label=f"hand velocity {axis}")
     right = _twin(ax, f"hand velocity {axis} [m/s]", f"impedance term {axis} [m]")
-    right.plot(t, run.column(f"{_root_link(run, first)}{axis}_m")[w.mask], color=_SECOND_COLOUR,
+    right.plot(t, run.column(f"{root_link(run, first)}{axis}_m")[w.mask], color=_SECOND_COLOUR,
                label=f"impedance term hand-{first}")
     _joint_legend(ax, right)
 
 
 def fig4(run: RunData, axis: str, ax, w: Window) -> None:
-    t = _t(run, w)
-    first = _drones(run)[0]
+    t = times(run, w)
+    first = drone_names(run)[0]
     ax.plot(t, run.column(f"hand_{axis}_m")[w.mask], label="hand")
     ax.plot(t, run.column(f"goal_{first}_{axis}_m")[w.mask], "--", label=f"{first} goal")
     ax.plot(t, run.column(f"pos_{first}_{axis}_m")[w.mask], color="gray", label=f"{first} actual")
@@ -191,23 +191,23 @@ def fig4(run: RunData, axis: str, ax, w: Window) -> None:
     ax.legend(loc="best")
 
 
-def _distance(run: RunData, axis: str, mask: np.ndarray) -> np.ndarray:
-    drones = _drones(run)
+def distance(run: RunData, axis: str, mask: np.ndarray) -> np.ndarray:
+    drones = drone_names(run)
     return np.abs(run.column(f"pos_{drones[0]}_{axis}_m")[mask] - run.column(f"pos_{drones[-1]}_{axis}_m")[mask])
 
 
 def fig6(run: RunData, axis: str, ax, w: Window) -> None:
-    t = _t(run, w)
-    drones = _drones(run)
+    t = times(run, w)
+    drones = drone_names(run)
     ax.plot(t, run.column(f"hand_v{axis}_mps")[w.mask], color=_VELOCITY_COLOUR, label=f"hand velocity {axis}")
     right = _twin(ax, f"hand velocity {axis} [m/s]", f"distance {drones[0]}-{drones[-1]} along {axis} [m]")
-    right.plot(t, _distance(run, axis, w.mask), color=_SECOND_COLOUR, label=f"distance {drones[0]}-{drones[-1]}")
+    right.plot(t, distance(run, axis, w.mask), color=_SECOND_COLOUR, label=f"distance {drones[0]}-{drones[-1]}")
     _joint_legend(ax, right)
 
 
 def fig7(run: RunData, axis: str, ax, w: Window) -> None:
-    t = _t(run, w)
-    drones = _drones(run)
+    t = times(run, w)
+    drones = drone_names(run)
     for d in (drones[0], drones[-1]):
         ax.plot(t, run.column(f"pos_{d}_{axis}_m")[w.mask], label=d)
     ax.plot(t, run.column(f"hand_{axis}_m")[w.mask], color="gray", label="hand")
@@ -279,7 +279,7 @@ def _point(run: RunData, body: str, i: int, plane: tuple[str, str], kind: str = 
 
 
 def fig5(run: RunData, axis: str, axes, w: Window) -> None:
-    drones = _drones(run)
+    drones = drone_names(run)
     plane = _plane(axis)
     t_all = run.column("t_s")
     edges = links(run)
@@ -365,7 +365,7 @@ def pattern_timeline(run: RunData, ax, w: Window) -> None:
 # ---------------------------------------------------------------------------------- files
 
 
-def _finish(fig, out_dir: Path, stem: str, options: FigureOptions, written: list[Path]) -> None:
+def finish(fig, out_dir: Path, stem: str, options: FigureOptions, written: list[Path]) -> None:
     for ax in fig.axes:
         if ax.get_label() != "<colorbar>":
             ax.grid(True, alpha=0.3)
@@ -373,7 +373,7 @@ def _finish(fig, out_dir: Path, stem: str, options: FigureOptions, written: list
     plt.close(fig)
 
 
-def _check_axis(axis: str) -> str:
+def check_axis(axis: str) -> str:
     if axis not in AXES:
         raise PlotError(f"axis must be x, y or z, not {axis!r}")
     return axis
@@ -396,7 +396,7 @@ def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None
         The time window [s since guidance started]; default :func:`default_window`.
     """
     run = load_run(run_dir)
-    axis = _check_axis(axis or main_axis(run))
+    axis = check_axis(axis or main_axis(run))
     w = time_window(run, from_s, to_s)
     out_dir = Path(out_dir) if out_dir is not None else Path(run_dir) / "plots"
     written: list[Path] = []
@@ -406,98 +406,16 @@ def plot_run(run_dir: Path, out_dir: Path | None = None, axis: str | None = None
             fig, ax = plt.subplots(figsize=options.size_in(1, 0.62 if options.paper else 0.5), layout="constrained")
             draw(run, axis, ax, w)
             ax.set_xlabel("time since guidance started [s]")
-            _finish(fig, out_dir, stem, options, written)
+            finish(fig, out_dir, stem, options, written)
         fig, axes = plt.subplots(1, 3, figsize=options.size_in(2, 0.42), sharey=True, layout="constrained")
         fig5(run, axis, axes, w)
-        _finish(fig, out_dir, FIGURE_STEMS[2], options, written)
+        finish(fig, out_dir, FIGURE_STEMS[2], options, written)
         fig, ax = plt.subplots(figsize=options.size_in(2, 0.36), layout="constrained")
         pattern_timeline(run, ax, w)
-        _finish(fig, out_dir, FIGURE_STEMS[5], options, written)
+        finish(fig, out_dir, FIGURE_STEMS[5], options, written)
     return written
 
 
-# ---------------------------------------------------------------------------------- --compare
-
-
-def run_label(path: Path) -> str:
-    """A run's name without the UTC stamp of its directory (``20261215-072704-demo`` -> ``demo``)."""
-    return re.sub(r"^\d{8}-\d{6}-", "", Path(path).name) or Path(path).name
-
-
-def _labels(paths: Sequence[Path], labels: Sequence[str] | None) -> list[str]:
-    if labels:
-        if len(labels) != len(paths):
-            raise PlotError(f"--labels gives {len(labels)} names for {len(paths)} runs: give one per run")
-        return list(labels)
-    short = [run_label(p) for p in paths]
-    return short if len(set(short)) == len(short) else [Path(p).name for p in paths]
-
-
-def _compare_panels(runs, windows, names, axis, panels, options, out_dir, stem, written) -> None:
-    fig, axes = plt.subplots(len(panels), 1, figsize=options.size_in(1, 0.45 * len(panels) + 0.2), sharex=True,
-                             layout="constrained", squeeze=False)
-    for ax, (ylabel, series) in zip(axes[:, 0], panels):
-        for k, (run, w, name) in enumerate(zip(runs, windows, names)):
-            for style, (what, values) in zip(("-", "--", ":"), series(run, w)):
-                ax.plot(_t(run, w), values, style, color=f"C{k}", label=f"{name}: {what}" if what else name)
-        ax.set_ylabel(ylabel)
-        ax.legend(loc="best")
-    axes[-1, 0].set_xlabel("time since guidance started [s]")
-    _finish(fig, out_dir, stem, options, written)
-
-
-def plot_compare(run_dirs: Sequence[Path], out_dir: Path | None = None, axis: str | None = None,
-                 options: FigureOptions = FigureOptions(), from_s: float | None = None, to_s: float | None = None,
-                 labels: Sequence[str] | None = None) -> list[Path]:
-    """Overlay several runs (e.g. with and without the glove): Fig. 3, 4, 6 and 7 with one colour per run.
-
-    Twin axes would double with every run, so each quantity gets its own panel on a shared time
-    axis instead. Written to ``out_dir`` (default ``FIRST_RUN/plots/compare``).
-    """
-    if len(run_dirs) < 2:
-        raise PlotError("--compare needs at least two run directories")
-    runs = [load_run(p) for p in run_dirs]
-    names = _labels(run_dirs, labels)
-    axis = _check_axis(axis or main_axis(runs[0]))
-    windows = [time_window(r, from_s, to_s) for r in runs]
-    out_dir = Path(out_dir) if out_dir is not None else Path(run_dirs[0]) / "plots" / "compare"
-    written: list[Path] = []
-
-    def hand_v(run, w):
-        return [("", run.column(f"hand_v{axis}_mps")[w.mask])]
-
-    def root_imp(run, w):
-        return [("", run.column(f"{_root_link(run, _drones(run)[0])}{axis}_m")[w.mask])]
-
-    def first_track(run, w):
-        first = _drones(run)[0]
-        return [("hand", run.column(f"hand_{axis}_m")[w.mask]), (f"{first} actual", run.column(f"pos_{first}_{axis}_m")[w.mask])]
-
-    def tracking_error(run, w):
-        first = _drones(run)[0]
-        return [("", np.abs(run.column(f"goal_{first}_{axis}_m")[w.mask] - run.column(f"pos_{first}_{axis}_m")[w.mask]))]
-
-    def distance(run, w):
-        return [("", _distance(run, axis, w.mask))]
-
-    def ends(run, w):
-        drones = _drones(run)
-        return [(d, run.column(f"pos_{d}_{axis}_m")[w.mask]) for d in (drones[0], drones[-1])]
-
-    with options.context():
-        _compare_panels(runs, windows, names, axis, [(f"hand velocity {axis} [m/s]", hand_v),
-                                                     (f"impedance term {axis} [m]", root_imp)],
-                        options, out_dir, COMPARE_STEMS[0], written)
-        _compare_panels(runs, windows, names, axis, [(f"position {axis} [m]", first_track),
-                                                     (f"|goal - actual| {axis} [m]", tracking_error)],
-                        options, out_dir, COMPARE_STEMS[1], written)
-        _compare_panels(runs, windows, names, axis, [(f"hand velocity {axis} [m/s]", hand_v),
-                                                     (f"first-last distance {axis} [m]", distance)],
-                        options, out_dir, COMPARE_STEMS[2], written)
-        _compare_panels(runs, windows, names, axis, [(f"position {axis} [m]", ends)],
-                        options, out_dir, COMPARE_STEMS[3], written)
-    return written
-
-
-__all__ = ["PlotError", "Window", "default_window", "draw_obstacles", "links", "main_axis", "plot_compare",
-           "plot_run", "run_obstacles", "snapshot_times", "time_window"]
+__all__ = ["PlotError", "Window", "check_axis", "default_window", "distance", "draw_obstacles", "drone_names",
+           "finish", "links", "main_axis", "plot_run", "root_link", "run_obstacles", "snapshot_times", "time_window",
+           "times"]
