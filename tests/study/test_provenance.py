@@ -200,3 +200,25 @@ def test_practice_order_is_as_balanced_as_its_length_allows():
     order = practice_order(["a", "b", "c"], 7, 1)
     assert len(order) == 7 and sorted(collections.Counter(order).values()) == [2, 2, 3]
     assert all(x != y for x, y in zip(order, order[1:]))
+
+
+def test_a_stopped_practice_block_continues_where_it_stopped(tmp_path):
+    from swarmtouch.study.patterns import study_patterns
+    from swarmtouch.study.session import SessionPlan, TrialRecord
+    from swarmtouch.study.sitting import open_practice, practice_path
+
+    patterns = study_patterns(["CD", "EI"])
+    plan = SessionPlan("P1", "1", 3, 1, "shuffled", ("CD", "EI"), patterns, "2026-01-01T00:00:00",
+                       practice_order=("EI", "CD", "EI"))
+    csv_path = tmp_path / "P1_1.csv"
+    first = open_practice(csv_path, plan)
+    first.append(TrialRecord("P1", "1", 1, "EI", "CD", 900.0, "t", "1", 5))
+    first.close()
+    again = open_practice(csv_path, plan)
+    assert again.next_trial == 2 and [r.response for r in again.completed] == ["CD"]
+    for number, pattern in ((2, "CD"), (3, "EI")):
+        again.append(TrialRecord("P1", "1", number, pattern, pattern, 800.0, "t", "1", 1))
+    again.close()
+    assert open_practice(csv_path, plan) is None  # complete: nothing more to run
+    assert len(rows(practice_path(csv_path))) == 3
+    assert open_practice(csv_path, SessionPlan("P1", "1", 3, 1, "shuffled", ("CD", "EI"), patterns, "x")) is None
