@@ -124,7 +124,7 @@ def test_session_records_training_practice_settings_glove_and_software(commands,
     capsys.readouterr()
     assert cli.main(["study", "analyze", str(tmp_path / "data"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["trials"] == 6
-    assert cli.main(["study", "analyze", str(tmp_path / "data" / "P2_1.practice.csv")]) == 2
+    assert cli.main(["study", "analyze", str(tmp_path / "data" / "P2_1.practice.csv")]) == 1  # a data error
     assert "is a practice block: practice trials are not analysed" in capsys.readouterr().err
 
 

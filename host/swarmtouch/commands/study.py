@@ -332,25 +332,43 @@ def _session(args: argparse.Namespace, log, stimulus, where: str, plan_path: Pat
 
 def analyze_study(args: argparse.Namespace) -> int:
     """``swarmtouch study analyze``."""
-    from swarmtouch.figures import options_from_args
+    from swarmtouch.figures import FigureOptionError, options_from_args
+    from swarmtouch.paramsets import ConfigError, Range, check_output_dir
     from swarmtouch.study.analysis import analyze
     from swarmtouch.study.report import latex_confusion, markdown_report, write_report
     from swarmtouch.study.statistics import study_statistics
     from swarmtouch.study.trials import StudyDataError, load_trials
 
+    alpha = Range(gt=0, lt=1, note="a significance level, e.g. 0.05")
+    if not alpha.contains(args.alpha):
+        print(f"swarmtouch study analyze: {alpha.message('--alpha', args.alpha)}", file=sys.stderr)
+        return 2
     try:
         options = options_from_args(args)
-        trials = load_trials(args.files)
-        result = analyze(trials, correction=args.correction, alpha=args.alpha, paper_method=args.paper_method)
-        statistics = study_statistics(result)
-    except (StudyDataError, ValueError) as exc:  # FigureOptionError is a ValueError
+    except FigureOptionError as exc:  # a usage error, like --alpha
         print(f"swarmtouch study analyze: {exc}", file=sys.stderr)
         return 2
+    notes: list[str] = []
+    try:
+        if args.out is not None:
+            check_output_dir(args.out, "--out")
+        trials = load_trials(args.files, notes)
+        result = analyze(trials, correction=args.correction, alpha=args.alpha, paper_method=args.paper_method,
+                         notes=notes)
+        statistics = study_statistics(result)
+    except (StudyDataError, ConfigError, ValueError) as exc:
+        print(f"swarmtouch study analyze: {exc}", file=sys.stderr)
+        return 1
     results = {**result.to_dict(), "statistics": statistics.to_dict()}
     if args.out is not None:
-        report = write_report(result, args.out, plots=not args.no_plots, statistics=statistics, options=options,
-                              latex=args.latex)
-        (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
+        try:
+            report = write_report(result, args.out, plots=not args.no_plots, statistics=statistics, options=options,
+                                  latex=args.latex)
+            (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"swarmtouch study analyze: --out: cannot write {exc.filename or args.out} ({exc.strerror}); "
+                  "choose a writable directory", file=sys.stderr)
+            return 1
         figures = "" if args.no_plots else f" with confusion and recognition ({', '.join(options.formats)})"
         print(f"wrote {report}{figures}{', confusion.tex' if args.latex else ''} and results.json", file=sys.stderr)
     if args.json:
