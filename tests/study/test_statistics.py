@@ -5,6 +5,7 @@ LaTeX table written from them."""
 from __future__ import annotations
 
 import itertools
+import math
 import json
 import re
 
@@ -292,3 +293,31 @@ def test_every_pair_is_once_in_the_report(paper):
     report = markdown_report(result, statistics=s)
     for a, b in itertools.combinations(PATTERNS, 2):
         assert report.count(f"| {a} - {b} |") == 1
+
+
+def test_two_subjects_of_six_patterns_give_epsilon_without_mauchly(paper_files):
+    trials = [t for t in load_trials(paper_files) if t.subject in ("P1", "P2")]
+    result = analyze(trials)
+    s = study_statistics(result)
+    assert s.anova.sphericity is None and "needs more subjects" in s.anova.sphericity_note
+    assert s.anova.epsilon_gg == pytest.approx(1 / 5)  # two subjects: a rank-1 covariance, the lower bound
+    assert s.anova.p_gg == pytest.approx(stats.f.sf(s.anova.f, 1.0, 1.0))  # df (5, 5) x epsilon 1/5
+
+
+def test_the_sums_of_squares_fallback_equals_pingouin(long):
+    from swarmtouch.study.statistics import _sums_of_squares
+
+    table = pg.rm_anova(long, dv="rate", within="pattern", subject="subject", detailed=True, effsize="ng2")
+    ss_effect, ss_error, ng2 = _sums_of_squares(long.rename(columns={"rate": "rate_pct"}))
+    assert (ss_effect, ss_error, ng2) == pytest.approx((table.iloc[0]["SS"], table.iloc[1]["SS"], table.iloc[0]["ng2"]),
+                                                       rel=1e-12)
+
+
+def test_two_subjects_of_three_patterns_where_pingouins_mauchly_divides_by_zero(paper_files):
+    keep = ("CD", "EI", "EC")
+    trials = [t for t in load_trials(paper_files) if t.subject in ("P1", "P5") and t.pattern in keep
+              and t.response in keep]
+    with pytest.raises(ZeroDivisionError):  # the pingouin limit the fallback is for
+        pg.rm_anova(rates_long(trials), dv="rate", within="pattern", subject="subject")
+    s = study_statistics(analyze(trials))
+    assert s.anova.sphericity is None and 0 <= s.anova.eta_sq_generalised <= s.anova.eta_sq_partial <= 1

@@ -24,7 +24,6 @@ pingouin's and statsmodels' own outputs):
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -224,17 +223,24 @@ def partial_eta_sq_ci(f: float, df_num: float, df_den: float, level: float = ETA
 def rm_anova_stats(result: StudyAnalysis) -> RmAnovaStats | None:
     """pingouin's repeated-measures ANOVA of the analysis' complete subjects (None without an ANOVA)."""
     import pingouin as pg
+    from scipy import stats
 
     if result.anova is None:
         return None
     frame = long_frame(result)
+    k, n = len(result.patterns), frame["subject"].nunique()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        table = pg.rm_anova(frame, dv="rate_pct", within="pattern", subject="subject", correction=True,
-                            detailed=True, effsize="ng2")
-        effect, error = table.iloc[0], table.iloc[1]
+        try:
+            table = pg.rm_anova(frame, dv="rate_pct", within="pattern", subject="subject", correction=False,
+                                detailed=True, effsize="ng2")
+            effect, error = table.iloc[0], table.iloc[1]
+            ss_effect, ss_error, ng2 = float(effect["SS"]), float(error["SS"]), float(effect["ng2"])
+        except ZeroDivisionError:
+            # pingouin 0.7 always runs Mauchly's test inside rm_anova, and its chi-square divides by
+            # zero for 2 subjects x 3 patterns; the same sums of squares from their definition:
+            ss_effect, ss_error, ng2 = _sums_of_squares(frame)
         epsilon = float(pg.epsilon(frame, dv="rate_pct", within="pattern", subject="subject", correction="gg"))
-        k, n = len(result.patterns), frame["subject"].nunique()
         sphericity, note = None, ""
         if k == 2:
             note = "two patterns: one difference, so sphericity holds by definition"
@@ -244,16 +250,25 @@ def rm_anova_stats(result: StudyAnalysis) -> RmAnovaStats | None:
         else:
             s = pg.sphericity(frame, dv="rate_pct", within="pattern", subject="subject", alpha=result.alpha)
             sphericity = Sphericity(float(s.W), float(s.chi2), int(s.dof), float(s.pval), bool(s.pval >= result.alpha))
-    df_num, df_den = float(effect["DF"]), float(error["DF"])
-    f = float(effect["F"])
-    ss_effect, ss_error = float(effect["SS"]), float(error["SS"])
-    p_gg = float(effect["p_GG_corr"]) if "p_GG_corr" in effect and math.isfinite(effect["p_GG_corr"]) else \
-        float(effect["p_unc"])
+    a = result.anova  # statsmodels' F, df and p: one number in both reports
+    f, df_num, df_den = a.f, float(a.df_num), float(a.df_den)
+    p_gg = float(stats.f.sf(f, df_num * epsilon, df_den * epsilon))  # as pingouin's p_GG_corr
     return RmAnovaStats(
-        f=f, df_num=df_num, df_den=df_den, p=float(effect["p_unc"]), epsilon_gg=epsilon, p_gg=p_gg,
+        f=f, df_num=df_num, df_den=df_den, p=a.p, epsilon_gg=epsilon, p_gg=p_gg,
         df_num_gg=df_num * epsilon, df_den_gg=df_den * epsilon, sphericity=sphericity, sphericity_note=note,
-        eta_sq_generalised=float(effect["ng2"]), eta_sq_partial=ss_effect / (ss_effect + ss_error),
+        eta_sq_generalised=ng2, eta_sq_partial=ss_effect / (ss_effect + ss_error),
         eta_sq_partial_ci=partial_eta_sq_ci(f, df_num, df_den), subjects=int(n))
+
+
+def _sums_of_squares(frame) -> tuple[float, float, float]:
+    """SS_effect, SS_error and generalised eta^2 (SS_effect / SS_total) of a one-way repeated-measures design."""
+    wide = frame.pivot(index="subject", columns="pattern", values="rate_pct").to_numpy(dtype=float)
+    grand = wide.mean()
+    ss_effect = wide.shape[0] * float(((wide.mean(axis=0) - grand) ** 2).sum())
+    ss_subjects = wide.shape[1] * float(((wide.mean(axis=1) - grand) ** 2).sum())
+    ss_total = float(((wide - grand) ** 2).sum())
+    ss_error = ss_total - ss_effect - ss_subjects
+    return ss_effect, ss_error, ss_effect / ss_total
 
 
 def pair_effects(result: StudyAnalysis) -> tuple[PairEffect, ...]:
