@@ -98,6 +98,11 @@ void printTime(const Now& now) {
   fflush(stdout);
 }
 
+void printSupply(uint16_t mv) {
+  printf("{\"type\":\"supply\",\"mv\":%u}\n", mv);
+  fflush(stdout);
+}
+
 void printCounters(const swarmtouch::glove::Glove& glove, uint64_t tx_overflow_bytes, const Now& now) {
   const swarmtouch::glove::Counters& c = glove.counters();
   printf("{\"type\":\"counters\",\"t_ms\":%lu,\"frames_ok\":%lu,\"bad_cobs\":%lu,\"bad_length\":%lu,"

@@ -47,10 +47,19 @@ class EmulatedEeprom : public swarmtouch::glove::Storage {
   bool fail_writes_ = false;
 };
 
+/// A supply voltage that the control input sets (`supply MV`), as the glove would measure it.
+class EmulatedSupply : public swarmtouch::glove::SupplySensor {
+ public:
+  uint16_t supplyMv() override { return mv; }
+  uint16_t mv = 5000;
+};
+
 /// {"type":"ready",...}: the port to open and what is running.
 void printReady(const std::string& port, bool stepped, uint32_t baud, const Now& now);
 /// {"type":"time","t_ms":..}
 void printTime(const Now& now);
+/// {"type":"supply","mv":..}: the answer to `supply MV`.
+void printSupply(uint16_t mv);
 /// {"type":"counters",...}: the glove's frame counters and what is playing.
 void printCounters(const swarmtouch::glove::Glove& glove, uint64_t tx_overflow_bytes, const Now& now);
 /// {"type":"error","message":".."}

@@ -80,7 +80,8 @@ class Emulator {
                                                           : options_.link_path;
     printReady(port, options_.clock == ClockMode::STEPPED, options_.baud, now_);
     // Built after "ready", so the power-up motor-off lines are reported like every other change.
-    glove_.reset(new swarmtouch::glove::Glove(motors_, uart_, eeprom_));
+    supply_.mv = static_cast<uint16_t>(options_.supply_mv);
+    glove_.reset(new swarmtouch::glove::Glove(motors_, uart_, eeprom_, supply_));
     glove_->begin(now_.glove_ms);
     return true;
   }
@@ -167,6 +168,13 @@ class Emulator {
       printTime(now_);
     } else if (line == "counters") {
       printCounters(*glove_, uart_.txOverflowBytes(), now_);
+    } else if (sscanf(line.c_str(), "supply %lu %c", &ms, &extra) == 1) {
+      if (ms > 65535) {
+        printError("supply takes millivolts 0..65535");
+        return;
+      }
+      supply_.mv = static_cast<uint16_t>(ms);
+      printSupply(supply_.mv);
     } else if (line == "quit") {
       quit_ = true;
     } else if (sscanf(line.c_str(), "advance %lu %c", &ms, &extra) == 1) {
@@ -176,7 +184,7 @@ class Emulator {
       }
       advance(static_cast<uint32_t>(ms));
     } else {
-      printError("unknown command '" + line + "': use advance MS, now, counters or quit");
+      printError("unknown command '" + line + "': use advance MS, now, counters, supply MV or quit");
     }
   }
 
@@ -205,6 +213,7 @@ class Emulator {
   JsonMotors motors_;
   UartPort uart_;
   EmulatedEeprom eeprom_;
+  EmulatedSupply supply_;
   std::unique_ptr<swarmtouch::glove::Glove> glove_;
   std::string control_;
   uint64_t t0_us_ = 0;

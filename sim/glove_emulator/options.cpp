@@ -10,12 +10,13 @@ namespace {
 
 const char USAGE[] =
     "usage: glove_emulator [--clock real|stepped] [--uart-fd FD] [--link PATH] [--baud N]\n"
-    "                      [--start-ms N] [--eeprom FILE] [--eeprom-fails]\n"
+    "                      [--start-ms N] [--eeprom FILE] [--eeprom-fails] [--supply-mv MV]\n"
     "Runs the glove firmware's core with its UART on a new pty (or FD). stdout: one JSON object\n"
     "per line (ready, motor, time, counters, error). stdin: commands, one per line:\n"
     "  advance MS   (stepped clock) process waiting UART bytes, then advance MS milliseconds\n"
     "  now          print the glove clock\n"
     "  counters     print the glove's frame counters\n"
+    "  supply MV    set the supply voltage the glove measures (reported in Status)\n"
     "  quit         exit (so does end of input)\n";
 
 bool parseUint(const char* text, uint32_t& out) {
@@ -65,6 +66,9 @@ bool parseOptions(int argc, char** argv, Options& out) {
       out.start_ms = number;
     } else if (strcmp(arg, "--eeprom") == 0) {
       out.eeprom_path = value;
+    } else if (strcmp(arg, "--supply-mv") == 0) {
+      if (!parseUint(value, number) || number > 65535) return fail("--supply-mv needs millivolts 0..65535", value);
+      out.supply_mv = number;
     } else {
       --i;
       return fail("unknown option", arg);

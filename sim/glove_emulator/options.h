@@ -21,6 +21,7 @@ struct Options {
   uint32_t start_ms = 0;      ///< the glove clock at start (tests use it to cross 2^32)
   std::string eeprom_path;    ///< file backing the 1 KB EEPROM; empty = erased RAM
   bool eeprom_fails = false;  ///< drop every EEPROM write (a worn-out cell)
+  uint32_t supply_mv = 5000;  ///< the supply the glove reports in Status (`supply MV` changes it)
 };
 
 /// Parse argv; on a bad argument print usage to stderr and return false.

@@ -383,6 +383,7 @@ static void usage(FILE *to)
 		  "  --edges              also print every pin edge\n"
 		  "  --eeprom-in FILE     EEPROM contents at power-up (missing file = blank chip)\n"
 		  "  --eeprom-out FILE    write the EEPROM contents here at the end\n"
+		  "  --avcc-mv MV         the supply on VCC/AVCC/AREF that the ADC converts against (default 5000)\n"
 		  "  --replay-edges FILE  no simulation: run the duty meter on '<motor> <cycle> <level>' lines\n"
 		  "  --out FILE           write the JSON lines here instead of stdout\n"
 		  "  -v                   more of simavr's own log on stderr\n",
@@ -410,12 +411,14 @@ int main(int argc, char **argv)
 		{ "out", required_argument, 0, 'o' },
 		{ "eeprom-in", required_argument, 0, 'i' },
 		{ "eeprom-out", required_argument, 0, 'O' },
+		{ "avcc-mv", required_argument, 0, 'A' },
 		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
 	const char *elf = NULL, *script_path = NULL, *replay = NULL, *out_path = NULL, *mcu = "atmega328p";
 	const char *eeprom_in = NULL, *eeprom_out = NULL;
 	double duration_ms = -1, baud = 57600, steady_us = 3000;
+	unsigned long avcc_mv = 5000;
 	int bits_per_byte = 10;
 	unsigned long freq = 16000000;
 	duty_meter_config_t meter = { 0, 8, 2 };
@@ -439,6 +442,7 @@ int main(int argc, char **argv)
 		case 'o': out_path = optarg; break;
 		case 'i': eeprom_in = optarg; break;
 		case 'O': eeprom_out = optarg; break;
+		case 'A': avcc_mv = strtoul(optarg, NULL, 0); break;
 		case 'v': h->verbosity++; break;
 		case 'p': {
 			char port;
@@ -525,6 +529,8 @@ int main(int argc, char **argv)
 	firmware.frequency = (uint32_t)freq;
 	avr_load_firmware(avr, &firmware);
 	avr->frequency = (uint32_t)freq;
+	/* The ADC's references: the firmware reads the 1.1 V bandgap against AVcc to measure its supply. */
+	avr->vcc = avr->avcc = avr->aref = (uint32_t)avcc_mv;
 	if (eeprom_in && eeprom_load(avr, eeprom_in) < 0) {
 		fprintf(stderr, "cannot load the EEPROM image %s: %s\n", eeprom_in, strerror(errno));
 		return 3;

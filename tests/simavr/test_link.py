@@ -108,3 +108,24 @@ def test_broken_frames_get_no_other_reply(status_session):
     for name in ("good", "bad_crc", "short"):
         arrived_ms = run.arrival(sent[name]).last_ms
         assert run.messages(object, arrived_ms, arrived_ms + REPLY_WITHIN_MS) == [], f"{name} got a reply"
+
+
+def test_power_up_is_announced_with_boot_and_no_identity(status_session):
+    run, sent = status_session
+    before_first_frame_ms = run.arrival(sent["good"]).first_us / 1000.0
+    assert [m for _, m in run.messages(object, 0.0, before_first_frame_ms)] == [protocol.Boot()]
+    assert len(run.messages(protocol.Boot)) == 1  # the foreign-schema frame got an Identity, never a Boot
+
+
+@pytest.mark.parametrize("avcc_mv", [4750, 3600])
+def test_status_reports_the_supply_the_adc_measures(artifacts, avcc_mv):
+    """The harness feeds AVcc to simavr's ADC; the firmware reads the 1.1 V bandgap against it."""
+    script = simavr_glove.GloveScript()
+    request = script.send(BOOT_MS + 20, protocol.GetStatus())
+    run = simavr_glove.run_glove(script, BOOT_MS + 50, artifacts=artifacts, extra_args=["--avcc-mv", str(avcc_mv)])
+    status = _reply_to(run, request, protocol.Status)
+    # ADC = 1100 * 1023 / AVcc (simavr scales by 1023), truncated: the firmware's 1126400 / ADC is
+    # then within one count of the right answer, one count being about AVcc / ADC millivolts.
+    count = 1100 * 1023 // avcc_mv
+    one_count_mv = avcc_mv / count
+    assert abs(status.supply_mv - avcc_mv) <= 1.5 * one_count_mv, (status.supply_mv, avcc_mv)

@@ -72,12 +72,15 @@ class GloveEmulator:
         File backing the EEPROM, so calibration survives a restart.
     eeprom_fails : bool
         Drop every EEPROM write (a worn-out cell): saving calibration is then nacked.
+    supply_mv : int
+        The supply voltage the glove reports in Status [mV] (:meth:`set_supply_mv` changes it).
     binary : Path, optional
         The emulator executable; built with make when not given.
     """
 
     def __init__(self, *, clock: str = "real", baud: int = 0, start_ms: int = 0, link_path: str | Path | None = None,
-                 eeprom_path: str | Path | None = None, eeprom_fails: bool = False, binary: Path | None = None) -> None:
+                 eeprom_path: str | Path | None = None, eeprom_fails: bool = False, supply_mv: int = 5000,
+                 binary: Path | None = None) -> None:
         if clock not in ("real", "stepped"):
             raise ValueError(f"clock = {clock!r}: expected 'real' or 'stepped'")
         self.clock = clock
@@ -90,6 +93,7 @@ class GloveEmulator:
             self._args += ["--eeprom", str(eeprom_path)]
         if eeprom_fails:
             self._args.append("--eeprom-fails")
+        self._args += ["--supply-mv", str(int(supply_mv))]
         self._binary = binary
         self._process: subprocess.Popen | None = None
         self._reader: threading.Thread | None = None
@@ -220,6 +224,10 @@ class GloveEmulator:
     def counters(self) -> dict:
         """The glove's own frame counters (frames_ok, bad_crc, ..., watchdog_stops) and what plays."""
         return self._control("counters", "counters")
+
+    def set_supply_mv(self, mv: int) -> None:
+        """Set the supply voltage the glove measures (reported in Status) [mV]."""
+        self._control(f"supply {int(mv)}", "supply")
 
     def _control(self, command: str, reply_type: str) -> dict:
         process = self._process

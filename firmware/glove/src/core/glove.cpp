@@ -10,9 +10,10 @@ using proto::EventKind;
 using proto::FrameView;
 using proto::NackReason;
 
-Glove::Glove(MotorOutput& motors, ByteSink& out, Storage& storage)
+Glove::Glove(MotorOutput& motors, ByteSink& out, Storage& storage, SupplySensor& supply)
     : out_(out),
       storage_(storage),
+      supply_(supply),
       library_(calibration_),
       player_(motors, library_),
       now_ms_(0),
@@ -54,8 +55,9 @@ void Glove::begin(uint32_t now_ms) {
   loadCalibration(storage_, calibration_);
   player_.stop();
   // Announce the (re)start: a host that was talking to us learns that custom patterns and any
-  // unsaved calibration are gone.
-  sendIdentity();
+  // unsaved calibration are gone. Boot, not Identity: Identity also answers every foreign-schema
+  // frame (garbage that passed the CRC), so the host could not tell a restart from noise.
+  send(proto::Boot());
 }
 
 bool Glove::answeredAlready(const FrameView& f) {
@@ -177,6 +179,7 @@ void Glove::on(const FrameView&, const proto::GetStatus&) {
   s.pattern = player_.pattern();
   s.priority = player_.priority();
   s.calibration_source = static_cast<uint8_t>(calibration_.source);
+  s.supply_mv = supply_.supplyMv();
   send(s);
 }
 

@@ -22,9 +22,10 @@ typedef proto::Status Counters;
 /// possible (every loop iteration; at least every millisecond for exact edges).
 class Glove {
  public:
-  Glove(MotorOutput& motors, ByteSink& out, Storage& storage);
+  /// @p supply is read only when answering GetStatus (never on the tick path).
+  Glove(MotorOutput& motors, ByteSink& out, Storage& storage, SupplySensor& supply);
 
-  /// Load the calibration (or defaults) and turn the motors off.
+  /// Load the calibration (or defaults), turn the motors off and announce the start (Boot).
   void begin(uint32_t now_ms);
   /// Feed one byte received from the host at @p now_ms.
   void onByte(uint8_t byte, uint32_t now_ms);
@@ -69,6 +70,7 @@ class Glove {
 
   ByteSink& out_;
   Storage& storage_;
+  SupplySensor& supply_;
   Calibration calibration_;
   PatternLibrary library_;
   Player player_;

@@ -1,6 +1,6 @@
 /// @file
 /// The thin interfaces between the glove's logic and its hardware. The board implements them
-/// with PWM, the UART and EEPROM; native tests with recorders; the emulator with JSON lines.
+/// with PWM, the UART, EEPROM and the ADC; native tests with recorders; the emulator with JSON lines.
 #ifndef SWARMTOUCH_GLOVE_HARDWARE_H
 #define SWARMTOUCH_GLOVE_HARDWARE_H
 
@@ -27,6 +27,17 @@ class ByteSink {
 
  protected:
   ~ByteSink() {}
+};
+
+/// Measures the glove's own supply voltage (on the UNO: AVcc, against the 1.1 V bandgap).
+class SupplySensor {
+ public:
+  /// The last measured supply in millivolts, 0 when nothing has been measured yet. Must return
+  /// at once (the core calls it while answering GetStatus): measure in the background.
+  virtual uint16_t supplyMv() = 0;
+
+ protected:
+  ~SupplySensor() {}
 };
 
 /// Persistent storage that survives power-off.

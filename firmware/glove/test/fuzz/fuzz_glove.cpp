@@ -42,6 +42,10 @@ struct Eeprom : Storage {
   }
 };
 
+struct Supply : swarmtouch::glove::SupplySensor {
+  uint16_t supplyMv() override { return 4900; }
+};
+
 const uint8_t TIME_ESCAPE = 0xF5;
 
 }  // namespace
@@ -52,7 +56,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   Sink sink = {};
   Eeprom eeprom;
   memset(eeprom.bytes, 0xFF, sizeof eeprom.bytes);
-  Glove glove(motors, sink, eeprom);
+  Supply supply;
+  Glove glove(motors, sink, eeprom, supply);
   // Start near the wraparound so every run also crosses it.
   uint32_t now = 0xFFFFFFFFu - 2000u;
   glove.begin(now);

@@ -20,6 +20,7 @@ using swarmtouch::glove::ByteSink;
 using swarmtouch::glove::Glove;
 using swarmtouch::glove::MotorOutput;
 using swarmtouch::glove::Storage;
+using swarmtouch::glove::SupplySensor;
 
 /// One motor duty change at a simulated time.
 struct DutyChange {
@@ -76,6 +77,18 @@ class MemoryStorage : public Storage {
   bool fail_writes;
 };
 
+/// A supply whose voltage the test sets; counts how often the core read it.
+class FixedSupply : public SupplySensor {
+ public:
+  FixedSupply() : mv(5000), reads(0) {}
+  uint16_t supplyMv() override {
+    ++reads;
+    return mv;
+  }
+  uint16_t mv;
+  int reads;
+};
+
 /// Decodes the glove's replies as the host would.
 class Replies : public ByteSink {
  public:
@@ -89,7 +102,9 @@ class Replies : public ByteSink {
   void on(const proto::FrameView&, const proto::Calibration& m) { calibrations.push_back(m); }
   void on(const proto::FrameView&, const proto::Event& m) { events.push_back(m); }
   void on(const proto::FrameView&, const proto::Identity& m) { identities.push_back(m); }
+  void on(const proto::FrameView&, const proto::Boot&) { ++boots; }
   void clear() {
+    boots = 0;
     acks.clear();
     nacks.clear();
     pongs.clear();
@@ -105,6 +120,7 @@ class Replies : public ByteSink {
   std::vector<proto::Calibration> calibrations;
   std::vector<proto::Event> events;
   std::vector<proto::Identity> identities;
+  int boots = 0;
   int bad_frames = 0;
 
  private:
@@ -129,12 +145,15 @@ struct GloveFixture {
   RecordingMotors motors;
   Replies replies;
   MemoryStorage storage;
+  FixedSupply supply;
   Glove glove;
   uint8_t seq;
 
-  explicit GloveFixture(uint32_t start_ms = 1000) : now(start_ms), motors(now), glove(motors, replies, storage), seq(0) {
+  explicit GloveFixture(uint32_t start_ms = 1000)
+      : now(start_ms), motors(now), glove(motors, replies, storage, supply), seq(0) {
     glove.begin(now);
-    REQUIRE(replies.identities.size() == 1);  // the boot announcement
+    REQUIRE(replies.boots == 1);  // the boot announcement
+    REQUIRE(replies.identities.empty());
     motors.changes.clear();
     replies.clear();
   }

@@ -118,7 +118,7 @@ TEST_CASE("saved calibration survives a power cycle") {
   uint32_t now = 5;
   RecordingMotors motors(now);
   Replies replies;
-  Glove rebooted(motors, replies, g.storage);
+  Glove rebooted(motors, replies, g.storage, g.supply);
   rebooted.begin(now);
   CHECK(rebooted.calibration().source == proto::CalibrationSource::EEPROM);
   CHECK(rebooted.calibration().duty[2][1] == 40 + 7);
@@ -136,7 +136,7 @@ TEST_CASE("a corrupt or absent calibration record falls back to the spec's defau
     uint32_t now = 0;
     RecordingMotors motors(now);
     Replies replies;
-    Glove rebooted(motors, replies, corrupt);
+    Glove rebooted(motors, replies, corrupt, g.supply);
     rebooted.begin(now);
     CHECK(rebooted.calibration().source == proto::CalibrationSource::DEFAULTS);
     for (uint8_t m = 0; m < proto::MOTOR_COUNT; ++m)

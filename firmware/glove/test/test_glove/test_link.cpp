@@ -160,16 +160,44 @@ TEST_CASE("garbage on the line is counted and the next frame still plays") {
   CHECK(g.motors.changes.back() == (DutyChange{t0, 2, proto::LEVEL_DEFAULT_DUTY[proto::LEVEL_LOW]}));
 }
 
-TEST_CASE("a restarted glove announces itself with its identity") {
+TEST_CASE("a restarted glove announces itself once with Boot and never with an Identity") {
   uint32_t now = 0;
   RecordingMotors motors(now);
   Replies replies;
   MemoryStorage storage;
-  Glove glove(motors, replies, storage);
+  FixedSupply supply;
+  Glove glove(motors, replies, storage, supply);
   glove.begin(now);
-  REQUIRE(replies.identities.size() == 1);
-  CHECK(replies.identities[0].schema_hash == proto::SCHEMA_HASH);
-  CHECK(replies.identities[0].fw_major == proto::FIRMWARE_VERSION_MAJOR);
+  CHECK(replies.boots == 1);
+  CHECK(replies.identities.empty());
+  CHECK(replies.bad_frames == 0);
+}
+
+TEST_CASE("foreign-schema frames and garbage are answered with Identity and never with Boot") {
+  GloveFixture g;
+  g.bytes(rawFrame(0xDEADBEEFu, proto::Play::ID, {1, 1, 0}));
+  for (uint32_t i = 0; i < 2000; ++i) {  // 20 s of line noise, a byte every 10 ms
+    const uint8_t b = static_cast<uint8_t>((i * 73u + 11u) ^ (i >> 3));
+    g.bytes(&b, 1);
+    g.runFor(10, 250);
+  }
+  CHECK(g.replies.identities.size() >= 1);
+  CHECK(g.replies.boots == 0);
+}
+
+TEST_CASE("status reports the supply the sensor measured and reads it only when asked") {
+  GloveFixture g;
+  g.runFor(500, 100);
+  CHECK(g.supply.reads == 0);  // never on the tick path
+  g.supply.mv = 4512;
+  g.send(proto::GetStatus());
+  REQUIRE(g.replies.statuses.size() == 1);
+  CHECK(g.replies.statuses[0].supply_mv == 4512);
+  CHECK(g.supply.reads == 1);
+  g.supply.mv = 0;  // not measured yet
+  g.send(proto::GetStatus());
+  REQUIRE(g.replies.statuses.size() == 2);
+  CHECK(g.replies.statuses[1].supply_mv == 0);
 }
 
 TEST_CASE("a retried command is answered again but not run twice") {
