@@ -4,6 +4,7 @@ failures, a radio out of range, a pulled USB cable, and misconfigured modules.""
 from __future__ import annotations
 
 import logging
+import time
 
 import pytest
 
@@ -170,3 +171,34 @@ def test_transparent_xbee_pair_is_just_a_serial_line(stepped_glove, make_link):
     # An XBee in transparent mode (AP=0) passes bytes through: transport "serial" on its port.
     link = make_link(serial_settings(stepped_glove.port))
     assert link.play("EI").wait(5.0).ok
+
+
+def _motors_of_first_step(name: str) -> set[int]:
+    return {motor for motor, level in enumerate(protocol.BUILTIN_PATTERNS[name].steps[0].levels) if level}
+
+
+@pytest.mark.parametrize("fault", ["status lost", "status slower than the timeout"])
+def test_a_late_retransmission_never_overrides_a_newer_command(stepped_glove, make_xbee, make_link, fault):
+    """Issue 11: CD's Transmit Status is lost (or comes after 500 ms), CD and then EI are acked by
+    the glove; the XBee layer must not send CD again, or the glove switches back to it."""
+    xbee = make_xbee(stepped_glove)
+    link = make_link(xbee_settings(xbee, status_timeout_ms=500, delivery_retries=2))
+    assert _motors_of_first_step("CD").isdisjoint(_motors_of_first_step("EI"))
+    if fault == "status lost":
+        xbee.lose_next_statuses(1)
+    else:
+        xbee.set_status_delay(0.8)
+    assert link.play("CD", repeat=0).wait(5.0).ok  # the glove's Ack comes back on the radio at once
+    mark = stepped_glove.mark()
+    assert link.play("EI", repeat=0).wait(5.0).ok
+    stepped_glove.wait_for(lambda events: any(e.motor == 2 and e.duty for e in events), 5.0, since=mark)
+    requests_after_ei = xbee.counters()["transmit_requests"]
+    deadline = time.monotonic() + 2.5  # several status timeouts: the old code resent CD after 0.5 s
+    while time.monotonic() < deadline:
+        link.ping(timeout_s=5.0)
+        time.sleep(0.1)
+    assert stepped_glove.counters()["pattern"] == protocol.PatternId.EI
+    cd_motors = _motors_of_first_step("CD")
+    assert [e for e in stepped_glove.motor_events(mark) if e.motor in cd_motors and e.duty] == [], "CD came back"
+    assert xbee.counters()["transmit_requests"] > requests_after_ei  # pings and heartbeats kept going
+    assert link.is_up and link.counters().delivery_failures == 0

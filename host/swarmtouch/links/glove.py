@@ -22,6 +22,7 @@ delays the radio.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import enum
 import logging
 import queue
@@ -152,7 +153,8 @@ class _Exchange:
     seq: int = -1
     attempts: int = 0
     deadline_s: float = 0.0
-    token: int | None = None
+    token: int | None = None  # of the last attempt
+    tokens: list[int] = dataclasses.field(default_factory=list)  # of every attempt
 
     def expects(self, frame: Frame) -> bool:
         reply = frame.message
@@ -569,11 +571,18 @@ class GloveLink:
         exchange.deadline_s = now + self.config.reply_timeout_ms / 1000.0
         # The same seq on every attempt, so a late reply to an earlier attempt still matches.
         exchange.token = self._send(exchange.message, now, exchange.seq)
+        if exchange.token is not None:
+            exchange.tokens.append(exchange.token)
 
     def _finish_exchange(self, outcome: Outcome, **details) -> None:
         exchange, self._current = self._current, None
-        if exchange is not None:
-            exchange.handle._complete(outcome, attempts=exchange.attempts, **details)
+        if exchange is None:
+            return
+        transport = self._transport
+        if transport is not None:
+            for token in exchange.tokens:  # answered or given up: no transport retry may send it again
+                transport.cancel(token)
+        exchange.handle._complete(outcome, attempts=exchange.attempts, **details)
 
     def _take_seq(self) -> int:
         seq = self._seq
@@ -676,6 +685,9 @@ class GloveLink:
     def _on_delivery(self, report: DeliveryReport) -> None:
         if report.delivered:
             self._delivery_failures_in_a_row = 0
+            return
+        if report.superseded:  # not a radio failure; a command's own retry (reply timeout) covers it
+            self._stats.add("deliveries_unconfirmed")
             return
         self._stats.add("delivery_failures")
         self._delivery_failures_in_a_row += 1

@@ -26,6 +26,9 @@ class LinkCounters:
         Commands and queries that got no reply after every attempt.
     delivery_failures : int
         Frames the transport reported it could not deliver (XBee, after its own retries).
+    deliveries_unconfirmed : int
+        Frames whose delivery the XBee never confirmed and did not retry because a newer frame
+        had gone out (a retransmission must not overtake it); not failures.
     drops : Mapping[str, int]
         Frames and commands thrown away, by reason: the frame decoder's (``bad_crc``, ...),
         ``unmatched_reply`` (a late reply), ``queue_full``, ``link_down``.
@@ -33,7 +36,10 @@ class LinkCounters:
         Glove events by :class:`EventKind` name.
     link_losses, reconnects : int
     glove_restarts : int
-        Times the glove announced a restart (its Identity, unprompted) while the link was up.
+        Times the glove announced a restart (its Boot message) while the link was up.
+    identity_replies : int
+        Identity frames nobody asked for while the link was up: the glove's answer to a frame
+        with a foreign schema hash (garbage that passed the CRC); not restarts.
     callback_errors : int
         Exceptions raised by user callbacks (logged, never propagated).
     transport : Mapping[str, int]
@@ -47,11 +53,13 @@ class LinkCounters:
     retries: int = 0
     reply_timeouts: int = 0
     delivery_failures: int = 0
+    deliveries_unconfirmed: int = 0
     drops: Mapping[str, int] = field(default_factory=dict)
     events: Mapping[str, int] = field(default_factory=dict)
     link_losses: int = 0
     reconnects: int = 0
     glove_restarts: int = 0
+    identity_replies: int = 0
     callback_errors: int = 0
     transport: Mapping[str, int] = field(default_factory=dict)
 
@@ -68,8 +76,8 @@ class Stats:
     """The worker's counters, readable from any thread."""
 
     _GROUPS = ("frames_sent", "frames_received", "nacks", "drops", "events")
-    _SCALARS = ("acks", "retries", "reply_timeouts", "delivery_failures", "link_losses", "reconnects",
-                "glove_restarts", "callback_errors")
+    _SCALARS = ("acks", "retries", "reply_timeouts", "delivery_failures", "deliveries_unconfirmed", "link_losses",
+                "reconnects", "glove_restarts", "identity_replies", "callback_errors")
 
     def __init__(self) -> None:
         self._lock = threading.Lock()

@@ -68,11 +68,15 @@ class DeliveryReport:
         The remote radio acknowledged every packet of the frame.
     detail : str
         Why it failed, for messages and counters (empty when delivered).
+    superseded : bool
+        Not delivered as far as the radio knows, and not retried because a newer frame went
+        out first (a retransmission must never overtake it): not a radio failure.
     """
 
     token: int
     delivered: bool
     detail: str = ""
+    superseded: bool = False
 
 
 class GloveTransport(ABC):
@@ -108,6 +112,9 @@ class GloveTransport(ABC):
     def poll(self, now_s: float) -> list[DeliveryReport]:
         """Advance delivery bookkeeping (retries, timeouts); returns the sends that finished."""
         return []
+
+    def cancel(self, token: int) -> None:
+        """The glove answered what ``token`` carried: never send it again (no retries)."""
 
     def next_deadline_s(self) -> float | None:
         """When :meth:`poll` next has something to do, or None."""

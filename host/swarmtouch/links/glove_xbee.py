@@ -6,7 +6,15 @@ starts waiting, the wake-up is lost and the call stalls for the whole timeout (4
 returning success. So this transport sends every Transmit Request (0x10) asynchronously,
 matches Transmit Status frames (0x8B) to requests by frame id itself, and retries a failed or
 unanswered request a bounded number of times; the link's worker drives it through
-:meth:`XBeeTransport.poll`. Received data is taken from digi-xbee's data queue by one thread,
+:meth:`XBeeTransport.poll`.
+
+A retransmission must never overtake a newer frame: the glove de-duplicates only its last
+command, so an old Play sent again after a newer one was acked switches the glove back to it
+(issue 11). Hence a frame is retransmitted only while it is still the newest one sent, never
+after the link :meth:`~XBeeTransport.cancel`-ed it (its reply came), and a Transmit Status that
+comes after the timeout still counts (a slow Zigbee route is not a lost packet). A frame that
+could not be retried for being superseded is reported as such, not as a delivery failure: the
+link's own end-to-end retry covers it. Received data is taken from digi-xbee's data queue by one thread,
 in order (its callbacks run on a thread pool and may reorder a byte stream).
 """
 
@@ -50,6 +58,10 @@ log = logging.getLogger(__name__)
 _AT_TIMEOUT_S = 0.5
 _READ_POLL_S = 0.05
 _MAX_BACKLOG = 256
+# A Transmit Status that comes after the timeout still counts for this long (Zigbee reports
+# delivery after its own retries and route discovery, which can take seconds).
+_LATE_STATUS_MIN_S = 2.0
+_LATE_STATUS_TIMEOUTS = 4
 
 
 def status_name(code: int) -> str:
@@ -58,7 +70,7 @@ def status_name(code: int) -> str:
     return status.description if status is not None else f"status 0x{code:02X}"
 
 
-@dataclass
+@dataclass(eq=False)
 class _Job:
     """One glove frame on its way: its RF packets, sent one after the other."""
 
@@ -66,12 +78,19 @@ class _Job:
     chunks: list[bytes]
     index: int = 0
     attempts: int = 0  # of the current chunk
+    finished: bool = False  # delivered, failed, superseded or cancelled: never sent again
 
 
 @dataclass
 class _InFlight:
     job: _Job
+    chunk: int
     deadline_s: float
+
+    @property
+    def stale(self) -> bool:
+        """Its job has moved on (or ended) since this packet went out."""
+        return self.job.finished or self.job.index != self.chunk
 
 
 class XBeeTransport(GloveTransport):
@@ -93,6 +112,9 @@ class XBeeTransport(GloveTransport):
         self._local_address = "unknown"
         self._statuses: queue.SimpleQueue = queue.SimpleQueue()
         self._in_flight: dict[int, _InFlight] = {}
+        self._overdue: dict[int, _InFlight] = {}  # timed out; deadline_s = until a late status counts
+        self._jobs: dict[int, _Job] = {}  # by token, until finished
+        self._newest: _Job | None = None  # the job whose packet went out last
         self._backlog: collections.deque[_Job] = collections.deque()
         self._ready: list[DeliveryReport] = []
         self._reader: threading.Thread | None = None
@@ -183,6 +205,7 @@ class XBeeTransport(GloveTransport):
             raise TransportError(f"the XBee on {self._config.port} is not open")
         size = self._config.max_payload_bytes
         job = _Job(self._token(), [frame[i : i + size] for i in range(0, len(frame), size)])
+        self._jobs[job.token] = job
         if len(job.chunks) > 1:
             self._counters["frames_split"] += 1
         if len(self._in_flight) < self._config.max_in_flight:
@@ -191,17 +214,39 @@ class XBeeTransport(GloveTransport):
             self._backlog.append(job)
         else:
             self._counters["backlog_full"] += 1
+            self._finish(job)
             self._ready.append(DeliveryReport(job.token, False, "XBee backlog full: the radio is not keeping up"))
             self._post(Wake())
         return job.token
+
+    def cancel(self, token: int) -> None:
+        """The glove answered the frame: never send it (or its remaining retries) again."""
+        job = self._jobs.get(token)
+        if job is None:
+            return
+        self._finish(job)
+        if job in self._backlog:
+            self._backlog.remove(job)
+
+    def _finish(self, job: _Job) -> None:
+        job.finished = True
+        self._jobs.pop(job.token, None)
+
+    def _free_frame_id(self, device: XBeeDevice) -> int:
+        for _ in range(256):
+            frame_id = device.get_next_frame_id()
+            if frame_id not in self._in_flight and frame_id not in self._overdue:
+                return frame_id
+        # Every id waits for a status: give up on the oldest late one.
+        oldest = min(self._overdue, key=lambda fid: self._overdue[fid].deadline_s)
+        del self._overdue[oldest]
+        return oldest
 
     def _transmit(self, job: _Job, now_s: float) -> None:
         device = self._device
         if device is None:
             raise TransportError(f"the XBee on {self._config.port} is not open")
-        frame_id = device.get_next_frame_id()
-        while frame_id in self._in_flight:  # wrapped onto a request still waiting for its status
-            frame_id = device.get_next_frame_id()
+        frame_id = self._free_frame_id(device)  # never one a late status may still come for
         packet = TransmitPacket(frame_id, self._remote, XBee16BitAddress.UNKNOWN_ADDRESS, 0,
                                 TransmitOptions.NONE.value, rf_data=job.chunks[job.index])
         try:
@@ -209,7 +254,8 @@ class XBeeTransport(GloveTransport):
         except XBeeException as exc:
             raise TransportError(f"sending to the XBee on {self._config.port} failed: {exc}") from None
         self._counters["tx_requests"] += 1
-        self._in_flight[frame_id] = _InFlight(job, now_s + self._config.status_timeout_ms / 1000.0)
+        self._newest = job
+        self._in_flight[frame_id] = _InFlight(job, job.index, now_s + self._config.status_timeout_ms / 1000.0)
 
     def poll(self, now_s: float) -> list[DeliveryReport]:
         reports, self._ready = self._ready, []
@@ -219,23 +265,36 @@ class XBeeTransport(GloveTransport):
             except queue.Empty:
                 break
             entry = self._in_flight.pop(frame_id, None)
-            if entry is None:
-                self._counters["late_statuses"] += 1  # its request already timed out and was retried
+            late = entry is None
+            if late:
+                entry = self._overdue.pop(frame_id, None)
+            if entry is None or entry.stale:
+                self._counters["late_statuses"] += 1  # for a packet whose frame has moved on
                 continue
             if code == TransmitStatus.SUCCESS.code:
                 self._counters["delivered"] += 1
+                self._counters["delivered_late"] += late
                 self._advance(entry.job, now_s, reports)
             else:
                 self._counters["delivery_failures"] += 1
                 self._counters[f"delivery_failures.{status_name(code)}"] += 1
                 self._retry(entry.job, now_s, status_name(code), reports)
+        late_for_s = max(_LATE_STATUS_MIN_S, _LATE_STATUS_TIMEOUTS * self._config.status_timeout_ms / 1000.0)
         for frame_id, entry in list(self._in_flight.items()):
             if now_s >= entry.deadline_s:
                 del self._in_flight[frame_id]
+                if entry.stale:
+                    continue
                 self._counters["status_timeouts"] += 1
+                self._overdue[frame_id] = _InFlight(entry.job, entry.chunk, now_s + late_for_s)  # may still come
                 self._retry(entry.job, now_s, f"no Transmit Status within {self._config.status_timeout_ms} ms", reports)
+        for frame_id, entry in list(self._overdue.items()):
+            if now_s >= entry.deadline_s or entry.stale:
+                del self._overdue[frame_id]
         while self._backlog and len(self._in_flight) < self._config.max_in_flight:
-            self._transmit(self._backlog.popleft(), now_s)
+            job = self._backlog.popleft()
+            if not job.finished:
+                self._transmit(job, now_s)
         self._check_health()
         return reports
 
@@ -245,15 +304,26 @@ class XBeeTransport(GloveTransport):
         if job.index < len(job.chunks):
             self._transmit(job, now_s)  # the next piece only now: pieces must reach the glove in order
         else:
+            self._finish(job)
             reports.append(DeliveryReport(job.token, True))
 
     def _retry(self, job: _Job, now_s: float, why: str, reports: list[DeliveryReport]) -> None:
+        if job.finished:
+            return
+        if job is not self._newest:
+            # Sending it now would put it after a newer frame: the glove could act on it again.
+            self._counters["retries_superseded"] += 1
+            self._finish(job)
+            reports.append(DeliveryReport(job.token, False, f"not retried ({why}): a newer frame went out",
+                                          superseded=True))
+            return
         if job.attempts < self._config.delivery_retries:
             job.attempts += 1
             self._counters["retries"] += 1
             self._transmit(job, now_s)
             return
         self._counters["frames_undelivered"] += 1
+        self._finish(job)
         reports.append(DeliveryReport(job.token, False, f"XBee delivery failed: {why}"))
 
     def _check_health(self) -> None:
@@ -279,6 +349,9 @@ class XBeeTransport(GloveTransport):
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(timeout=1.0)
         self._in_flight.clear()
+        self._overdue.clear()
+        self._jobs.clear()
+        self._newest = None
         self._backlog.clear()
 
     def counters(self) -> dict[str, int]:

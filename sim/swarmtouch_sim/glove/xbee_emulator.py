@@ -10,7 +10,8 @@ back as Receive Packets (0x90), cut as a transparent XBee cuts them: after ``RO`
 times of silence, or when ``NP`` bytes have gathered.
 
 Faults to inject: one-way latency, random loss, a radio link that is down, forced delivery
-failures with a chosen status, and raw bytes injected on the glove's UART.
+failures with a chosen status, Transmit Status frames that come late or never (the request
+itself delivered), and raw bytes injected on the glove's UART.
 """
 
 from __future__ import annotations
@@ -118,6 +119,8 @@ class XBeeModuleEmulator(PtyBridge):
         self._loss = 0.0
         self._link_down = False
         self._forced_failures: collections.deque[int] = collections.deque()
+        self._status_delay_s = 0.0
+        self._statuses_to_lose = 0
         self._schedule: list[tuple[float, int, Callable[[], None]]] = []
         self._schedule_cv = threading.Condition()
         self._order = itertools.count()
@@ -159,6 +162,16 @@ class XBeeModuleEmulator(PtyBridge):
         """The next ``count`` Transmit Requests to the glove are not delivered and report ``status``."""
         with self._faults_lock:
             self._forced_failures.extend([status] * count)
+
+    def set_status_delay(self, extra_s: float) -> None:
+        """Every Transmit Status comes ``extra_s`` later than the remote's ack (a slow Zigbee route)."""
+        with self._faults_lock:
+            self._status_delay_s = max(0.0, extra_s)
+
+    def lose_next_statuses(self, count: int) -> None:
+        """The next ``count`` delivered Transmit Requests reach the glove, but their status never comes."""
+        with self._faults_lock:
+            self._statuses_to_lose += count
 
     def inject_to_glove(self, data: bytes) -> None:
         """Raw bytes on the glove's UART, as if the radio had delivered them."""
@@ -235,7 +248,15 @@ class XBeeModuleEmulator(PtyBridge):
             return
         self._counts["delivered_to_glove"] += 1
         self._at(latency, lambda: self._write_glove(data))
-        self._report(frame_id, 2 * latency, DELIVERED, self.glove_address16)  # the remote's ack comes back
+        with self._faults_lock:
+            lose_status = self._statuses_to_lose > 0
+            self._statuses_to_lose -= lose_status
+            status_delay_s = self._status_delay_s
+        if lose_status:
+            self._counts["statuses_lost"] += 1
+            return
+        # The remote's ack comes back.
+        self._report(frame_id, 2 * latency + status_delay_s, DELIVERED, self.glove_address16)
 
     def _report(self, frame_id: int, delay_s: float, status: int, address16: int) -> None:
         if frame_id:
