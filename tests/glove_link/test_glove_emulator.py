@@ -19,10 +19,13 @@ from glove_helpers import expected_timeline, timeline
 
 
 def read_frames(port: serial.Serial, decoder: protocol.FrameDecoder, count: int, timeout_s: float = 5.0) -> list:
+    """The next ``count`` frames, without the power-up Boot (which comes first, or was sent before
+    the port opened and is gone, depending on timing)."""
     frames: list = []
     deadline = time.monotonic() + timeout_s
     while len(frames) < count and time.monotonic() < deadline:
-        frames += decoder.feed(port.read(max(1, port.in_waiting)))
+        frames += [f for f in decoder.feed(port.read(max(1, port.in_waiting)))
+                   if not isinstance(getattr(f, "message", None), protocol.Boot)]
     return frames
 
 
@@ -152,9 +155,10 @@ def test_uart_on_an_inherited_fd_answers_like_the_pty(emulator_path):
         host_end.settimeout(5.0)
         decoder = protocol.FrameDecoder()
         frames: list = []
-        while not frames:
-            frames = decoder.feed(host_end.recv(256))
-        assert frames[0].message.schema_hash == protocol.SCHEMA_HASH
+        while len(frames) < 2:
+            frames += decoder.feed(host_end.recv(256))
+        assert [type(f.message) for f in frames] == [protocol.Boot, protocol.Identity]  # power-up, then the answer
+        assert frames[1].message.schema_hash == protocol.SCHEMA_HASH
     finally:
         process.stdin.close()
         assert process.wait(timeout=5) == 0

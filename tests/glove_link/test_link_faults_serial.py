@@ -141,8 +141,7 @@ def test_a_glove_that_restarts_while_the_link_is_up_is_reported(stepped_glove, m
     def announce_a_restart_before_the_first_pong(encoded: bytes) -> bytes:
         if not announced["done"] and isinstance(protocol.decode_frame(encoded).message, protocol.Pong):
             announced["done"] = True
-            identity = protocol.Identity(protocol.SCHEMA_HASH, protocol.PROTOCOL_VERSION, *protocol.FIRMWARE_VERSION)
-            return protocol.encode_frame(identity, 0)[1:-1] + b"\x00" + encoded
+            return protocol.encode_frame(protocol.Boot(), 0)[1:-1] + b"\x00" + encoded
         return encoded
 
     proxy = make_proxy(stepped_glove, to_host=announce_a_restart_before_the_first_pong)

@@ -50,6 +50,7 @@ from swarmtouch.links.glove_transports import (
 )
 from swarmtouch.protocol import (
     SCHEMA_HASH,
+    Boot,
     Calibration,
     DefinePattern,
     Dropped,
@@ -193,7 +194,8 @@ class GloveLink:
         motors within ``WATCHDOG_TIMEOUT_MS`` if it has not already).
     on_link_restored : callable, optional
         ``on_link_restored(identity: protocol.Identity)`` when it is back, and when the glove
-        announces that it restarted (custom patterns and unsaved calibration are then gone).
+        announces that it restarted with Boot (custom patterns and unsaved calibration are then
+        gone; an Identity nobody asked for is only the glove's answer to a foreign-schema frame).
         Patterns are not replayed: the caller decides what the glove should play now.
     transport_factory : callable, optional
         ``factory(transport_config, post) -> GloveTransport``; :func:`create_transport` by default.
@@ -620,6 +622,9 @@ class GloveLink:
         if isinstance(message, Identity):
             self._on_identity(message, now)
             return
+        if isinstance(message, Boot):
+            self._on_boot(now)
+            return
         if isinstance(message, Event):
             kind = EventKind(message.kind).name if message.kind in EventKind._value2member_map_ else str(message.kind)
             self._stats.add("events", kind)
@@ -675,12 +680,18 @@ class GloveLink:
             elif self._current is not None and isinstance(self._current.message, Identify):
                 self._finish_exchange(Outcome.ACKED, reply=identity)
             else:
-                # Unprompted: the firmware announces every (re)start. Its custom patterns and
-                # unsaved calibration are gone; the owner decides what to send again.
-                self._identity = identity
-                self._stats.add("glove_restarts")
-                log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
-                self._notify(self._on_link_restored, identity)
+                # Unprompted: the glove's answer to a frame with a foreign schema hash (noise that
+                # passed the CRC, or another host on the radio). A restart is announced by Boot.
+                self._stats.add("identity_replies")
+                log.debug("the glove answered a foreign-schema frame with its Identity (not a restart)")
+
+    def _on_boot(self, now: float) -> None:
+        if self._state is not LinkState.UP:
+            return  # while connecting or reconnecting, the Identify exchange follows anyway
+        # The firmware announces every (re)start: its custom patterns and unsaved calibration are gone.
+        self._stats.add("glove_restarts")
+        log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
+        self._notify(self._on_link_restored, self._identity)
 
     def _on_delivery(self, report: DeliveryReport) -> None:
         if report.delivered:

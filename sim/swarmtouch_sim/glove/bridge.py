@@ -77,6 +77,15 @@ class PtyBridge:
         """Plugged in again: a new pty under the same symlink."""
         self._host.replug()
 
+    def attach_glove(self, glove_port: str) -> None:
+        """Connect the glove side to another UART (a restarted glove emulator); the host's port stays."""
+        new_fd = open_raw(glove_port, keep_pending=True)  # its Boot may already be waiting
+        old_fd, self._glove_fd = self._glove_fd, new_fd
+        self.glove_port = glove_port
+        self._counts["glove_attachments"] += 1
+        if old_fd is not None:
+            os.close(old_fd)
+
     def _write_glove(self, data: bytes) -> None:
         fd = self._glove_fd
         if fd is not None and data:
@@ -94,4 +103,4 @@ class PtyBridge:
         except BlockingIOError:
             return b""
         except (OSError, ValueError):
-            return None
+            return b"" if self._glove_fd is not fd else None  # swapped by attach_glove: read the new one

@@ -11,14 +11,18 @@ import errno
 import os
 import select
 import threading
+import termios
 import tty
 from pathlib import Path
 
 
-def open_raw(path: str) -> int:
-    """Open a serial device (a pty slave) raw and non-blocking; returns the fd."""
+def open_raw(path: str, keep_pending: bool = False) -> int:
+    """Open a serial device (a pty slave) raw and non-blocking; returns the fd.
+
+    Bytes already waiting are discarded unless ``keep_pending`` (a glove's boot announcement).
+    """
     fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-    tty.setraw(fd)
+    tty.setraw(fd, termios.TCSANOW if keep_pending else termios.TCSAFLUSH)
     return fd
 
 
