@@ -9,6 +9,7 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 - ``lose-hand SECONDS``: the hand is untracked for that long (fault tests);
 - ``kill-drone I``: drone I stops answering its link (fault tests);
 - ``kill-glove``: the XBee emulator stops delivering (fault tests);
+- ``glove-supply MV``: the glove's supply voltage, as its firmware measures it (fault tests);
 - ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
 """
 
@@ -136,6 +137,7 @@ class SimGlove:
                              "remote": f"{self.xbee.glove_address:016X}", "api_mode": 2}
         else:
             self.settings = {"transport": "serial", "port": self.emulator.port, "baud": protocol.UART_BAUD}
+        self.settings["supply_warning_mv"] = 4500  # the emulator reports 5000 mV until told otherwise
 
     def kill(self) -> None:
         """The radio goes out of range: nothing reaches the glove any more."""
@@ -227,6 +229,8 @@ class SimWorld:
             self.swarm.set_responding(int(words[1]), False)
         elif words[0] == "kill-glove" and self.glove is not None:
             self.glove.kill()
+        elif words[0] == "glove-supply" and self.glove is not None:
+            self.glove.emulator.set_supply_mv(int(words[1]))
         else:
             return f"error: unknown command {line.strip()!r}"
         return "ok"

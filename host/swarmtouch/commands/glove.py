@@ -194,6 +194,7 @@ def run_status(args: argparse.Namespace) -> int:
     print(f"glove firmware {status.fw_major}.{status.fw_minor}.{status.fw_patch}, protocol 0x{status.schema_hash:08X}, "
           f"up {status.uptime_ms / 1000:.1f} s, through {link.transport.describe()} (round trip {rtt_s * 1000:.1f} ms)")
     print(f"playing: {pattern_name(status.pattern)} (priority {status.priority})")
+    print(_supply_line(status.supply_mv, link.config.supply_warning_mv))
     print(f"calibration from {source}, kick {calibration.kick_ms} ms:")
     print_table(calibration.duty)
     glove_counts = {name: getattr(status, name) for name in ("frames_ok", "bad_cobs", "bad_length", "oversize",
@@ -204,6 +205,15 @@ def run_status(args: argparse.Namespace) -> int:
             "retries": counters.retries, "delivery_failures": counters.delivery_failures}
     print("host frames: " + ", ".join(f"{k} {v}" for k, v in host.items()))
     return 0
+
+
+def _supply_line(supply_mv: int, warning_mv: int) -> str:
+    if not supply_mv:
+        return "supply: not measured yet"
+    line = f"supply: {supply_mv / 1000:.2f} V"
+    if warning_mv and supply_mv < warning_mv:
+        line += f"  LOW: below supply_warning_mv = {warning_mv}; charge or replace the glove's battery"
+    return line
 
 
 @_command_main

@@ -37,6 +37,7 @@ from swarmtouch.links.glove_commands import CommandHandle, CommandResult, Outcom
 from swarmtouch.links.glove_config import GloveLinkConfig
 from swarmtouch.links.glove_counters import LinkCounters, Stats
 from swarmtouch.links.glove_patterns import custom_pattern_id, pattern_id
+from swarmtouch.links.glove_supply import SupplyMonitor
 from swarmtouch.links.glove_transports import (
     DeliveryReport,
     GloveConnectError,
@@ -196,7 +197,11 @@ class GloveLink:
         ``on_link_restored(identity: protocol.Identity)`` when it is back, and when the glove
         announces that it restarted with Boot (custom patterns and unsaved calibration are then
         gone; an Identity nobody asked for is only the glove's answer to a foreign-schema frame).
-        Patterns are not replayed: the caller decides what the glove should play now.
+        Patterns are not replayed: the caller decides what the glove should play now. The
+        config's ``custom_patterns`` are defined again before any command queued after it.
+    on_supply_low : callable, optional
+        ``on_supply_low(supply_mv: int)`` when the glove's measured supply falls below
+        ``config.supply_warning_mv`` (once per dip, see :mod:`swarmtouch.links.glove_supply`).
     transport_factory : callable, optional
         ``factory(transport_config, post) -> GloveTransport``; :func:`create_transport` by default.
 
@@ -208,11 +213,15 @@ class GloveLink:
     def __init__(self, config: GloveLinkConfig, *, on_event: Callable[[Event], None] | None = None,
                  on_link_lost: Callable[[str], None] | None = None,
                  on_link_restored: Callable[[Identity], None] | None = None,
+                 on_supply_low: Callable[[int], None] | None = None,
                  transport_factory: TransportFactory = create_transport) -> None:
         self.config = config
         self._on_event = on_event
         self._on_link_lost = on_link_lost
         self._on_link_restored = on_link_restored
+        self._on_supply_low = on_supply_low
+        self._supply = SupplyMonitor(config.supply_warning_mv)
+        self._uploads: list[CommandHandle] = []
         self._transport_factory = transport_factory
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._callbacks: queue.SimpleQueue = queue.SimpleQueue()
@@ -239,6 +248,7 @@ class GloveLink:
         self._delivery_failures_in_a_row = 0
         self._last_delivery_failure = ""
         self._connect_deadline_s = 0.0
+        self._next_supply_check_s = 0.0
 
     # ------------------------------------------------------------------ public API
 
@@ -300,6 +310,11 @@ class GloveLink:
             self._shutdown()
             raise error
         assert self._identity is not None
+        try:
+            self._await_uploads()
+        except GloveLinkError as exc:
+            self._shutdown()
+            raise GloveConnectError(f"{exc}: fix the pattern file named by `patterns` in the glove config") from None
         if (self._identity.fw_major, self._identity.fw_minor, self._identity.fw_patch) != protocol.FIRMWARE_VERSION:
             log.warning("glove firmware %s, this host ships %s (same protocol, so it works): `make flash` updates it",
                         _version(self._identity), ".".join(map(str, protocol.FIRMWARE_VERSION)))
@@ -360,6 +375,30 @@ class GloveLink:
         self._query(Ping(self._next_nonce() if nonce is None else nonce), timeout_s)
         return time.monotonic() - start
 
+    @property
+    def supply_mv(self) -> int | None:
+        """The glove's supply [mV] in the last Status seen (None before any, 0 = not measured yet)."""
+        return self._supply.last_mv
+
+    @property
+    def supply_low(self) -> bool:
+        """Whether the last Status reported a supply below ``config.supply_warning_mv``."""
+        return self._supply.low
+
+    def upload_custom_patterns(self, timeout_s: float | None = None) -> None:
+        """Define the config's custom patterns on the glove now and wait for their Acks.
+
+        The link does this by itself at connect and after the glove restarted or the link came
+        back; call it when something else may have emptied the glove's RAM slots.
+
+        Raises
+        ------
+        GloveLinkError
+            When the glove refuses one (the message names it) or does not answer.
+        """
+        self._uploads = [self.define_pattern(p.slot, p.steps) for p in self.config.custom_patterns]
+        self._await_uploads(timeout_s)
+
     def counters(self) -> LinkCounters:
         """A snapshot of the link's counters (any thread)."""
         transport = self._transport
@@ -403,6 +442,17 @@ class GloveLink:
         if not result.ok:
             raise GloveQueryError(f"{type(message).__name__} failed: {result.detail or result.outcome.value}", result)
         return result.reply
+
+    def _await_uploads(self, timeout_s: float | None = None) -> None:
+        cfg = self.config
+        if timeout_s is None:
+            timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
+        uploads, self._uploads = self._uploads, []
+        for handle, pattern in zip(uploads, cfg.custom_patterns):
+            result = handle.wait(timeout_s)
+            if result is None or not result.ok:
+                why = "no answer" if result is None else (result.detail or result.outcome.value)
+                raise GloveLinkError(f"the glove did not take custom pattern {pattern.name!r} for slot {pattern.slot}: {why}")
 
     def _next_nonce(self) -> int:
         self._nonce = (self._nonce + 1) & 0xFFFFFFFF
@@ -487,6 +537,8 @@ class GloveLink:
         if self._current is not None:
             deadlines.append(self._current.deadline_s)
         if self._state is LinkState.UP:
+            if cfg.supply_warning_mv:
+                deadlines.append(self._next_supply_check_s)
             deadlines.append(self._last_tx_s + cfg.heartbeat_period_ms / 1000.0)
             deadlines.append(self._last_rx_s + cfg.probe_period_ms / 1000.0)
             deadlines.append(self._last_rx_s + cfg.link_timeout_ms / 1000.0)
@@ -548,6 +600,10 @@ class GloveLink:
                 self._stats.add("reply_timeouts")
                 self._finish_exchange(Outcome.TIMED_OUT, detail=f"no reply after {current.attempts} attempts "
                                       f"of {cfg.reply_timeout_ms} ms")
+        if (cfg.supply_warning_mv and self._current is None and not self._queue
+                and now >= self._next_supply_check_s):
+            self._next_supply_check_s = now + cfg.supply_check_period_ms / 1000.0
+            self._queue.append(_Exchange(GetStatus(), CommandHandle(GetStatus())))
         if self._current is None and self._queue:
             self._start_exchange(self._queue.popleft(), now)
         if self._state is not LinkState.UP:
@@ -625,6 +681,8 @@ class GloveLink:
         if isinstance(message, Boot):
             self._on_boot(now)
             return
+        if isinstance(message, Status):
+            self._check_supply(message)
         if isinstance(message, Event):
             kind = EventKind(message.kind).name if message.kind in EventKind._value2member_map_ else str(message.kind)
             self._stats.add("events", kind)
@@ -658,6 +716,7 @@ class GloveLink:
             self._identity = identity
             self._finish_exchange(Outcome.ACKED, reply=identity)
             self._state = LinkState.UP
+            self._uploads = self._define_custom_patterns()  # connect() waits for them
             self._connected.set()
             return
         if self._state is LinkState.DOWN:
@@ -672,6 +731,7 @@ class GloveLink:
             self._delivery_failures_in_a_row = 0
             self._stats.add("reconnects")
             log.info("glove link restored through %s", self._transport.describe())
+            self._define_custom_patterns()  # it may have restarted while away
             self._notify(self._on_link_restored, identity)
             return
         if self._state is LinkState.UP:
@@ -690,8 +750,28 @@ class GloveLink:
             return  # while connecting or reconnecting, the Identify exchange follows anyway
         # The firmware announces every (re)start: its custom patterns and unsaved calibration are gone.
         self._stats.add("glove_restarts")
-        log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
+        if self.config.custom_patterns:
+            log.warning("the glove restarted (unsaved calibration is lost); defining its %d custom pattern(s) again",
+                        len(self.config.custom_patterns))
+        else:
+            log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
+        self._define_custom_patterns()
         self._notify(self._on_link_restored, self._identity)
+
+    def _define_custom_patterns(self) -> list[CommandHandle]:
+        """Queue the config's custom patterns ahead of every waiting command; returns their handles."""
+        exchanges = [_Exchange(DefinePattern(p.slot, p.steps), CommandHandle(DefinePattern(p.slot, p.steps)))
+                     for p in self.config.custom_patterns]
+        self._queue.extendleft(reversed(exchanges))
+        self._stats.add("custom_uploads", n=len(exchanges))
+        return [e.handle for e in exchanges]
+
+    def _check_supply(self, status: Status) -> None:
+        if self._supply.update(status.supply_mv):
+            self._stats.add("supply_warnings")
+            log.warning("the glove's supply is %d mV, below supply_warning_mv = %d: charge or replace its battery "
+                        "(a brown-out restarts it)", status.supply_mv, self._supply.threshold_mv)
+            self._notify(self._on_supply_low, status.supply_mv)
 
     def _on_delivery(self, report: DeliveryReport) -> None:
         if report.delivered:

@@ -8,6 +8,8 @@ The runtime config embeds one ``[glove]`` table::
     baud = 57600
     remote = "0013A20040A1B2C3"     # xbee only: the glove XBee's 64-bit address (SH + SL)
     api_mode = 2                    # xbee only: the host XBee's AP setting, 1 or 2
+    patterns = "my_patterns.toml"   # custom patterns defined at connect and after a glove restart
+    supply_warning_mv = 4500        # warn when the glove's supply falls below this (0 = never)
 
     config = parse_glove_config(table)
 
@@ -22,7 +24,11 @@ import difflib
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Union
 
+from swarmtouch.links.glove_patterns import CustomPattern, PatternFileError, load_custom_patterns
 from swarmtouch.protocol import HEARTBEAT_PERIOD_MS, UART_BAUD, WATCHDOG_TIMEOUT_MS
+
+# The ATmega328P runs from 1.8 V to 5.5 V (datasheet 28.1); a threshold outside cannot mean anything.
+SUPPLY_WARNING_RANGE_MV = (1800, 5500)
 
 
 class GloveConfigError(ValueError):
@@ -178,6 +184,13 @@ class GloveLinkConfig:
         ``link_timeout_ms``.
     max_queued_commands : int
         Commands waiting to be sent; beyond this a new command fails at once (never blocks).
+    custom_patterns : tuple of CustomPattern
+        Defined on the glove at connect and again whenever it restarted or the link came back
+        (they live in its RAM). The config key is ``patterns``: a custom pattern TOML file.
+    supply_warning_mv : int
+        Warn (log and ``on_supply_low``) when the glove's measured supply falls below this; 0 = never.
+    supply_check_period_ms : int
+        How often the link asks the glove's Status for its supply while a warning threshold is set.
     """
 
     transport: TransportConfig
@@ -190,13 +203,25 @@ class GloveLinkConfig:
     connect_timeout_ms: int = 3000
     delivery_failures_for_loss: int = 3
     max_queued_commands: int = 64
+    custom_patterns: tuple[CustomPattern, ...] = ()
+    supply_warning_mv: int = 0
+    supply_check_period_ms: int = 5000
 
     def __post_init__(self) -> None:
         _require(isinstance(self.transport, (SerialTransportConfig, XBeeTransportConfig)),
                  f"transport = {self.transport!r}: expected a SerialTransportConfig or XBeeTransportConfig")
         for name in ("heartbeat_period_ms", "probe_period_ms", "link_timeout_ms", "reply_timeout_ms",
-                     "reconnect_period_ms", "connect_timeout_ms", "delivery_failures_for_loss", "max_queued_commands"):
+                     "reconnect_period_ms", "connect_timeout_ms", "delivery_failures_for_loss", "max_queued_commands",
+                     "supply_check_period_ms"):
             _positive_int(getattr(self, name), name)
+        low_mv, high_mv = SUPPLY_WARNING_RANGE_MV
+        _require(isinstance(self.supply_warning_mv, int) and not isinstance(self.supply_warning_mv, bool)
+                 and (self.supply_warning_mv == 0 or low_mv <= self.supply_warning_mv <= high_mv),
+                 f"supply_warning_mv = {self.supply_warning_mv!r}: expected 0 (no warning) or {low_mv}..{high_mv} "
+                 "millivolts (the glove's UNO runs from 1.8 to 5.5 V; e.g. 4500 for a 5 V supply)")
+        _require(isinstance(self.custom_patterns, tuple) and all(isinstance(p, CustomPattern) for p in self.custom_patterns)
+                 and len({p.slot for p in self.custom_patterns}) == len(self.custom_patterns),
+                 "patterns: expected custom patterns with one slot each")
         _count(self.command_retries, "command_retries", 10)
         limit_ms = WATCHDOG_TIMEOUT_MS // 2
         _require(self.heartbeat_period_ms <= limit_ms,
@@ -212,7 +237,8 @@ class GloveLinkConfig:
         return self.transport.port
 
 
-_LINK_KEYS = tuple(f.name for f in dataclasses.fields(GloveLinkConfig) if f.name != "transport")
+_LINK_KEYS = tuple(f.name for f in dataclasses.fields(GloveLinkConfig) if f.name not in ("transport", "custom_patterns"))
+_PATTERNS_KEY = "patterns"  # a custom pattern file, loaded into custom_patterns
 
 
 def parse_glove_config(table: Mapping[str, Any], *, section: str = "glove") -> GloveLinkConfig:
@@ -243,13 +269,15 @@ def parse_glove_config(table: Mapping[str, Any], *, section: str = "glove") -> G
     transport_cls = TRANSPORTS[kind]
     transport_keys = [f.name for f in dataclasses.fields(transport_cls)]
     other_keys = {f.name for c in TRANSPORTS.values() if c is not transport_cls for f in dataclasses.fields(c)}
-    valid = sorted({"transport", *transport_keys, *_LINK_KEYS})
+    valid = sorted({"transport", _PATTERNS_KEY, *transport_keys, *_LINK_KEYS})
     transport_args: dict[str, Any] = {}
     link_args: dict[str, Any] = {}
     for key, value in table.items():
         if key == "transport":
             continue
-        if key in transport_keys:
+        if key == _PATTERNS_KEY:
+            link_args["custom_patterns"] = _load_patterns(value, f"{section}.{key}")
+        elif key in transport_keys:
             transport_args[key] = value
         elif key in _LINK_KEYS:
             link_args[key] = value
@@ -269,3 +297,13 @@ def parse_glove_config(table: Mapping[str, Any], *, section: str = "glove") -> G
         return GloveLinkConfig(transport=transport_cls(**transport_args), **link_args)
     except GloveConfigError as exc:
         raise GloveConfigError(f"{section}.{exc}") from None
+
+
+def _load_patterns(value: Any, key: str) -> tuple[CustomPattern, ...]:
+    if not isinstance(value, str) or not value.strip():
+        raise GloveConfigError(f"{key} = {value!r}: name a custom pattern TOML file, e.g. {key.split('.')[-1]} = "
+                               "\"patterns.toml\" (see `swarmtouch glove define --help` for its format)")
+    try:
+        return tuple(load_custom_patterns(value))
+    except PatternFileError as exc:
+        raise GloveConfigError(f"{key}: {exc}") from None

@@ -40,6 +40,10 @@ class LinkCounters:
     identity_replies : int
         Identity frames nobody asked for while the link was up: the glove's answer to a frame
         with a foreign schema hash (garbage that passed the CRC); not restarts.
+    custom_uploads : int
+        Custom patterns defined by the link itself (at connect, after a restart or a reconnect).
+    supply_warnings : int
+        Times the glove's supply fell below ``supply_warning_mv``.
     callback_errors : int
         Exceptions raised by user callbacks (logged, never propagated).
     transport : Mapping[str, int]
@@ -60,6 +64,8 @@ class LinkCounters:
     reconnects: int = 0
     glove_restarts: int = 0
     identity_replies: int = 0
+    custom_uploads: int = 0
+    supply_warnings: int = 0
     callback_errors: int = 0
     transport: Mapping[str, int] = field(default_factory=dict)
 
@@ -77,7 +83,8 @@ class Stats:
 
     _GROUPS = ("frames_sent", "frames_received", "nacks", "drops", "events")
     _SCALARS = ("acks", "retries", "reply_timeouts", "delivery_failures", "deliveries_unconfirmed", "link_losses",
-                "reconnects", "glove_restarts", "identity_replies", "callback_errors")
+                "reconnects", "glove_restarts", "identity_replies", "custom_uploads", "supply_warnings",
+                "callback_errors")
 
     def __init__(self) -> None:
         self._lock = threading.Lock()

@@ -187,6 +187,9 @@ class Runtime:
     def _on_glove_restored(self, identity: Any) -> None:
         self._notes.append(_Note("glove_restored", {}))
 
+    def _on_glove_supply_low(self, supply_mv: int) -> None:
+        self._notes.append(_Note("glove_supply_low", {"supply_mv": supply_mv}))
+
     def _handle_notes(self) -> None:
         while self._notes:
             note = self._notes.popleft()
@@ -201,6 +204,10 @@ class Runtime:
             elif note.kind == "glove_restored":
                 self._event("glove_restored")
                 self._say(f"[{self._now():6.2f} s] glove link is back")
+            elif note.kind == "glove_supply_low":
+                threshold_mv = self.config.glove.link.supply_warning_mv
+                self._event("glove_supply_low", supply_mv=note.fields["supply_mv"], threshold_mv=threshold_mv)
+                self._say(f"[{self._now():6.2f} s] glove supply {note.fields['supply_mv']} mV, below {threshold_mv} mV")
             elif note.kind == "drone_link_lost":
                 i = note.fields["index"]
                 if i is not None and self._active[i]:
@@ -218,7 +225,8 @@ class Runtime:
         self._say(f"  drones: {report.summary()}")
         if cfg.glove is not None:
             self.glove = self._factories["glove"](cfg.glove.link, on_event=self._on_glove_event,
-                                                  on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored)
+                                                  on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored,
+                                                  on_supply_low=self._on_glove_supply_low)
             try:
                 identity = self.glove.connect()
                 self._say(f"  glove: schema 0x{identity.schema_hash:08X}, firmware "

@@ -1,7 +1,8 @@
 """The study's patterns on the glove: play one, know when it started and when it ended.
 
-Wraps a :class:`~swarmtouch.links.glove.GloveLink`: uploads the custom patterns (again after
-the glove was away, since they live in its RAM), plays a pattern and returns its onset, and
+Wraps a :class:`~swarmtouch.links.glove.GloveLink`: hands it the custom patterns (the link
+defines them at connect and again after the glove restarted or was away, since they live in its
+RAM: the same mechanism as in flights), plays a pattern and returns its onset, and
 collects the glove's Event frames so the trial loop can ask whether a presentation has ended.
 
 The onset is the host's monotonic time at which the link's worker received the glove's Ack of
@@ -13,6 +14,7 @@ measures both against the emulator's motor clock).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -22,6 +24,7 @@ from swarmtouch import protocol
 from swarmtouch.links.glove import GloveConnectError, GloveLink
 from swarmtouch.links.glove_commands import CommandResult, Outcome
 from swarmtouch.links.glove_config import GloveLinkConfig
+from swarmtouch.links.glove_patterns import CustomPattern
 from swarmtouch.protocol import EventKind, Identity
 from swarmtouch.study.patterns import StudyPattern
 
@@ -60,7 +63,8 @@ class GloveStimulus:
     ----------
     config : GloveLinkConfig
     patterns : sequence of StudyPattern
-        The custom ones among them are uploaded on :meth:`connect` and after the link is back.
+        The custom ones among them join the config's ``custom_patterns`` (replacing any in the
+        same slot): the link defines them on :meth:`connect` and after a restart or reconnect.
     link_factory : callable
         ``GloveLink``-like class (its keyword callbacks are ``on_event``, ``on_link_lost``,
         ``on_link_restored``).
@@ -72,7 +76,9 @@ class GloveStimulus:
         self._cond = threading.Condition()
         self._events: list[protocol.Event] = []
         self._down_reason: str | None = None
-        self._needs_upload = True
+        slots = {p.slot: p for p in config.custom_patterns}
+        slots.update((p.slot, CustomPattern(p.slot, p.name, p.steps)) for p in self._patterns if p.slot is not None)
+        config = dataclasses.replace(config, custom_patterns=tuple(slots[s] for s in sorted(slots)))
         self._link = link_factory(config, on_event=self._on_event, on_link_lost=self._on_lost,
                                   on_link_restored=self._on_restored)
 
@@ -91,33 +97,25 @@ class GloveStimulus:
         return transport.describe() if transport is not None else str(self._link.config.port)
 
     def connect(self) -> Identity:
-        """Connect and upload the custom patterns.
+        """Connect; the link defines the custom patterns before it returns.
 
         Raises
         ------
         GloveConnectError
-            With the link's message.
-        StimulusError
-            If the glove refuses a custom pattern.
+            With the link's message (also when the glove refuses a custom pattern).
         """
-        identity = self._link.connect()
-        self.upload()
-        return identity
+        return self._link.connect()
 
     def upload(self) -> None:
-        """Define every custom pattern on the glove (they are lost when it restarts)."""
-        for pattern in self._patterns:
-            if pattern.slot is not None:
-                result = self._link.define_pattern(pattern.slot, pattern.steps).wait(_REPLY_TIMEOUT_S)
-                self._require(result, f"define {pattern.name} in slot {pattern.slot}")
-        self._needs_upload = False
+        """Define every custom pattern on the glove again (the link does so itself after a restart)."""
+        for pattern in self._link.config.custom_patterns:
+            result = self._link.define_pattern(pattern.slot, pattern.steps).wait(_REPLY_TIMEOUT_S)
+            self._require(result, f"define {pattern.name} in slot {pattern.slot}")
 
     def ensure_ready(self) -> None:
-        """After the link came back: upload the custom patterns again. Raises LinkDown while it is lost."""
+        """Raises LinkDown while the link is lost (once back, the link has defined the patterns again)."""
         if self._down_reason is not None:
             raise LinkDown(self._down_reason)
-        if self._needs_upload:
-            self.upload()
 
     def present(self, pattern: StudyPattern, _retry: bool = True) -> Onset:
         """Play ``pattern`` once and return when the glove has acknowledged it.
@@ -202,7 +200,6 @@ class GloveStimulus:
 
     def _on_restored(self, identity: Identity) -> None:
         with self._cond:
-            self._needs_upload = True
             self._down_reason = None
             self._cond.notify_all()
 
