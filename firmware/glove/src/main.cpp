@@ -38,40 +38,28 @@ class EepromStorage : public Storage {
 };
 
 // AVcc measured against the internal 1.1 V bandgap: with AVcc as the ADC's reference and the
-// bandgap as its input, ADC = 1100 mV * 1024 / AVcc, so AVcc = 1126400 / ADC. Never blocking:
-// poll() starts a conversion once a second and picks the result up on a later loop pass (one
-// conversion takes 13 ADC clocks, 104 us at Arduino's 125 kHz ADC clock). The bandgap needs
-// about 1 ms to settle after the mux selects it, so the first reading waits SETTLE_MS. Its
-// tolerance (1.0-1.2 V from chip to chip, datasheet 28.8) bounds the absolute accuracy to
-// about +-9 % unless calibrated; a drop between readings (a sagging battery) is seen well.
+// bandgap as its input, ADC = 1100 mV * 1024 / AVcc, so AVcc = 1126400 / ADC. The ADC runs free
+// (a conversion every 104 us at Arduino's 125 kHz ADC clock, no interrupt), so loop() and
+// Glove::tick pay nothing; the division runs only when GetStatus asks. A first reading polled
+// inside loop() cost 20 cycles per pass and a 600-cycle division once a second
+// (bench/bench_glove_firmware.py); this costs none. The bandgap settles within about 1 ms of
+// being selected, and the ADC reads 0 (= not measured) until its first conversion. Its
+// tolerance (1.0-1.2 V from chip to chip, datasheet 28.8) bounds the absolute accuracy to about
+// +-9 % unless calibrated; a drop (a sagging battery) shows well.
 class BandgapSupply : public SupplySensor {
  public:
-  void begin(uint32_t now_ms) {
-    ADMUX = _BV(REFS0) | _BV(MUX3) | _BV(MUX2) | _BV(MUX1);     // reference AVcc, input VBG (1110)
-    ADCSRA = _BV(ADEN) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);  // enabled, clk/128 = 125 kHz
-    next_ms_ = now_ms + SETTLE_MS;
+  void begin() {
+    ADMUX = _BV(REFS0) | _BV(MUX3) | _BV(MUX2) | _BV(MUX1);  // reference AVcc, input VBG (1110)
+    ADCSRB = 0;                                               // auto-trigger source: free running
+    ADCSRA = _BV(ADEN) | _BV(ADSC) | _BV(ADATE) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);  // clk/128
   }
-  void poll(uint32_t now_ms) {
-    if (converting_) {
-      if (ADCSRA & _BV(ADSC)) return;  // still converting
-      converting_ = false;
-      const uint16_t adc = ADC;
-      if (adc != 0) mv_ = static_cast<uint16_t>((BANDGAP_X1024 + adc / 2) / adc);
-      next_ms_ = now_ms + PERIOD_MS;
-    } else if (static_cast<int32_t>(now_ms - next_ms_) >= 0) {
-      ADCSRA |= _BV(ADSC);
-      converting_ = true;
-    }
+  uint16_t supplyMv() override {
+    const uint16_t adc = ADC;  // ADCL then ADCH: the pair is from one conversion
+    return adc != 0 ? static_cast<uint16_t>((BANDGAP_X1024 + adc / 2) / adc) : 0;
   }
-  uint16_t supplyMv() override { return mv_; }
 
  private:
   static constexpr uint32_t BANDGAP_X1024 = 1100UL * 1024UL;
-  static constexpr uint32_t SETTLE_MS = 5;
-  static constexpr uint32_t PERIOD_MS = 1000;
-  uint32_t next_ms_ = 0;
-  uint16_t mv_ = 0;
-  bool converting_ = false;
 };
 
 PwmMotors motors;
@@ -121,13 +109,11 @@ void setup() {
   useFastPwmEverywhere();
   Serial.begin(proto::UART_BAUD);
   last_us = micros();
-  supply.begin(nowMs());
+  supply.begin();
   glove.begin(nowMs());
 }
 
 void loop() {
   while (Serial.available() > 0) glove.onByte(static_cast<uint8_t>(Serial.read()), nowMs());
-  const uint32_t now = nowMs();
-  glove.tick(now);
-  supply.poll(now);  // outside Glove::tick: the core stays pure; costs one register test per pass
+  glove.tick(nowMs());
 }
