@@ -29,6 +29,40 @@ def stepped_glove(emulator_path) -> Iterator[GloveEmulator]:
         yield glove
 
 
+class RestartingGlove:
+    """Glove emulators started one after the other behind the same host port: the firmware
+    restarting (a reset or brown-out) while the host's port, or its XBee, stays up."""
+
+    def __init__(self, binary) -> None:
+        self._binary = binary
+        self._gloves: list[GloveEmulator] = []
+        self.current = self._start()
+
+    def _start(self) -> GloveEmulator:
+        self._gloves.append(GloveEmulator(clock="stepped", binary=self._binary).start())
+        return self._gloves[-1]
+
+    def restart(self, bridge) -> GloveEmulator:
+        """A new firmware process in place of the current one, behind ``bridge``; returns it."""
+        old, self.current = self.current, self._start()
+        bridge.attach_glove(self.current.port)
+        old.close()
+        return self.current
+
+    def close(self) -> None:
+        for glove in self._gloves:
+            glove.close()
+
+
+@pytest.fixture
+def restarting_glove(emulator_path) -> Iterator[RestartingGlove]:
+    gloves = RestartingGlove(emulator_path)
+    try:
+        yield gloves
+    finally:
+        gloves.close()
+
+
 @pytest.fixture
 def real_glove(emulator_path) -> Iterator[GloveEmulator]:
     with GloveEmulator(clock="real", binary=emulator_path) as glove:

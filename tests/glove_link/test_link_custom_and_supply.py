@@ -11,7 +11,6 @@ import pytest
 from swarmtouch import cli
 from swarmtouch.links.glove_config import GloveConfigError, parse_glove_config
 from swarmtouch.links.glove_patterns import load_custom_patterns
-from swarmtouch_sim.glove import GloveEmulator
 
 from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
 
@@ -40,28 +39,19 @@ def _plays_custom2(link, glove, steps) -> None:
     assert timeline(glove.motor_events(mark)) == expected_timeline(steps, t0)
 
 
-def test_custom_patterns_of_the_config_survive_a_glove_restart(emulator_path, make_proxy, make_link, pattern_file):
+def test_custom_patterns_of_the_config_survive_a_glove_restart(restarting_glove, make_proxy, make_link, pattern_file):
     """A flight-style session: the link built from a [glove] table with `patterns`, as the runtime
     builds it; the glove's firmware restarts mid-way (new process behind the same host port)."""
     (pattern,) = load_custom_patterns(pattern_file)
-    first = GloveEmulator(clock="stepped", binary=emulator_path).start()
-    second = None
-    try:
-        proxy = make_proxy(first)
-        restored = []
-        link = make_link(serial_settings(proxy.port, patterns=str(pattern_file)), on_link_restored=restored.append)
-        _plays_custom2(link, first, pattern.steps)  # defined by connect(), nobody else
-        second = GloveEmulator(clock="stepped", binary=emulator_path).start()
-        proxy.attach_glove(second.port)
-        first.close()
-        wait_until(lambda: restored, what="the restart")
-        _plays_custom2(link, second, pattern.steps)
-        counters = link.counters()
-        assert counters.glove_restarts == 1 and counters.custom_uploads == 2 and counters.nacks == {}
-    finally:
-        first.close()
-        if second is not None:
-            second.close()
+    proxy = make_proxy(restarting_glove.current)
+    restored = []
+    link = make_link(serial_settings(proxy.port, patterns=str(pattern_file)), on_link_restored=restored.append)
+    _plays_custom2(link, restarting_glove.current, pattern.steps)  # defined by connect(), nobody else
+    restarted = restarting_glove.restart(proxy)
+    wait_until(lambda: restored, what="the restart")
+    _plays_custom2(link, restarted, pattern.steps)
+    counters = link.counters()
+    assert counters.glove_restarts == 1 and counters.custom_uploads == 2 and counters.nacks == {}
 
 
 def test_custom_patterns_are_defined_again_after_the_link_came_back(stepped_glove, make_proxy, make_link,

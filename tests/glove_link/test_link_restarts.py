@@ -12,7 +12,6 @@ import random
 import struct
 
 from swarmtouch import protocol
-from swarmtouch_sim.glove import GloveEmulator
 
 from glove_helpers import run_fed, serial_settings, wait_until
 
@@ -62,26 +61,17 @@ def test_twenty_seconds_of_garbage_give_no_restart_warning(stepped_glove, make_p
     assert link.is_up and link.play("EI").wait(5.0).ok
 
 
-def test_a_real_restart_gives_exactly_one_warning(emulator_path, make_proxy, make_link, caplog):
+def test_a_real_restart_gives_exactly_one_warning(restarting_glove, make_proxy, make_link, caplog):
     """The firmware starts again behind the same host port (as a glove behind its XBee reboots)."""
-    first = GloveEmulator(clock="stepped", binary=emulator_path).start()
-    second = None
-    try:
-        proxy = make_proxy(first)
-        restored = []
-        link = make_link(serial_settings(proxy.port), on_link_restored=restored.append)
-        assert link.play("EI").wait(5.0).ok
-        with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
-            second = GloveEmulator(clock="stepped", binary=emulator_path).start()
-            proxy.attach_glove(second.port)
-            first.close()
-            wait_until(lambda: restored, what="on_link_restored after the restart")
-            for _ in range(5):
-                link.ping()
-        assert link.counters().glove_restarts == 1 and len(restored) == 1
-        assert len(restart_warnings(caplog)) == 1
-        assert link.is_up and link.play("CD").wait(5.0).ok
-    finally:
-        first.close()
-        if second is not None:
-            second.close()
+    proxy = make_proxy(restarting_glove.current)
+    restored = []
+    link = make_link(serial_settings(proxy.port), on_link_restored=restored.append)
+    assert link.play("EI").wait(5.0).ok
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
+        restarting_glove.restart(proxy)
+        wait_until(lambda: restored, what="on_link_restored after the restart")
+        for _ in range(5):
+            link.ping()
+    assert link.counters().glove_restarts == 1 and len(restored) == 1
+    assert len(restart_warnings(caplog)) == 1
+    assert link.is_up and link.play("CD").wait(5.0).ok

@@ -385,20 +385,6 @@ class GloveLink:
         """Whether the last Status reported a supply below ``config.supply_warning_mv``."""
         return self._supply.low
 
-    def upload_custom_patterns(self, timeout_s: float | None = None) -> None:
-        """Define the config's custom patterns on the glove now and wait for their Acks.
-
-        The link does this by itself at connect and after the glove restarted or the link came
-        back; call it when something else may have emptied the glove's RAM slots.
-
-        Raises
-        ------
-        GloveLinkError
-            When the glove refuses one (the message names it) or does not answer.
-        """
-        self._uploads = [self.define_pattern(p.slot, p.steps) for p in self.config.custom_patterns]
-        self._await_uploads(timeout_s)
-
     def counters(self) -> LinkCounters:
         """A snapshot of the link's counters (any thread)."""
         transport = self._transport
@@ -443,10 +429,10 @@ class GloveLink:
             raise GloveQueryError(f"{type(message).__name__} failed: {result.detail or result.outcome.value}", result)
         return result.reply
 
-    def _await_uploads(self, timeout_s: float | None = None) -> None:
+    def _await_uploads(self) -> None:
+        """Wait for the custom patterns connect() queued; raises GloveLinkError naming a refused one."""
         cfg = self.config
-        if timeout_s is None:
-            timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
+        timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
         uploads, self._uploads = self._uploads, []
         for handle, pattern in zip(uploads, cfg.custom_patterns):
             result = handle.wait(timeout_s)
