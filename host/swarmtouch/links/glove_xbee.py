@@ -268,16 +268,22 @@ class XBeeTransport(GloveTransport):
             late = entry is None
             if late:
                 entry = self._overdue.pop(frame_id, None)
-            if entry is None or entry.stale:
-                self._counters["late_statuses"] += 1  # for a packet whose frame has moved on
+            if entry is None:
+                self._counters["late_statuses"] += 1  # after we stopped waiting for it
                 continue
-            if code == TransmitStatus.SUCCESS.code:
+            delivered = code == TransmitStatus.SUCCESS.code
+            if delivered:
                 self._counters["delivered"] += 1
-                self._counters["delivered_late"] += late
-                self._advance(entry.job, now_s, reports)
+                if late:
+                    self._counters["delivered_late"] += 1
             else:
                 self._counters["delivery_failures"] += 1
                 self._counters[f"delivery_failures.{status_name(code)}"] += 1
+            if entry.stale:
+                continue  # its frame was answered, superseded or delivered by another attempt: nothing to do
+            if delivered:
+                self._advance(entry.job, now_s, reports)
+            else:
                 self._retry(entry.job, now_s, status_name(code), reports)
         late_for_s = max(_LATE_STATUS_MIN_S, _LATE_STATUS_TIMEOUTS * self._config.status_timeout_ms / 1000.0)
         for frame_id, entry in list(self._in_flight.items()):
