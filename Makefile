@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash clean
+.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
 
 all: test
 
@@ -45,6 +45,19 @@ firmware: sysdeps
 
 flash: sysdeps
 	$(MAKE) -C firmware/glove flash BUILD=$(CURDIR)/build PORT=$(PORT)
+
+# The PlatformIO route offline, as CI runs it: `pio test -e native_offline -v`, then
+# `pio run -e uno_offline` (our dev-platforms in firmware/glove/pio-offline, Debian's toolchains).
+pio-test: setup
+	$(VPY) firmware/glove/pio-offline/pio_offline.py
+
+pio-flash: setup
+	@test -n "$(PORT)" || { echo "Say which serial port the UNO is on: make pio-flash PORT=/dev/ttyACM0" >&2; exit 2; }
+	$(VPY) firmware/glove/pio-offline/pio_offline.py run -e uno_offline -t upload --upload-port $(PORT)
+
+# Regenerate the glove's schematic (SVG + PNG), BOM table and level table from firmware/glove/hardware/generate.py.
+hardware: venv
+	$(VPY) firmware/glove/hardware/generate.py
 
 clean:
 	rm -rf build .pytest_cache
