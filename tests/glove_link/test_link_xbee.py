@@ -98,7 +98,7 @@ def test_lossy_radio_still_delivers_every_command(stepped_glove, make_xbee, make
     link = make_link(xbee_settings(xbee, reply_timeout_ms=100, command_retries=4))
     xbee.set_loss(0.05)
     results = [link.play(name).wait(10.0) for name in list(protocol.BUILTIN_PATTERNS) * 5]
-    assert [r.outcome for r in results] == [Outcome.ACKED] * 30
+    assert [r.outcome for r in results] == [Outcome.ACKED] * len(results)
     assert xbee.counters()["delivery_failures"] + xbee.counters().get("packets_lost_from_glove", 0) > 0
 
 
