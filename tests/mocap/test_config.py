@@ -19,7 +19,7 @@ def test_valid_natnet_table_becomes_a_frozen_config():
 @pytest.mark.parametrize(
     ("table", "message"),
     [
-        ({}, r"mocap\.type is required: set it to one of motioncapture, natnet, replay, synthetic"),
+        ({}, r"mocap\.type is required: set it to one of motioncapture, natnet, replay, rosbag, synthetic"),
         ({"type": "optitrack"}, r"mocap\.type = 'optitrack': unknown mocap source"),
         ({"type": "natnet", "comand_port": 1510}, r"mocap\.comand_port: unknown key; did you mean 'command_port'\?"),
         ({"type": "natnet", "multicast": "yes"}, r"mocap\.multicast: must be true or false, got 'yes'"),

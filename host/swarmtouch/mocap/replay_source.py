@@ -188,7 +188,12 @@ class ReplaySource(PlaybackSource):
 
     def _load(self) -> None:
         cfg = self.config
-        self.recording = load_recording(cfg.path, format=cfg.format, body=cfg.body)
+        self._use(load_recording(cfg.path, format=cfg.format, body=cfg.body))
+
+    def _use(self, recording: Recording) -> None:
+        """Play ``recording`` (with this config's speed and offset)."""
+        cfg = self.config
+        self.recording = recording
         self._trajectories = {
             name: RecordedTrajectory(self.recording, name, speed=cfg.speed, offset_m=cfg.offset_m)
             for name in self.recording.bodies

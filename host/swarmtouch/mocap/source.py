@@ -3,7 +3,7 @@
 A source is picked by name from a config table, crazyswarm2-style::
 
     [mocap]
-    type = "natnet"          # or "motioncapture", "replay", "synthetic"
+    type = "natnet"          # or "motioncapture", "replay", "rosbag", "synthetic"
     server_ip = "192.168.1.10"
 
     config = parse_source_config(table)      # validates only: no sockets, no imports of extras
@@ -355,6 +355,7 @@ SOURCE_TYPES: Mapping[str, str] = {
     "natnet": "swarmtouch.mocap.natnet_source:NatNetSource",
     "motioncapture": "swarmtouch.mocap.motioncapture_source:MotionCaptureSource",
     "replay": "swarmtouch.mocap.replay_source:ReplaySource",
+    "rosbag": "swarmtouch.mocap.rosbag_source:RosbagSource",
     "synthetic": "swarmtouch.mocap.replay_source:SyntheticSource",
 }
 

@@ -61,6 +61,26 @@ class PidGains:
 
 
 @dataclass(frozen=True)
+class MellingerParams:
+    """``controller_mellinger.c`` defaults (firmware 2018.10 onwards, unchanged since).
+
+    Force gains are N per m, N per m/s and N per m s; ``mass_kg`` is the firmware's assumed
+    mass and ``mass_thrust`` its newton-to-PWM factor.
+    """
+
+    mass_kg: float = 0.032
+    mass_thrust: float = 132000.0
+    kp_xy: float = 0.4
+    kd_xy: float = 0.2
+    ki_xy: float = 0.05
+    i_range_xy: float = 2.0
+    kp_z: float = 1.25
+    kd_z: float = 0.4
+    ki_z: float = 0.05
+    i_range_z: float = 0.4
+
+
+@dataclass(frozen=True)
 class ControllerParams:
     """The firmware's default PID cascade (``controller_pid.c``) with its limits.
 
@@ -87,6 +107,8 @@ class ControllerParams:
     max_rate_dps: float = 720.0
     position_rate_hz: float = 100.0
     attitude_rate_hz: float = 500.0
+    kind: str = "pid"
+    mellinger: MellingerParams = MellingerParams()
 
 
 @dataclass(frozen=True)
@@ -102,6 +124,7 @@ class CommanderTiming:
     shutdown_timeout_s: float = 2.0
     high_level_rate_hz: float = 100.0
     emergency_watchdog_timeout_s: float = 1.0
+    setpoint_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -161,6 +184,7 @@ class EstimatorParams:
     position_source: str = "onboard"
     position_noise_std_m: float = 0.0
     measurement_rate_hz: float = 100.0
+    measurement_latency_s: float = 0.0
     measurement_std_m: float = 0.01
     accel_noise_psd: float = 0.25
     initial_variance_m2: float = 1.0
@@ -221,6 +245,9 @@ class SwarmConfig:
             if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
                 raise ValueError(f"physics_rate_hz must be a whole multiple of the {loop} loop's "
                                  f"{rate_hz} Hz, got {self.physics_rate_hz}")
+        if self.controller.kind not in ("pid", "mellinger"):
+            raise ValueError(f"controller.kind must be 'pid' or 'mellinger' (stabilizer.controller 1 or 2), "
+                             f"got {self.controller.kind!r}")
         if self.estimator.position_source not in ("onboard", "extpos"):
             raise ValueError("estimator.position_source must be 'onboard' or 'extpos', got "
                              f"{self.estimator.position_source!r}")

@@ -16,6 +16,7 @@ from swarmtouch_sim.swarm.commander import (AX_PITCH, AX_ROLL, AX_X, AX_Y, AX_YA
                                             MODE_ABS, MODE_DISABLE, MODE_VELOCITY,
                                             SetpointArrays)
 from swarmtouch_sim.swarm.config import ControllerParams
+from swarmtouch_sim.swarm.mellinger import mellinger_position
 
 
 _MIN_VEL_LIMIT = np.array([0.0, 0.0, 0.5])  # the firmware keeps z >= 0.5 m/s for landing detectors
@@ -109,6 +110,9 @@ class PidCascade:
             return out
 
         pos_abs = sp.modes[:, :3] == MODE_ABS
+        if self.p.kind == "mellinger" and pos_abs.all():
+            self._mellinger_step(sp, pos_m, vel_mps, yaw_deg)
+            return
         err = to_body(sp.pos_m - pos_m)  # the rotation is linear: R(a) - R(b) = R(a - b)
         integ = _clamp(self.pos_integ + err * dt, -5000.0, 5000.0)
         self.pos_integ = np.where(pos_abs, integ, self.pos_integ)
@@ -129,6 +133,17 @@ class PidCascade:
         z_limit = self.p.vel_z.output_limit
         thrust = _clamp(out[:, 2], -z_limit, z_limit) * self.p.thrust_scale + g.thrust_base_pwm
         self.actuator_thrust_pwm = _clamp(np.maximum(thrust, g.thrust_min_pwm), 0.0, 65535.0)
+
+    def _mellinger_step(self, sp: SetpointArrays, pos_m: np.ndarray, vel_mps: np.ndarray,
+                        yaw_deg: np.ndarray) -> None:
+        """Position law of ``controller_mellinger.c`` (absolute position setpoints only; other
+        modes fly the PID cascade, a simplification: the firmware's Mellinger has its own)."""
+        roll, pitch, thrust = mellinger_position(self.p.mellinger, sp.pos_m, sp.vel_mps, sp.acc_mps2,
+                                                 pos_m, vel_mps, yaw_deg, self.pos_integ, self.dt_pos_s)
+        self.attitude_desired_deg[:, 0] = roll
+        self.attitude_desired_deg[:, 1] = pitch
+        self.target_vel_mps = sp.vel_mps.copy()
+        self.actuator_thrust_pwm = _clamp(thrust, 0.0, 65535.0)
 
     def prepare_attitude(self, sp: SetpointArrays) -> None:
         """Cache what the attitude loop needs from the setpoint until the next control tick.

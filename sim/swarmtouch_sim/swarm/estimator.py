@@ -16,7 +16,7 @@ class Estimators:
     """Estimated position and velocity with per-axis variance, per drone."""
 
     def __init__(self, true_pos_m: np.ndarray, params: EstimatorParams,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, dt_control_s: float = 0.01) -> None:
         n = true_pos_m.shape[0]
         self.p = params
         self.rng = rng
@@ -32,6 +32,17 @@ class Estimators:
         self.extpos_count = np.zeros(n, dtype=np.int64)
         self._pending = np.zeros(n, dtype=bool)
         self._next_onboard_s = 0.0
+        # The tracking chain's delay line: true positions at each control tick, read back
+        # ``latency_ticks`` later (one ring buffer, no allocation per tick).
+        self._latency_ticks = 0
+        self._ring: np.ndarray | None = None
+        self._ring_at = 0
+        self._measured_m = true_pos_m.copy()
+        ticks = int(round(self.p.measurement_latency_s / dt_control_s))
+        self._latency_ticks = ticks
+        self._ring = np.repeat(self.pos_m[None], ticks + 1, axis=0) if ticks else None
+        self._sample_every = max(int(round(1.0 / (self.p.measurement_rate_hz * dt_control_s))), 1)
+        self._tick = 0
 
     def reset(self, i: int, true_pos_m: np.ndarray) -> None:
         """``kalman.resetEstimation``: restart from the drone's position with large variance."""
@@ -50,6 +61,22 @@ class Estimators:
         self.extpos_time_s[i] = t_s
         self.extpos_count[i] += 1
         self._pending[i] = True
+
+    def _tracked(self, true_pos_m: np.ndarray) -> np.ndarray:
+        """Position as the tracking system delivers it: sampled, then delayed."""
+        ring = self._ring
+        if ring is None:
+            out = true_pos_m
+        else:
+            ring[self._ring_at] = true_pos_m
+            self._ring_at = (self._ring_at + 1) % ring.shape[0]
+            out = ring[self._ring_at]  # the oldest entry: latency_ticks ago
+        if self._sample_every > 1:
+            if self._tick % self._sample_every == 0:
+                self._measured_m = out.copy()
+            self._tick += 1
+            return self._measured_m
+        return out
 
     def _predict_covariance(self, dt_s: float) -> None:
         q = self.p.accel_noise_psd
@@ -72,7 +99,8 @@ class Estimators:
         self._predict_covariance(dt_s)
         if self.p.position_source == "onboard":
             noise = self.p.position_noise_std_m
-            self.pos_m = true_pos_m + (self.rng.normal(0.0, noise, true_pos_m.shape) if noise else 0.0)
+            self.pos_m = self._tracked(true_pos_m) + (
+                self.rng.normal(0.0, noise, true_pos_m.shape) if noise else 0.0)
             self.vel_mps = true_vel_mps.copy()
             if t_s + 1e-9 >= self._next_onboard_s:
                 self._shrink(np.ones(self.var_m2.shape[0], dtype=bool))

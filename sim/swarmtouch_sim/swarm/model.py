@@ -63,7 +63,7 @@ class SwarmModel:
         self.pid = PidCascade(n, ctl)
         self.gains = self.pid.gains
         self.batteries = Batteries(n, config.battery)
-        self.estimator = Estimators(self.body.pos_m, config.estimator, self.rng)
+        self.estimator = Estimators(self.body.pos_m, config.estimator, self.rng, self.dt_control_s)
 
         self.armed = np.full(n, config.supervisor.auto_arm)
         self.locked = np.zeros(n, dtype=bool)
@@ -87,6 +87,8 @@ class SwarmModel:
         self.collision_events: deque[CollisionEvent] = deque(maxlen=10_000)
         self._pair_close = np.zeros((n, n), dtype=bool)
         self.impact_speed_mps = np.zeros(n)
+        self._setpoint_latency_s = config.commander.setpoint_latency_s
+        self._delayed_setpoints: deque[tuple[float, int, Setpoint]] = deque()
 
     # ----------------------------------------------------------------- views used by the TOC
     @property
@@ -188,7 +190,23 @@ class SwarmModel:
 
     # ------------------------------------------------------------- commands (one drone each)
     def apply_setpoint(self, i: int, sp: Setpoint) -> bool:
-        """A streamed setpoint arrives; it pre-empts the high-level commander."""
+        """A streamed setpoint arrives; it pre-empts the high-level commander.
+
+        With a setpoint latency (:class:`~swarmtouch_sim.swarm.config.CommanderTiming`) it is
+        queued and reaches the commander that much later; the return value is then True.
+        """
+        if self._setpoint_latency_s > 0.0:
+            self._delayed_setpoints.append((self.t_s + self._setpoint_latency_s, i, sp))
+            return True
+        return self._commit_setpoint(i, sp)
+
+    def _deliver_due_setpoints(self) -> None:
+        queue = self._delayed_setpoints
+        while queue and queue[0][0] <= self.t_s + 1e-9:
+            _, i, sp = queue.popleft()
+            self._commit_setpoint(i, sp)
+
+    def _commit_setpoint(self, i: int, sp: Setpoint) -> bool:
         accepted = self.commander.set_setpoint(i, sp, PRIORITY_CRTP, self.t_s)
         if accepted:
             self.planner.disable(i)
@@ -337,6 +355,8 @@ class SwarmModel:
 
     def step(self) -> None:
         """Advance the swarm by one physics step."""
+        if self._delayed_setpoints:
+            self._deliver_due_setpoints()
         if self.step_count % self._control_every == 0:
             self._control_tick()
         if self.step_count % self._attitude_every == 0:

@@ -1,0 +1,71 @@
+"""The ``rosbag`` source: poses recorded in a ROS bag, replayed on the bag's own clock.
+
+``[mocap] type = "rosbag"`` with ``path`` (a ROS 1 ``.bag`` or a ROS 2 bag directory, MCAP or
+sqlite3) and a topic per body::
+
+    [mocap]
+    type = "rosbag"
+    path = "flight/recording.bag"
+    topics = { hand = "/vicon/glove/glove", cf1 = "/vicon/cf1/cf1" }
+
+It plays like the ``replay`` source (``speed``, ``loop``, ``rate_hz``, ``offset_m``,
+``stepped``); the reading is :func:`swarmtouch.mocap.rosbag_reader.read_bag`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+from swarmtouch.mocap.config import require
+from swarmtouch.mocap.replay_source import MAX_PLAYBACK_RATE_HZ, ReplaySource
+from swarmtouch.mocap.rosbag_reader import is_bag, read_bag
+
+
+@dataclass(frozen=True)
+class RosbagConfig:
+    """Settings of the ``rosbag`` source.
+
+    Attributes
+    ----------
+    path : str
+        ROS 1 ``.bag`` file or ROS 2 bag directory (``metadata.yaml`` with MCAP or sqlite3).
+    topics : Mapping[str, str]
+        Body name -> topic (``TransformStamped``, ``PoseStamped``, or ``TFMessage`` as
+        ``"/tf#child_frame"``).
+    speed, loop, rate_hz, offset_m, stepped
+        As for the ``replay`` source.
+    """
+
+    path: str
+    topics: Mapping[str, str] = field(default_factory=dict)
+    speed: float = 1.0
+    loop: bool = False
+    rate_hz: float | None = None
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    stepped: bool = False
+
+    def __post_init__(self) -> None:
+        require(Path(self.path).exists() and is_bag(self.path),
+                f"path = {self.path!r}: not a ROS bag; give a .bag file or a ROS 2 bag directory")
+        require(bool(self.topics) and all(isinstance(t, str) and t.startswith("/") for t in self.topics.values()),
+                f"topics = {dict(self.topics)!r}: give a topic per body, e.g. {{ hand = \"/vicon/glove/glove\" }}")
+        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
+        require(self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
+                f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out")
+
+
+class RosbagSource(ReplaySource):
+    """Play the bodies of a ROS bag as if a mocap system were streaming them."""
+
+    kind = "rosbag"
+    config_class = RosbagConfig
+
+    def describe(self) -> str:
+        cfg = self.config
+        timing = f"resampled at {cfg.rate_hz} Hz" if cfg.rate_hz else "on the bag's clock"
+        return f"rosbag {cfg.path} ({', '.join(sorted(cfg.topics))}) x{cfg.speed} {timing}{' looped' if cfg.loop else ''}"
+
+    def _load(self) -> None:
+        self._use(read_bag(self.config.path, self.config.topics))
