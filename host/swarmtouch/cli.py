@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.sim_glove_avr",
     "swarmtouch.commands.formation",
     "swarmtouch.commands.sim_swarm",
+    "swarmtouch.commands.replay_flight",
     "swarmtouch.commands.glove",
     "swarmtouch.commands.sim_glove",
     "swarmtouch.commands.run",
