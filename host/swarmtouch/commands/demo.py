@@ -16,7 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="run the whole system in simulation")
     parser.add_argument("--guidance", type=float, default=20.0, help="seconds of guidance (default 20)")
     parser.add_argument("--hand", default="sweep",
-                        help="sweep (paper, back and forth), figure8, hold, or a recorded hand CSV")
+                        help="sweep (paper, back and forth), figure8, hold, or a recorded hand: "
+                             "a hand CSV, a flight folder, or a ROS bag")
+    parser.add_argument("--hand-topic", help="the hand's topic in a --hand ROS bag (default /vicon/glove/glove)")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak speed of synthetic hands [m/s]")
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
@@ -30,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     print("swarmtouch demo: simulated swarm + fake Motive + glove emulator, flown through cflib, natnet "
           "and digi-xbee\n")
-    result, _ = run_demo(guidance_s=args.guidance, hand=args.hand, peak_speed_mps=args.peak_speed,
+    hand = f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand
+    result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
                          glove=not args.no_glove, run_root=args.runs)
     print()
     print(describe(result.summary))

@@ -268,7 +268,7 @@ def hand_trajectory(
     Parameters
     ----------
     spec : str
-        A profile name from :data:`HAND_PROFILES`, or a path to a recording.
+        A profile name from :data:`HAND_PROFILES`, or a recording (see :func:`load_hand_recording`).
     peak_speed_mps : float
         Peak speed of the sweep and the figure eight [m/s].
     center_m : tuple of 3 float
@@ -294,8 +294,36 @@ def hand_trajectory(
         shape = FigureEightTrajectory(center_m=center_m)
         period = shape.period_s * shape.peak_speed_mps / peak_speed_mps
         return FigureEightTrajectory(center_m=center_m, period_s=period)
-    path = Path(spec)
-    if not path.exists():
-        raise ValueError(f"hand {spec!r}: neither a profile ({', '.join(HAND_PROFILES)}) nor an existing file")
-    recorded = RecordedTrajectory.from_file(path, speed=speed)
+    recorded = RecordedTrajectory(load_hand_recording(spec), speed=speed)
     return Looped(recorded) if loop else recorded
+
+
+#: The hand's topic in the shared flights' bags (Vicon body ``glove``).
+DEFAULT_HAND_TOPIC = "/vicon/glove/glove"
+
+
+def load_hand_recording(spec: str) -> Recording:
+    """A recorded hand: a hand CSV, a flight folder (its ``hand_vicon.csv``), or a ROS bag.
+
+    A bag takes its hand topic after ``#`` (``flight.bag#/vicon/glove/glove``), by default
+    :data:`DEFAULT_HAND_TOPIC`.
+
+    Raises
+    ------
+    ValueError
+        Nothing readable there; the message says what is accepted.
+    """
+    from swarmtouch.mocap.rosbag_reader import is_bag, read_bag
+
+    path_text, _, topic = (spec, "", "") if Path(spec).exists() else spec.partition("#")
+    path = Path(path_text)
+    if not path.exists():
+        raise ValueError(f"hand {spec!r}: neither a profile ({', '.join(HAND_PROFILES)}) nor an existing file "
+                         "(a hand CSV, a flight folder or a ROS bag)")
+    if is_bag(path):
+        return read_bag(path, {"hand": topic or DEFAULT_HAND_TOPIC})
+    if path.is_dir():
+        if not (path / "hand_vicon.csv").is_file():
+            raise ValueError(f"hand {spec!r}: a folder, but no hand_vicon.csv in it (a recorded flight has one)")
+        path = path / "hand_vicon.csv"
+    return load_recording(path)
