@@ -4,6 +4,11 @@ Prints the mean cost of a physics step (500 Hz, control tick included every fift
 hovering swarms of 1..50 drones, how much faster than real time lockstep runs, and the CPU
 share real-time simulation needs.
 
+Each size runs twice: the firmware defaults (PID, no latencies), and the configuration
+calibrated against the real flights (Mellinger, 30 ms tracking latency at 60 Hz, 30 ms
+setpoint latency, setpoints streamed at 20 Hz), so the cost of the latency model shows as a
+ratio within one run.
+
 Run: /work/venv/bin/python bench/bench_swarm_sim.py [--sim-seconds 5]
 """
 
@@ -17,8 +22,28 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "sim")]
 
+from swarmtouch_sim.swarm.commander import MODE_ABS, MODE_DISABLE, Setpoint  # noqa: E402
 from swarmtouch_sim.swarm.config import SwarmConfig  # noqa: E402
+from swarmtouch_sim.swarm.flight_replay import crazyflie_ros_vicon_config  # noqa: E402
 from swarmtouch_sim.swarm.model import SwarmModel  # noqa: E402
+
+HOVER = (MODE_ABS, MODE_ABS, MODE_ABS, MODE_DISABLE, MODE_DISABLE, MODE_ABS)
+
+
+def step_cost_s(config: SwarmConfig, sim_seconds: float) -> float:
+    """CPU seconds per physics step of a swarm hovering on streamed setpoints (20 Hz)."""
+    model = SwarmModel(config)
+    start = model.body.pos_m.copy()
+    steps = int(sim_seconds * 500)
+    cpu = 0.0
+    for k in range(1000 + steps):
+        if k == 1000:
+            cpu = time.process_time()
+        if k % 25 == 0:
+            for i in range(model.n):
+                model.apply_setpoint(i, Setpoint(modes=HOVER, pos_m=tuple(start[i])))
+        model.step()
+    return (time.process_time() - cpu) / steps
 
 
 def main() -> None:
@@ -26,21 +51,18 @@ def main() -> None:
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--drones", type=int, nargs="+", default=[1, 4, 16, 50])
     args = parser.parse_args()
-    print("drones  step (us)  lockstep speed  real-time CPU")
+    print("drones  config      step (us)  lockstep speed  real-time CPU  vs default")
     for n in args.drones:
-        model = SwarmModel(SwarmConfig(n_drones=n, grid_spacing_m=0.5))
-        for i in range(n):
-            model.hl_takeoff(i, 0.5, None, 1.0)
-        for _ in range(1000):  # airborne before timing
-            model.step()
-        steps = int(args.sim_seconds * 500)
-        cpu0 = time.process_time()
-        for _ in range(steps):
-            model.step()
-        cpu = time.process_time() - cpu0
-        print(f"{n:6d}  {cpu / steps * 1e6:9.0f}  {args.sim_seconds / cpu:13.1f}x  "
-              f"{100 * cpu / args.sim_seconds:12.1f}%")
-
+        grid = SwarmConfig(n_drones=n, grid_spacing_m=0.5).start_positions_m()
+        grid[:, 2] = 1.0
+        start = tuple(map(tuple, grid.tolist()))
+        default = SwarmConfig(n_drones=n, initial_positions_m=start)
+        base = None
+        for name, config in (("default", default), ("calibrated", crazyflie_ros_vicon_config(n, start))):
+            cost = step_cost_s(config, args.sim_seconds)
+            base = base or cost
+            print(f"{n:6d}  {name:10s}  {cost * 1e6:9.0f}  {1 / (500 * cost):13.1f}x  "
+                  f"{100 * 500 * cost:12.1f}%  {cost / base:9.2f}x")
 
 if __name__ == "__main__":
     main()

@@ -118,6 +118,13 @@ class CommanderTiming:
     A streamed setpoint older than ``stabilize_timeout_s`` is replaced by a levelled one (roll and
     pitch zero, height held); older than ``shutdown_timeout_s`` by the null setpoint, which stops
     the motors. The high-level commander refreshes its own setpoints, so it never times out.
+
+    ``setpoint_latency_s`` delays streamed setpoints and ``notify_setpoint_stop`` on their way
+    to the commander (the host's stack and the radio; crazyflie_ros + Crazyradio in the shared
+    flights). Default 0: the shared flights cannot tell 0 from 30 ms (worst sim/lag-model ratio
+    0.644-0.660) and 60 ms is clearly worse (0.83), so it is below 30 ms there; and high-level
+    commands, which answer at once, do not take this path, so a non-zero value reorders them
+    against a stream. The flight replay uses 10 ms, a Crazyradio's order of magnitude.
     """
 
     stabilize_timeout_s: float = 0.5
@@ -179,12 +186,19 @@ class EstimatorParams:
     driven by acceleration noise ``accel_noise_psd``: without measurements it grows ever faster,
     each measurement of variance ``measurement_std_m**2`` shrinks it, and a reset
     (``kalman.resetEstimation``) sets it back to ``initial_variance_m2``.
+
+    With ``position_source="onboard"`` the position the controller flies on is the true one
+    sampled at ``measurement_rate_hz`` and ``measurement_latency_s`` old: the tracking chain
+    (camera exposure to estimate). 30 ms is measured on the shared flights' ROS bag (Vicon
+    message record time minus header stamp: median 30.1 ms, min 24.5 ms); the replayed flights
+    fit equally well with 0-30 ms and worse with 60 ms. An estimate that lags the truth makes
+    the drone lead its own estimate, so the latency shortens the apparent setpoint lag.
     """
 
     position_source: str = "onboard"
     position_noise_std_m: float = 0.0
     measurement_rate_hz: float = 100.0
-    measurement_latency_s: float = 0.0
+    measurement_latency_s: float = 0.03
     measurement_std_m: float = 0.01
     accel_noise_psd: float = 0.25
     initial_variance_m2: float = 1.0

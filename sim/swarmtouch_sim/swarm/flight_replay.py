@@ -35,19 +35,21 @@ def crazyflie_ros_vicon_config(n_drones: int, start_m: tuple[tuple[float, float,
     table lists the sources):
 
     - controller: the firmware's Mellinger (``stabilizer.controller = 2``) with its default
-      gains; the PID cascade fits these flights 1.2-1.6x worse than the lag model, Mellinger
-      0.3-0.65x (measured, README);
-    - mass 0.032 kg: a Crazyflie 2.0 with Vicon markers, the mass Mellinger assumes;
-    - motion capture 60 Hz (the bag's Vicon rate) with 30 ms from exposure to extpos (the bag's
-      median record-minus-stamp of Vicon messages is 30 ms);
-    - setpoint latency 30 ms: crazyflie_ros queueing plus the Crazyradio round trip.
+      gains; with the same latencies the PID cascade is 1.2-1.6x worse than the fitted lag
+      model on these flights, Mellinger 0.3-0.7x;
+    - mass 0.032 kg: a Crazyflie 2.0 with Vicon markers, the mass Mellinger assumes (with
+      0.027 kg the replays are 1.3-3.3 cm off in z, with 0.032 kg 0.4-1.2 cm);
+    - tracking at 60 Hz (the bag's Vicon rate), 30 ms old (the simulator's default, measured
+      on the bag, see :class:`~swarmtouch_sim.swarm.config.EstimatorParams`);
+    - setpoint latency 10 ms: a Crazyradio's order of magnitude; the flights bound it below
+      about 30 ms (see :class:`~swarmtouch_sim.swarm.config.CommanderTiming`).
     """
     return SwarmConfig(
         n_drones=n_drones, base_port=0, initial_positions_m=start_m,
         airframe=AirframeParams(mass_kg=0.032),
         controller=ControllerParams(kind="mellinger"),
-        estimator=EstimatorParams(measurement_rate_hz=60.0, measurement_latency_s=0.03),
-        commander=CommanderTiming(setpoint_latency_s=0.03),
+        estimator=EstimatorParams(measurement_rate_hz=60.0),
+        commander=CommanderTiming(setpoint_latency_s=0.01),
     )
 
 

@@ -88,7 +88,7 @@ class SwarmModel:
         self._pair_close = np.zeros((n, n), dtype=bool)
         self.impact_speed_mps = np.zeros(n)
         self._setpoint_latency_s = config.commander.setpoint_latency_s
-        self._delayed_setpoints: deque[tuple[float, int, Setpoint]] = deque()
+        self._delayed_setpoints: deque[tuple[float, int, Setpoint | float]] = deque()
 
     # ----------------------------------------------------------------- views used by the TOC
     @property
@@ -203,8 +203,11 @@ class SwarmModel:
     def _deliver_due_setpoints(self) -> None:
         queue = self._delayed_setpoints
         while queue and queue[0][0] <= self.t_s + 1e-9:
-            _, i, sp = queue.popleft()
-            self._commit_setpoint(i, sp)
+            _, i, item = queue.popleft()
+            if isinstance(item, Setpoint):
+                self._commit_setpoint(i, item)
+            else:
+                self._commit_setpoint_stop(i, item)
 
     def _commit_setpoint(self, i: int, sp: Setpoint) -> bool:
         accepted = self.commander.set_setpoint(i, sp, PRIORITY_CRTP, self.t_s)
@@ -213,7 +216,17 @@ class SwarmModel:
         return accepted
 
     def notify_setpoint_stop(self, i: int, remain_valid_s: float) -> None:
-        """The host stops streaming; the high-level commander may take over."""
+        """The host stops streaming; the high-level commander may take over.
+
+        It travels the setpoint stream's path, so with a setpoint latency it is queued behind
+        the setpoints sent before it.
+        """
+        if self._setpoint_latency_s > 0.0:
+            self._delayed_setpoints.append((self.t_s + self._setpoint_latency_s, i, remain_valid_s))
+            return
+        self._commit_setpoint_stop(i, remain_valid_s)
+
+    def _commit_setpoint_stop(self, i: int, remain_valid_s: float) -> None:
         self.commander.notify_setpoint_stop(i, remain_valid_s, self.t_s)
         self.planner.tell_state(i, self.est_pos_m[i], self.est_vel_mps[i],
                                 float(np.radians(self.att_deg[i, 2])))
@@ -275,6 +288,7 @@ class SwarmModel:
 
     def reboot(self, i: int) -> None:
         """Power-cycle drone ``i``: firmware state back to boot, the body stays where it is."""
+        self._delayed_setpoints = deque(e for e in self._delayed_setpoints if e[1] != i)
         self.commander.active.clear(np.arange(self.n) == i)
         self.commander.priority[i] = PRIORITY_DISABLE
         self.commander.timestamp_s[i] = self.t_s
