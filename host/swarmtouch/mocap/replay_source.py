@@ -116,8 +116,26 @@ class PlaybackSource(MocapSource):
             self.advance_to(play_s)
 
 
+@dataclass(frozen=True, kw_only=True)
+class PlaybackSettings:
+    """How a recording plays: shared by the ``replay`` and ``rosbag`` sources (see there)."""
+
+    speed: float = 1.0
+    loop: bool = False
+    rate_hz: float | None = None
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    stepped: bool = False
+
+    def __post_init__(self) -> None:
+        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
+        require(
+            self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
+            f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out",
+        )
+
+
 @dataclass(frozen=True)
-class ReplayConfig:
+class ReplayConfig(PlaybackSettings):
     """Settings of the ``replay`` source (``[mocap]`` with ``type = "replay"``).
 
     Attributes
@@ -144,11 +162,6 @@ class ReplayConfig:
     path: str
     format: str = "auto"
     body: str = "hand"
-    speed: float = 1.0
-    loop: bool = False
-    rate_hz: float | None = None
-    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    stepped: bool = False
 
     def __post_init__(self) -> None:
         require(Path(self.path).is_file(), f"path = {self.path!r}: no such file; give the recording's path")
@@ -156,11 +169,7 @@ class ReplayConfig:
             self.format == "auto" or self.format in RECORDING_FORMATS,
             f"format = {self.format!r}: choose auto or one of {', '.join(RECORDING_FORMATS)}",
         )
-        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
-        require(
-            self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
-            f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out",
-        )
+        super().__post_init__()
 
 
 class ReplaySource(PlaybackSource):

@@ -19,12 +19,12 @@ from pathlib import Path
 from typing import Mapping
 
 from swarmtouch.mocap.config import require
-from swarmtouch.mocap.replay_source import MAX_PLAYBACK_RATE_HZ, ReplaySource
+from swarmtouch.mocap.replay_source import PlaybackSettings, ReplaySource
 from swarmtouch.mocap.rosbag_reader import is_bag, read_bag
 
 
 @dataclass(frozen=True)
-class RosbagConfig:
+class RosbagConfig(PlaybackSettings):
     """Settings of the ``rosbag`` source.
 
     Attributes
@@ -40,20 +40,13 @@ class RosbagConfig:
 
     path: str
     topics: Mapping[str, str] = field(default_factory=dict)
-    speed: float = 1.0
-    loop: bool = False
-    rate_hz: float | None = None
-    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    stepped: bool = False
 
     def __post_init__(self) -> None:
         require(Path(self.path).exists() and is_bag(self.path),
                 f"path = {self.path!r}: not a ROS bag; give a .bag file or a ROS 2 bag directory")
         require(bool(self.topics) and all(isinstance(t, str) and t.startswith("/") for t in self.topics.values()),
                 f"topics = {dict(self.topics)!r}: give a topic per body, e.g. {{ hand = \"/vicon/glove/glove\" }}")
-        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
-        require(self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
-                f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out")
+        super().__post_init__()
 
 
 class RosbagSource(ReplaySource):

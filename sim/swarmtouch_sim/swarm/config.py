@@ -62,7 +62,7 @@ class PidGains:
 
 @dataclass(frozen=True)
 class MellingerParams:
-    """``controller_mellinger.c`` defaults (firmware 2018.10 onwards, unchanged since).
+    """``controller_mellinger.c`` defaults (the firmware of 2018, as the shared flights flew).
 
     Force gains are N per m, N per m/s and N per m s; ``mass_kg`` is the firmware's assumed
     mass and ``mass_thrust`` its newton-to-PWM factor.
