@@ -80,3 +80,24 @@ def test_setpoint_latency_holds_a_setpoint_back():
     for _ in range(2):
         model.step()
     assert model.commander.active.pos_m[0, 0] == 1.0
+
+
+def test_mellinger_hovers_and_tracks_a_step_without_overshooting_much():
+    cfg = crazyflie_ros_vicon_config(1, ((0.0, 0.0, 1.0),))
+    model = SwarmModel(cfg)
+    from swarmtouch_sim.swarm.commander import MODE_ABS, MODE_DISABLE, Setpoint
+
+    modes = (MODE_ABS, MODE_ABS, MODE_ABS, MODE_DISABLE, MODE_DISABLE, MODE_ABS)
+    xs = []
+    for k in range(3000):  # 6 s: 2 s hover, then a 0.5 m step in x
+        if k % 25 == 0:
+            model.apply_setpoint(0, Setpoint(modes=modes, pos_m=(0.5 if k >= 1000 else 0.0, 0.0, 1.0)))
+        model.step()
+        if k == 999:
+            assert np.allclose(model.body.pos_m[0], (0.0, 0.0, 1.0), atol=0.02)
+        xs.append(model.body.pos_m[0, 0])
+    xs = np.array(xs[1000:])
+    t50 = np.argmax(xs >= 0.25) * model.dt_s
+    assert 0.3 < t50 < 1.0  # kd/kp = 0.5 s behind the setpoint, as the real drones
+    # The firmware's xy integral (ki_xy 0.05) overshoots by about 10 % and pulls back slowly.
+    assert xs.max() < 0.56 and abs(xs[-1] - 0.5) < 0.03

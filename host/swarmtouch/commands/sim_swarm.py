@@ -30,6 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--position-source", choices=("onboard", "extpos"), default="onboard",
                         help="'onboard': the drones know their position (like Lighthouse); "
                              "'extpos': only from positions the host sends (motion capture)")
+    parser.add_argument("--controller", choices=("pid", "mellinger"), default="pid",
+                        help="firmware controller (stabilizer.controller 1 or 2; default pid, the "
+                             "firmware's; the shared real flights flew mellinger)")
     parser.add_argument("--noise", type=float, default=0.0, metavar="STD_M",
                         help="standard deviation of the onboard position estimate noise, metres")
     parser.add_argument("--status-every", type=float, default=0.0, metavar="S",
@@ -48,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from swarmtouch_sim.swarm import SimulatedSwarm, SwarmConfig, TruthSender
-    from swarmtouch_sim.swarm.config import EstimatorParams
+    from swarmtouch_sim.swarm.config import ControllerParams, EstimatorParams
 
     if args.drones < 1:
         print("--drones must be at least 1", file=sys.stderr)
@@ -59,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = SwarmConfig(n_drones=args.drones, host=args.host, base_port=args.base_port,
                              estimator=replace(EstimatorParams(), position_source=args.position_source,
-                                               position_noise_std_m=args.noise))
+                                               position_noise_std_m=args.noise),
+                             controller=ControllerParams(kind=args.controller))
         swarm = SimulatedSwarm(config, clock="realtime", speed=args.speed)
     except (ValueError, OSError) as exc:
         print(f"cannot start the simulated swarm: {exc}", file=sys.stderr)
