@@ -4,10 +4,11 @@ Prints the mean cost of a physics step (500 Hz, control tick included every fift
 hovering swarms of 1..50 drones, how much faster than real time lockstep runs, and the CPU
 share real-time simulation needs.
 
-Each size runs twice: the firmware defaults (PID, no latencies), and the configuration
-calibrated against the real flights (Mellinger, 30 ms tracking latency at 60 Hz, 30 ms
-setpoint latency, setpoints streamed at 20 Hz), so the cost of the latency model shows as a
-ratio within one run.
+Each size runs three configurations, all hovering on position setpoints streamed at 20 Hz:
+without any latency model, the defaults (30 ms tracking latency), and the configuration
+calibrated against the real flights (Mellinger, tracking at 60 Hz, 10 ms setpoint latency), so
+the cost of the latency model shows as a ratio within one run. Each cost is the best of
+``--repeats`` runs (the machine is shared; the minimum is the least disturbed).
 
 Run: /work/venv/bin/python bench/bench_swarm_sim.py [--sim-seconds 5]
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,16 +52,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--drones", type=int, nargs="+", default=[1, 4, 16, 50])
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    print("drones  config      step (us)  lockstep speed  real-time CPU  vs default")
+    print("drones  config      step (us)  lockstep speed  real-time CPU  vs no latency")
     for n in args.drones:
         grid = SwarmConfig(n_drones=n, grid_spacing_m=0.5).start_positions_m()
         grid[:, 2] = 1.0
         start = tuple(map(tuple, grid.tolist()))
         default = SwarmConfig(n_drones=n, initial_positions_m=start)
+        no_latency = replace(default, estimator=replace(default.estimator, measurement_latency_s=0.0))
         base = None
-        for name, config in (("default", default), ("calibrated", crazyflie_ros_vicon_config(n, start))):
-            cost = step_cost_s(config, args.sim_seconds)
+        for name, config in (("no latency", no_latency), ("default", default),
+                             ("calibrated", crazyflie_ros_vicon_config(n, start))):
+            cost = min(step_cost_s(config, args.sim_seconds) for _ in range(args.repeats))
             base = base or cost
             print(f"{n:6d}  {name:10s}  {cost * 1e6:9.0f}  {1 / (500 * cost):13.1f}x  "
                   f"{100 * 500 * cost:12.1f}%  {cost / base:9.2f}x")
