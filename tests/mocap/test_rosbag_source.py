@@ -128,3 +128,19 @@ def test_bad_bag_settings_say_what_to_fix(tmp_path):
         parse_source_config({"type": "rosbag", "path": str(tmp_path / "x.txt"), "topics": {"a": "/a"}})
     with pytest.raises(Exception, match="mocap.topics"):
         parse_source_config({"type": "rosbag", "path": str(path), "topics": {}})
+
+
+def test_rosbag_source_streams_the_shared_bag_hand_as_recorded():
+    folder = flights_dir() / BAG_FLIGHT
+    config = parse_source_config({"type": "rosbag", "path": str(folder / "recording.bag"), "stepped": True,
+                                  "topics": {"hand": "/vicon/glove/glove", "cf1": "/vicon/cf1/cf1"}})
+    frames = []
+    with create_source(config) as source:
+        source.add_listener(lambda frame, _arrival: frames.append(frame))
+        source.advance_to(1e6)
+        assert source.finished
+    csv = np.loadtxt(folder / "hand_vicon.csv", delimiter=",", skiprows=1)
+    assert len(frames) == len(csv)
+    np.testing.assert_allclose([f.bodies["hand"].pos_m for f in frames], csv[:, 1:4], rtol=0, atol=1e-9)
+    np.testing.assert_allclose([f.timestamp_s for f in frames], csv[:, 0], rtol=0, atol=1e-6)
+    assert all(f.bodies["cf1"].tracking_valid for f in frames)
