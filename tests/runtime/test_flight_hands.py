@@ -34,6 +34,8 @@ def test_a_flight_folder_or_bag_is_a_recorded_hand(spec):
 def test_a_topic_that_is_not_in_the_bag_is_named():
     with pytest.raises(ValueError, match="no topic '/vicon/hand/hand'"):
         hand_trajectory(f"{flights_dir() / BAG_FLIGHT / 'recording.bag'}#/vicon/hand/hand")
+    with pytest.raises(ValueError, match="only for a ROS bag"):
+        hand_trajectory(f"{flights_dir() / BAG_FLIGHT}#/vicon/glove/glove")
 
 
 def test_demo_flies_the_hand_of_a_real_flight_bag(tmp_path):

@@ -322,6 +322,8 @@ def load_hand_recording(spec: str) -> Recording:
                          "(a hand CSV, a flight folder or a ROS bag)")
     if is_bag(path):
         return read_bag(path, {"hand": topic or DEFAULT_HAND_TOPIC})
+    if topic:
+        raise ValueError(f"hand {spec!r}: a topic ({topic}) is only for a ROS bag, and {path} is none")
     if path.is_dir():
         if not (path / "hand_vicon.csv").is_file():
             raise ValueError(f"hand {spec!r}: a folder, but no hand_vicon.csv in it (a recorded flight has one)")
