@@ -1,4 +1,5 @@
-// Board glue for the Arduino UNO: UART, PWM on the spec's pins, a millisecond clock and EEPROM.
+// Board glue for the Arduino UNO: UART, PWM on the spec's pins, a millisecond clock, EEPROM and
+// the supply measurement (ADC).
 // Everything else lives in core/, which never touches the hardware.
 #include <Arduino.h>
 #include <avr/eeprom.h>
@@ -11,6 +12,7 @@ using swarmtouch::glove::ByteSink;
 using swarmtouch::glove::Glove;
 using swarmtouch::glove::MotorOutput;
 using swarmtouch::glove::Storage;
+using swarmtouch::glove::SupplySensor;
 namespace proto = swarmtouch::proto;
 
 class PwmMotors : public MotorOutput {
@@ -35,10 +37,36 @@ class EepromStorage : public Storage {
   }
 };
 
+// AVcc measured against the internal 1.1 V bandgap: with AVcc as the ADC's reference and the
+// bandgap as its input, ADC = 1100 mV * 1024 / AVcc, so AVcc = 1126400 / ADC. The ADC runs free
+// (a conversion every 104 us at Arduino's 125 kHz ADC clock, no interrupt), so loop() and
+// Glove::tick pay nothing; the division runs only when GetStatus asks. A first reading polled
+// inside loop() cost 20 cycles per pass and a 600-cycle division once a second
+// (bench/bench_glove_firmware.py); this costs none. The bandgap settles within about 1 ms of
+// being selected, and the ADC reads 0 (= not measured) until its first conversion. Its
+// tolerance (1.0-1.2 V from chip to chip, datasheet 28.8) bounds the absolute accuracy to about
+// +-9 % unless calibrated; a drop (a sagging battery) shows well.
+class BandgapSupply : public SupplySensor {
+ public:
+  void begin() {
+    ADMUX = _BV(REFS0) | _BV(MUX3) | _BV(MUX2) | _BV(MUX1);  // reference AVcc, input VBG (1110)
+    ADCSRB = 0;                                               // auto-trigger source: free running
+    ADCSRA = _BV(ADEN) | _BV(ADSC) | _BV(ADATE) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);  // clk/128
+  }
+  uint16_t supplyMv() override {
+    const uint16_t adc = ADC;  // ADCL then ADCH: the pair is from one conversion
+    return adc != 0 ? static_cast<uint16_t>((BANDGAP_X1024 + adc / 2) / adc) : 0;
+  }
+
+ private:
+  static constexpr uint32_t BANDGAP_X1024 = 1100UL * 1024UL;
+};
+
 PwmMotors motors;
 SerialSink sink;
 EepromStorage storage;
-Glove glove(motors, sink, storage);
+BandgapSupply supply;
+Glove glove(motors, sink, storage, supply);
 
 // Arduino's init() leaves Timer1 and Timer2 in phase-correct PWM (~490 Hz) and Timer0 in fast
 // PWM (~977 Hz, also millis()). Put Timer1 and Timer2 in 8-bit fast PWM with the same /64
@@ -81,6 +109,7 @@ void setup() {
   useFastPwmEverywhere();
   Serial.begin(proto::UART_BAUD);
   last_us = micros();
+  supply.begin();
   glove.begin(nowMs());
 }
 

@@ -4,11 +4,15 @@ Starts the simulated swarm (4 drones, rhombus), the fake Motive server with the 
 right-to-left sweep, and the glove emulator behind the XBee emulator, then runs the real runtime
 against them through cflib, natnet and digi-xbee: preflight, takeoff, guidance, landing. At the
 end: the run directory with the paper's figures, and a summary.
+
+Every option is checked before anything starts: a wrong value is one line on stderr and exit
+code 2 (usage), an unreadable hand file or run directory one line and exit code 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -21,11 +25,50 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--hand-topic", help="the hand's topic in a --hand ROS bag (default /vicon/glove/glove)")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak speed of synthetic hands [m/s]")
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
+    parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
     parser.set_defaults(func=run)
 
 
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the command line (the message to print), or None."""
+    from swarmtouch.mocap.replay_source import SyntheticConfig
+    from swarmtouch.mocap.trajectory import HAND_PROFILES
+    from swarmtouch.paramsets import field_range
+    from swarmtouch.runtime.config import LoopParams
+
+    # The same rules as the config keys these options become.
+    checks = (("--guidance", args.guidance, field_range(LoopParams, "guidance_s")),
+              ("--peak-speed", args.peak_speed, field_range(SyntheticConfig, "peak_speed_mps")))
+    for option, value, rule in checks:
+        if not rule.contains(value):
+            return rule.message(option, value)
+    if args.hand not in HAND_PROFILES and not Path(args.hand).exists():
+        return (f"--hand {args.hand!r}: neither a hand profile ({', '.join(HAND_PROFILES)}) nor an existing file; "
+                "give one of those or the path of a recorded hand CSV, flight folder or ROS bag")
+    return None
+
+
+def check_inputs(args: argparse.Namespace) -> None:
+    """Refuse an unreadable hand recording or run directory (ConfigError) before anything starts."""
+    from swarmtouch.mocap.trajectory import HAND_PROFILES, load_hand_recording
+    from swarmtouch.paramsets import ConfigError, check_output_dir
+
+    if args.hand not in HAND_PROFILES:
+        try:  # a hand CSV, a flight folder, or a ROS bag (with --hand-topic)
+            load_hand_recording(f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand)
+        except ValueError as exc:  # RecordingError is one
+            raise ConfigError(f"--hand: {exc}") from None
+    check_output_dir(args.runs, "--runs")
+
+
 def run(args: argparse.Namespace) -> int:
+    problem = usage_problem(args)
+    if problem:
+        print(f"swarmtouch demo: {problem}", file=sys.stderr)
+        return 2
+    check_inputs(args)  # a ConfigError becomes one line and exit 1 (swarmtouch.cli)
+
     from swarmtouch.runtime.demo import run_demo
     from swarmtouch.runtime.plots import plot_run
     from swarmtouch.runtime.summary import describe
@@ -34,11 +77,23 @@ def run(args: argparse.Namespace) -> int:
           "and digi-xbee\n")
     hand = f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand
     result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
-                         glove=not args.no_glove, run_root=args.runs)
+                         glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
     print()
     print(describe(result.summary))
     if result.summary.get("guidance_s"):
         plots = plot_run(result.run_dir)
         print(f"figures: {plots[0].parent}")
     print(f"run directory: {result.run_dir}")
-    return 0 if result.ok else 1
+    collisions = _obstacle_collisions(result.run_dir / "world_truth.csv") if args.obstacles else 0
+    if args.obstacles:
+        print(f"obstacle collisions (the world's flags): {collisions}")
+    return 0 if result.ok and not collisions else 1
+
+
+def _obstacle_collisions(truth_csv: Path) -> int:
+    """Samples of the world's record with a drone inside an obstacle's cylinder."""
+    import csv
+
+    with open(truth_csv, newline="") as handle:
+        rows = csv.DictReader(handle)
+        return sum(1 for row in rows for key, value in row.items() if key.endswith("_collision") and float(value))

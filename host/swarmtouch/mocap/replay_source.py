@@ -24,6 +24,7 @@ from swarmtouch.mocap.frame import BodyPose, MocapFrame
 from swarmtouch.mocap.recording import RECORDING_FORMATS, Recording, load_recording
 from swarmtouch.mocap.source import Clock, MocapSource
 from swarmtouch.mocap.trajectory import HAND_PROFILES, MAX_HAND_SPEED_MPS, RecordedTrajectory, Trajectory, hand_trajectory
+from swarmtouch.paramsets import check_ranges, ranged
 
 MAX_PLAYBACK_RATE_HZ = 1000.0
 
@@ -120,18 +121,14 @@ class PlaybackSource(MocapSource):
 class PlaybackSettings:
     """How a recording plays: shared by the ``replay`` and ``rosbag`` sources (see there)."""
 
-    speed: float = 1.0
+    speed: float = ranged(1.0, gt=0, le=100)
     loop: bool = False
-    rate_hz: float | None = None
-    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate_hz: float | None = ranged(None, gt=0, le=MAX_PLAYBACK_RATE_HZ, note="or left out")
+    offset_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), ge=-100, le=100)
     stepped: bool = False
 
     def __post_init__(self) -> None:
-        require(0.0 < self.speed <= 100.0, f"speed = {self.speed}: must be in (0, 100]")
-        require(
-            self.rate_hz is None or 0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ,
-            f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz, or left out",
-        )
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -164,12 +161,12 @@ class ReplayConfig(PlaybackSettings):
     body: str = "hand"
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         require(Path(self.path).is_file(), f"path = {self.path!r}: no such file; give the recording's path")
         require(
             self.format == "auto" or self.format in RECORDING_FORMATS,
             f"format = {self.format!r}: choose auto or one of {', '.join(RECORDING_FORMATS)}",
         )
-        super().__post_init__()
 
 
 class ReplaySource(PlaybackSource):
@@ -266,23 +263,16 @@ class SyntheticConfig:
 
     hand: str = "sweep"
     body: str = "hand"
-    peak_speed_mps: float = 1.0
-    center_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    sweep_length_m: float = 1.0
+    peak_speed_mps: float = ranged(1.0, gt=0, le=MAX_HAND_SPEED_MPS)
+    center_m: tuple[float, float, float] = ranged((0.0, 0.0, 1.0), ge=-100, le=100)
+    sweep_length_m: float = ranged(1.0, gt=0, le=20)
     loop: bool = False
-    rate_hz: float = 120.0
+    rate_hz: float = ranged(120.0, gt=0, le=MAX_PLAYBACK_RATE_HZ)
     stepped: bool = False
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         require(self.hand in HAND_PROFILES, f"hand = {self.hand!r}: choose one of {', '.join(HAND_PROFILES)}")
-        require(
-            0.0 < self.peak_speed_mps <= MAX_HAND_SPEED_MPS,
-            f"peak_speed_mps = {self.peak_speed_mps}: must be in (0, {MAX_HAND_SPEED_MPS}] m/s",
-        )
-        require(self.sweep_length_m > 0.0, f"sweep_length_m = {self.sweep_length_m}: must be > 0")
-        require(
-            0.0 < self.rate_hz <= MAX_PLAYBACK_RATE_HZ, f"rate_hz = {self.rate_hz}: must be in (0, {MAX_PLAYBACK_RATE_HZ}] Hz"
-        )
 
 
 class TrajectorySource(PlaybackSource):

@@ -70,6 +70,11 @@ class FakeMotiveConfig:
         Frequency of the high-resolution clock the frame stamps count in.
     app_name : str
         Application name in the server info.
+    modeldef_delay_s : float
+        Answer model-definition requests this late (frames stream meanwhile), as a busy Motive
+        or a lossy network may [s].
+    lose_connects : int
+        Ignore this many connect requests first, as if they were lost on the network.
     """
 
     natnet_version: tuple[int, int] = (4, 1)
@@ -84,8 +89,12 @@ class FakeMotiveConfig:
     client_timeout_s: float = 10.0
     clock_hz: int = 10_000_000
     app_name: str = "Motive"
+    modeldef_delay_s: float = 0.0
+    lose_connects: int = 0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.modeldef_delay_s <= 60.0:
+            raise ValueError(f"modeldef_delay_s = {self.modeldef_delay_s}: must be in [0, 60] s")
         object.__setattr__(self, "natnet_version", wire.check_version(self.natnet_version))
         if not MIN_RATE_HZ <= self.rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"rate_hz = {self.rate_hz}: must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz")
@@ -117,6 +126,7 @@ class ServerStats:
     send_errors: int
     requests: dict[str, int]
     clients: int
+    frames_failed: int = 0
 
 
 class FakeMotiveServer:
@@ -150,6 +160,7 @@ class FakeMotiveServer:
         self._last_frame_packet: bytes | None = None
         self._frames_sent = 0
         self._frames_skipped = 0
+        self._frames_failed = 0
         self._datagrams = 0
         self._send_errors = 0
         self._requests: dict[str, int] = {}
@@ -243,7 +254,7 @@ class FakeMotiveServer:
         with self._lock:
             return ServerStats(
                 self._frames_sent, self._frames_skipped, self._datagrams, self._send_errors,
-                dict(self._requests), len(self._clients),
+                dict(self._requests), len(self._clients), self._frames_failed,
             )
 
     def wait_for_clients(self, count: int = 1, timeout_s: float = 5.0) -> bool:
@@ -347,9 +358,13 @@ class FakeMotiveServer:
                 continue
             try:
                 self._emit_next()
-            except Exception:
-                log.exception("fake Motive: could not build a frame; streaming stops")
-                return
+            except Exception:  # one unbuildable frame must not end the stream for good
+                with self._lock:
+                    self._frames_failed += 1
+                    first = self._frames_failed == 1
+                if first:
+                    log.exception("fake Motive: could not build a frame; skipping it (and any "
+                                  "more that fail, counted in stats().frames_failed)")
 
     # ------------------------------------------------------------------ commands
     def _count(self, name: str) -> None:
@@ -377,8 +392,19 @@ class FakeMotiveServer:
                     sock.sendto(reply, address)
                 except OSError as exc:
                     log.debug("fake Motive: reply to %s failed: %s", address, exc)
-            if data[:2] == struct.pack("<H", wire.NAT_CONNECT) and not self.config.multicast:
+            if data[:2] == struct.pack("<H", wire.NAT_CONNECT) and reply is not None and not self.config.multicast:
                 self._register(address)
+
+    def _send_later(self, reply: bytes, address: tuple[str, int], delay_s: float) -> None:
+        def send() -> None:
+            if self._stop.wait(delay_s) or self._command is None:
+                return
+            try:
+                self._command.sendto(reply, address)
+            except OSError as exc:
+                log.debug("fake Motive: delayed reply to %s failed: %s", address, exc)
+
+        threading.Thread(target=send, name="fake-motive-delayed-reply", daemon=True).start()
 
     def _register(self, address: tuple[str, int]) -> None:
         # After the server-info reply went out, so that a client never sees a frame before it
@@ -399,6 +425,8 @@ class FakeMotiveServer:
         self._touch(address)
         if message_id == wire.NAT_CONNECT:
             self._count("connect")
+            if self._requests["connect"] <= self.config.lose_connects:
+                return None
             return wire.encode_server_info(
                 natnet_version=self._version, app_name=self.config.app_name, clock_hz=self.config.clock_hz,
                 data_port=self.data_port, multicast=self.config.multicast,
@@ -411,9 +439,13 @@ class FakeMotiveServer:
             return None  # Motive does not answer keep-alives
         if message_id == wire.NAT_REQUEST_MODELDEF:
             self._count("modeldef")
-            return wire.encode_model_def(
+            reply = wire.encode_model_def(
                 self.scene.models(), natnet_version=self._version, marker_sets=self.config.stream_markers
             )
+            if self.config.modeldef_delay_s > 0.0:
+                self._send_later(reply, address, self.config.modeldef_delay_s)
+                return None
+            return reply
         if message_id == wire.NAT_REQUEST_FRAMEOFDATA:
             self._count("frame")
             return self._last_frame_packet
