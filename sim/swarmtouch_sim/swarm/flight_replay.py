@@ -35,8 +35,8 @@ def crazyflie_ros_vicon_config(n_drones: int, start_m: tuple[tuple[float, float,
     table lists the sources):
 
     - controller: the firmware's Mellinger (``stabilizer.controller = 2``) with its default
-      gains; with the same latencies the PID cascade is 1.2-1.6x worse than the fitted lag
-      model on these flights, Mellinger 0.3-0.7x;
+      gains; with the same latencies the PID cascade's xy RMS is 1.03-1.67x the fitted lag
+      model's on these flights (1.44-1.67x on the fast one), Mellinger's 0.32-0.65x;
     - mass 0.032 kg: a Crazyflie 2.0 with Vicon markers, the mass Mellinger assumes (with
       0.027 kg the replays are 1.3-3.3 cm off in z, with 0.032 kg 0.4-1.2 cm);
     - tracking at 60 Hz (the bag's Vicon rate), 30 ms old (the simulator's default, measured
