@@ -20,7 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="run the whole system in simulation")
     parser.add_argument("--guidance", type=float, default=20.0, help="seconds of guidance (default 20)")
     parser.add_argument("--hand", default="sweep",
-                        help="sweep (paper, back and forth), figure8, hold, or a recorded hand CSV")
+                        help="sweep (paper, back and forth), figure8, hold, or a recorded hand: "
+                             "a hand CSV, a flight folder, or a ROS bag")
+    parser.add_argument("--hand-topic", help="the hand's topic in a --hand ROS bag (default /vicon/glove/glove)")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak speed of synthetic hands [m/s]")
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
@@ -41,22 +43,21 @@ def usage_problem(args: argparse.Namespace) -> str | None:
     for option, value, rule in checks:
         if not rule.contains(value):
             return rule.message(option, value)
-    if args.hand not in HAND_PROFILES and not Path(args.hand).is_file():
+    if args.hand not in HAND_PROFILES and not Path(args.hand).exists():
         return (f"--hand {args.hand!r}: neither a hand profile ({', '.join(HAND_PROFILES)}) nor an existing file; "
-                "give one of those or the path of a recorded hand CSV")
+                "give one of those or the path of a recorded hand CSV, flight folder or ROS bag")
     return None
 
 
 def check_inputs(args: argparse.Namespace) -> None:
     """Refuse an unreadable hand recording or run directory (ConfigError) before anything starts."""
-    from swarmtouch.mocap.recording import RecordingError, load_recording
-    from swarmtouch.mocap.trajectory import HAND_PROFILES
+    from swarmtouch.mocap.trajectory import HAND_PROFILES, load_hand_recording
     from swarmtouch.paramsets import ConfigError, check_output_dir
 
     if args.hand not in HAND_PROFILES:
-        try:
-            load_recording(args.hand)
-        except RecordingError as exc:
+        try:  # a hand CSV, a flight folder, or a ROS bag (with --hand-topic)
+            load_hand_recording(f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand)
+        except ValueError as exc:  # RecordingError is one
             raise ConfigError(f"--hand: {exc}") from None
     check_output_dir(args.runs, "--runs")
 
@@ -74,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
 
     print("swarmtouch demo: simulated swarm + fake Motive + glove emulator, flown through cflib, natnet "
           "and digi-xbee\n")
-    result, _ = run_demo(guidance_s=args.guidance, hand=args.hand, peak_speed_mps=args.peak_speed,
+    hand = f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand
+    result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
                          glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
     print()
     print(describe(result.summary))

@@ -117,8 +117,22 @@ class PlaybackSource(MocapSource):
             self.advance_to(play_s)
 
 
+@dataclass(frozen=True, kw_only=True)
+class PlaybackSettings:
+    """How a recording plays: shared by the ``replay`` and ``rosbag`` sources (see there)."""
+
+    speed: float = ranged(1.0, gt=0, le=100)
+    loop: bool = False
+    rate_hz: float | None = ranged(None, gt=0, le=MAX_PLAYBACK_RATE_HZ, note="or left out")
+    offset_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), ge=-100, le=100)
+    stepped: bool = False
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+
+
 @dataclass(frozen=True)
-class ReplayConfig:
+class ReplayConfig(PlaybackSettings):
     """Settings of the ``replay`` source (``[mocap]`` with ``type = "replay"``).
 
     Attributes
@@ -145,11 +159,6 @@ class ReplayConfig:
     path: str
     format: str = "auto"
     body: str = "hand"
-    speed: float = ranged(1.0, gt=0, le=100)
-    loop: bool = False
-    rate_hz: float | None = ranged(None, gt=0, le=MAX_PLAYBACK_RATE_HZ, note="or left out")
-    offset_m: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), ge=-100, le=100)
-    stepped: bool = False
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -185,7 +194,12 @@ class ReplaySource(PlaybackSource):
 
     def _load(self) -> None:
         cfg = self.config
-        self.recording = load_recording(cfg.path, format=cfg.format, body=cfg.body)
+        self._use(load_recording(cfg.path, format=cfg.format, body=cfg.body))
+
+    def _use(self, recording: Recording) -> None:
+        """Play ``recording`` (with this config's speed and offset)."""
+        cfg = self.config
+        self.recording = recording
         self._trajectories = {
             name: RecordedTrajectory(self.recording, name, speed=cfg.speed, offset_m=cfg.offset_m)
             for name in self.recording.bodies

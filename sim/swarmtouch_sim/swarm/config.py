@@ -61,6 +61,26 @@ class PidGains:
 
 
 @dataclass(frozen=True)
+class MellingerParams:
+    """``controller_mellinger.c`` defaults (the firmware of 2018, as the shared flights flew).
+
+    Force gains are N per m, N per m/s and N per m s; ``mass_kg`` is the firmware's assumed
+    mass and ``mass_thrust`` its newton-to-PWM factor.
+    """
+
+    mass_kg: float = 0.032
+    mass_thrust: float = 132000.0
+    kp_xy: float = 0.4
+    kd_xy: float = 0.2
+    ki_xy: float = 0.05
+    i_range_xy: float = 2.0
+    kp_z: float = 1.25
+    kd_z: float = 0.4
+    ki_z: float = 0.05
+    i_range_z: float = 0.4
+
+
+@dataclass(frozen=True)
 class ControllerParams:
     """The firmware's default PID cascade (``controller_pid.c``) with its limits.
 
@@ -87,6 +107,8 @@ class ControllerParams:
     max_rate_dps: float = 720.0
     position_rate_hz: float = 100.0
     attitude_rate_hz: float = 500.0
+    kind: str = "pid"
+    mellinger: MellingerParams = MellingerParams()
 
 
 @dataclass(frozen=True)
@@ -96,12 +118,20 @@ class CommanderTiming:
     A streamed setpoint older than ``stabilize_timeout_s`` is replaced by a levelled one (roll and
     pitch zero, height held); older than ``shutdown_timeout_s`` by the null setpoint, which stops
     the motors. The high-level commander refreshes its own setpoints, so it never times out.
+
+    ``setpoint_latency_s`` delays streamed setpoints and ``notify_setpoint_stop`` on their way
+    to the commander (the host's stack and the radio; crazyflie_ros + Crazyradio in the shared
+    flights). Default 0: the shared flights cannot tell 0 from 30 ms (worst sim/lag-model ratio
+    0.644-0.660) and 60 ms is clearly worse (0.83), so it is below 30 ms there; and high-level
+    commands, which answer at once, do not take this path, so a non-zero value reorders them
+    against a stream. The flight replay uses 10 ms, a Crazyradio's order of magnitude.
     """
 
     stabilize_timeout_s: float = 0.5
     shutdown_timeout_s: float = 2.0
     high_level_rate_hz: float = 100.0
     emergency_watchdog_timeout_s: float = 1.0
+    setpoint_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -156,11 +186,19 @@ class EstimatorParams:
     driven by acceleration noise ``accel_noise_psd``: without measurements it grows ever faster,
     each measurement of variance ``measurement_std_m**2`` shrinks it, and a reset
     (``kalman.resetEstimation``) sets it back to ``initial_variance_m2``.
+
+    With ``position_source="onboard"`` the position the controller flies on is the true one
+    sampled at ``measurement_rate_hz`` and ``measurement_latency_s`` old: the tracking chain
+    (camera exposure to estimate). 30 ms is measured on the shared flights' ROS bag (Vicon
+    message record time minus header stamp: median 30.1 ms, min 24.5 ms); the replayed flights
+    fit equally well with 0-30 ms and worse with 60 ms. An estimate that lags the truth makes
+    the drone lead its own estimate, so the latency shortens the apparent setpoint lag.
     """
 
     position_source: str = "onboard"
     position_noise_std_m: float = 0.0
     measurement_rate_hz: float = 100.0
+    measurement_latency_s: float = 0.03
     measurement_std_m: float = 0.01
     accel_noise_psd: float = 0.25
     initial_variance_m2: float = 1.0
@@ -221,6 +259,9 @@ class SwarmConfig:
             if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9:
                 raise ValueError(f"physics_rate_hz must be a whole multiple of the {loop} loop's "
                                  f"{rate_hz} Hz, got {self.physics_rate_hz}")
+        if self.controller.kind not in ("pid", "mellinger"):
+            raise ValueError(f"controller.kind must be 'pid' or 'mellinger' (stabilizer.controller 1 or 2), "
+                             f"got {self.controller.kind!r}")
         if self.estimator.position_source not in ("onboard", "extpos"):
             raise ValueError("estimator.position_source must be 'onboard' or 'extpos', got "
                              f"{self.estimator.position_source!r}")
