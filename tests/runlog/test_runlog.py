@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import time
 
 from mcap.reader import make_reader
 
-from swarmtouch.runlog import RunLogWriter, load_run, new_run_dir
-from swarmtouch.runlog.writer import EVENT_TOPIC, TICK_TOPIC
+from swarmtouch.runlog import RunLogWriter, load_run, mcap_messages, new_run_dir
+from swarmtouch.runlog.writer import EVENT_TOPIC, MCAP_FLUSH_S, TICK_TOPIC
 
 COLUMNS = ["t_s", "hand_vy_mps", "phase"]
 
@@ -73,3 +75,25 @@ def test_ticks_are_written_by_a_background_thread_without_waiting_for_the_disk(t
 
 def test_new_run_dirs_never_collide(tmp_path):
     assert len({new_run_dir(tmp_path, "same") for _ in range(5)}) == 5
+
+
+def test_mcap_is_on_disk_within_a_flush_period_without_close(tmp_path):
+    """A hard kill loses at most the last MCAP_FLUSH_S of run.mcap: the file, read as it is on
+    disk while the writer is still open (no summary, no index, no footer), holds every tick
+    queued more than a flush period ago."""
+    log = RunLogWriter(new_run_dir(tmp_path, "kill"), COLUMNS, "")
+    try:
+        for i in range(120):  # 1.5 s at 80 Hz
+            log.tick([i / 80, 0.0, "guidance"])
+            time.sleep(1 / 80)
+        log.event(1.5, "fault", text="about to be killed")
+        time.sleep(MCAP_FLUSH_S + 0.5)  # generous on a loaded machine
+        snapshot = tmp_path / "snapshot.mcap"
+        shutil.copy(log.path / "run.mcap", snapshot)  # what SIGKILL would leave now
+        messages = mcap_messages(snapshot)
+    finally:
+        log.close()
+    ticks = [m for topic, m in messages if topic == TICK_TOPIC]
+    assert len(ticks) >= 120 - MCAP_FLUSH_S * 80
+    assert [m["kind"] for topic, m in messages if topic == EVENT_TOPIC] == ["fault"]
+    assert mcap_messages(log.path / "run.mcap")[-1][1]["kind"] == "fault"  # and whole after close

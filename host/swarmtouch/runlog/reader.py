@@ -60,6 +60,27 @@ def _column(values: list[str]) -> np.ndarray:
         return np.array(values, dtype=object)
 
 
+def mcap_messages(path: Path) -> list[tuple[str, dict[str, Any]]]:
+    """Every ``(topic, message)`` of a ``run.mcap``, in file order, also from a killed run.
+
+    A run killed hard (SIGKILL, power loss) leaves a file with its chunks but without the
+    summary, index and footer that ``mcap.reader.make_reader`` seeks to. The file is then read
+    front to back as a stream; the messages of every complete chunk are returned and a record
+    cut short at the end is dropped (Foxglove and ``mcap recover`` do the same).
+    """
+    from mcap.exceptions import EndOfFile
+    from mcap.reader import NonSeekingReader
+
+    out: list[tuple[str, dict[str, Any]]] = []
+    with open(path, "rb") as f:
+        try:
+            for _, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
+                out.append((channel.topic, json.loads(message.data)))
+        except EndOfFile:
+            pass  # the file ends inside a record: everything before it is kept
+    return out
+
+
 def load_run(path: Path) -> RunData:
     """Load a run directory; tolerates a run that crashed (no summary, last line partial)."""
     path = Path(path)

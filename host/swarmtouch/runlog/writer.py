@@ -8,13 +8,16 @@ Layout of ``runs/<stamp>-<name>/``:
 - ``events.jsonl``: phase changes, faults, patterns sent, glove events, one JSON object a line,
   flushed every event;
 - ``run.mcap``: the same ticks and events for Foxglove / PlotJuggler (JSON-encoded messages on
-  ``/swarmtouch/tick`` and ``/swarmtouch/event``), finalised on close;
+  ``/swarmtouch/tick`` and ``/swarmtouch/event``): a chunk is written at least every
+  :data:`MCAP_FLUSH_S`, the summary and index on close (a killed run's file has its chunks but
+  no index; :func:`swarmtouch.runlog.reader.mcap_messages` reads it);
 - ``summary.json``: written on close.
 
 Writing happens on a background thread, so the control loop only hands a row over; the thread
 writes and flushes whatever has queued up (every few ticks at most), and ``close()`` drains the
-queue. An exception or Ctrl-C therefore loses nothing; a hard kill loses at most the last
-fraction of a second.
+queue. An exception or Ctrl-C therefore loses nothing; a hard kill (SIGKILL) loses at most the
+last fraction of a second of ``ticks.csv`` and ``events.jsonl`` and at most the last
+:data:`MCAP_FLUSH_S` of ``run.mcap``.
 """
 
 from __future__ import annotations
@@ -35,6 +38,10 @@ from mcap.writer import Writer as McapWriter
 
 TICK_TOPIC = "/swarmtouch/tick"
 EVENT_TOPIC = "/swarmtouch/event"
+#: The longest ``run.mcap`` holds messages in memory [s]. A chunk per half second is about 40
+#: ticks (~60 kB for the demo's four drones): the per-chunk overhead (record headers and one
+#: message index) is under 1 % of that, and a hard kill loses at most this much.
+MCAP_FLUSH_S = 0.5
 _PACKAGES = ("swarmtouch", "numpy", "scipy", "cflib", "natnet", "digi-xbee", "pyserial", "mcap")
 
 
@@ -149,8 +156,12 @@ class RunLogWriter:
             raise RuntimeError(f"run log {self.path}: writing failed: {self._error}") from self._error
 
     def _write_loop(self) -> None:
+        mcap_flushed = time.monotonic()
         while True:
-            batch = [self._queue.get()]
+            try:
+                batch = [self._queue.get(timeout=MCAP_FLUSH_S)]
+            except queue.Empty:
+                batch = []
             while True:  # everything that queued up meanwhile, then one flush
                 try:
                     batch.append(self._queue.get_nowait())
@@ -171,6 +182,9 @@ class RunLogWriter:
                         stop = True
                 self._ticks_file.flush()
                 self._events_file.flush()
+                if any(k == "flush" for k, _, _ in batch) or time.monotonic() - mcap_flushed >= MCAP_FLUSH_S:
+                    self._mcap.flush()  # finishes the chunk in progress and writes it out
+                    mcap_flushed = time.monotonic()
             except BaseException as exc:  # reported to the writer's caller, never lost silently
                 self._error = exc
             for kind, _, item in batch:
