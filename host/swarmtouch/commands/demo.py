@@ -24,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the demo; returns an :class:`~swarmtouch.runtime.outcome.ExitCode` (README: "Exit codes")."""
     from swarmtouch.runtime.demo import run_demo
+    from swarmtouch.runtime.outcome import ExitCode
     from swarmtouch.runtime.plots import plot_run
     from swarmtouch.runtime.summary import describe
 
@@ -34,8 +36,11 @@ def run(args: argparse.Namespace) -> int:
                          glove=not args.no_glove, run_root=args.runs)
     print()
     print(describe(result.summary))
-    if result.summary.get("guidance_s"):
+    if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
+        # Ctrl-C means "stop now": the figures would keep the user waiting seconds longer.
+        print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")
+    elif result.summary.get("guidance_s"):
         plots = plot_run(result.run_dir)
         print(f"figures: {plots[0].parent}")
     print(f"run directory: {result.run_dir}")
-    return 0 if result.ok else 1
+    return result.exit_code

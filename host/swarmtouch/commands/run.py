@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from swarmtouch.paramsets import ConfigError
+from swarmtouch.runtime.outcome import ExitCode
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,6 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Fly; returns an :class:`~swarmtouch.runtime.outcome.ExitCode` (README: "Exit codes")."""
     from swarmtouch.runtime.config import load_runtime_config
     from swarmtouch.runtime.runner import Runtime
     from swarmtouch.runtime.summary import describe
@@ -25,12 +27,14 @@ def run(args: argparse.Namespace) -> int:
         config = load_runtime_config(args.config)
     except ConfigError as exc:
         print(f"config error: {exc}")
-        return 2
+        return ExitCode.REFUSED
     result = Runtime(config, dry_run=args.dry_run).run()
     print(describe(result.summary))
-    if not args.no_plots and result.summary.get("guidance_s"):
+    if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
+        print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")
+    elif not args.no_plots and result.summary.get("guidance_s"):
         from swarmtouch.runtime.plots import plot_run
 
         plot_run(result.run_dir)
     print(f"run directory: {result.run_dir}")
-    return 0 if result.ok else 1
+    return result.exit_code

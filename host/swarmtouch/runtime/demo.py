@@ -8,6 +8,7 @@ natnet and digi-xbee, exactly as it would fly a lab's hardware.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Callable
 
@@ -79,12 +80,22 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
     -------
     (RunResult, str)
         The run, and the world's stderr.
+
+    A start that fails before the runtime runs (the world does not start, the config it
+    writes is refused) raises and leaves no run directory and no ``.world/`` behind; once the
+    runtime runs, its run directory holds the world's record too, and ``summary.json`` says
+    how the run ended (``completed``, ``ended_by``, ``exit_code``).
     """
     from swarmtouch_sim.world_process import WorldProcess
 
     out_dir = run_root / ".world"
-    world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
-                         formation=formation)
+    result: RunResult | None = None
+    try:
+        world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
+                             formation=formation)
+    except BaseException:
+        shutil.rmtree(out_dir, ignore_errors=True)  # what a world that died starting wrote
+        raise
     stderr = ""
     try:
         cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)
@@ -103,9 +114,9 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         result = runtime.run()
     finally:
         stderr = world.close()
-    # The world's own record (truth, glove motors) belongs with the run.
-    if out_dir.exists():
-        for item in out_dir.iterdir():
-            item.rename(result.run_dir / f"world_{item.name}")
-        out_dir.rmdir()
+        # The world's own record (truth, glove motors) belongs with the run; without a run, nowhere.
+        if out_dir.exists() and result is not None:
+            for item in out_dir.iterdir():
+                item.rename(result.run_dir / f"world_{item.name}")
+        shutil.rmtree(out_dir, ignore_errors=True)
     return result, stderr

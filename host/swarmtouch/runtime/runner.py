@@ -11,7 +11,9 @@ pattern to the glove when the formation state changes) -> the tick's row in the 
 Faults: Ctrl-C (or SIGTERM) lands everything, a second Ctrl-C cuts the motors; the hand lost for
 longer than ``loop.hand_lost_hold_s`` holds the formation where it is until the hand is back; a
 drone lost in the motion capture or on its link is landed (if it can still hear us) and the
-others hold; a lost glove is reported and the flight goes on.
+others hold (during takeoff, every drone lands); once every drone is lost the run ends; a lost
+glove is reported and the flight goes on. How the run ended (:mod:`swarmtouch.runtime.outcome`)
+gives ``completed`` and the exit code.
 
 Callbacks from the links' threads only queue notes; the loop thread alone touches the log and
 the phase, so nothing needs a lock and nothing is lost.
@@ -23,6 +25,7 @@ import collections
 import enum
 import gc
 import math
+import shutil
 import signal
 import sys
 import threading
@@ -39,12 +42,17 @@ from swarmtouch.links.glove_patterns import pattern_name
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
 from swarmtouch.runtime.config import RuntimeConfig
+from swarmtouch.runtime.outcome import EndedBy, ExitCode, exit_code
 from swarmtouch.runtime.summary import summarize
-from swarmtouch.runtime.timing import TickTimer
+from swarmtouch.runtime.timing import MOCAP_SILENCE_S, TickTimer
 
 
 #: A hand frame older than this [s] is not passed to the controller (it sees a gap instead).
 HAND_FRAME_FRESH_S = 0.12
+
+#: After the link's landing duration, how much longer [s] a drone the motion capture no longer
+#: sees is given before it counts as down (the link stops its motors 0.3 s after the duration).
+LANDING_MARGIN_S = 0.5
 
 
 class Phase(str, enum.Enum):
@@ -64,11 +72,25 @@ class RunAborted(RuntimeError):
 
 @dataclass
 class RunResult:
-    """What a finished run left behind."""
+    """What a finished run left behind.
+
+    Attributes
+    ----------
+    run_dir : Path
+    summary : dict
+        As written to ``summary.json``.
+    ok : bool
+        ``completed``: flew the plan and landed every drone on command.
+    ended_by : EndedBy or None
+    exit_code : ExitCode
+        What ``swarmtouch run`` and ``demo`` exit with.
+    """
 
     run_dir: Path
     summary: dict[str, Any]
     ok: bool
+    ended_by: EndedBy | None = None
+    exit_code: ExitCode = ExitCode.FAULT
 
 
 @dataclass
@@ -122,6 +144,7 @@ class Runtime:
         self._factories = {**_default_factories(), **(factories or {})}
         self._notes: collections.deque[_Note] = collections.deque()
         self._interrupts = 0
+        self._interrupt_signal = "request_stop"
         self._phase = Phase.PREFLIGHT
         self._phase_started_s = 0.0
         self._t0 = 0.0
@@ -141,7 +164,12 @@ class Runtime:
         self._formation_goals: np.ndarray | None = None
         self._guidance_started_s = math.inf
         self._last_received = None
+        self._last_arrival_s: float | None = None
         self._emergency = False
+        self._ended_by: EndedBy | None = None
+        self._drones_lost = 0
+        self._land_timed_out = False
+        self._landing_until_s = 0.0  # every commanded landing is over by then (run clock)
         self._faults: list[str] = []
         self._patterns_sent: list[tuple[float, str]] = []
         self.mocap = self.swarm = self.glove = None
@@ -167,6 +195,11 @@ class Runtime:
         self._say(f"[{self._now():6.2f} s] {phase.value}")
         if self._on_phase is not None:
             self._on_phase(phase)
+
+    def _end(self, cause: EndedBy) -> None:
+        """Record what ended the run: the first cause wins, an emergency stop overrides all."""
+        if self._ended_by is None or cause == EndedBy.EMERGENCY_STOP:
+            self._ended_by = cause
 
     def _fault(self, text: str, **fields: Any) -> None:
         self._faults.append(text)
@@ -285,14 +318,32 @@ class Runtime:
 
     def _drone_lost(self, i: int, why: str) -> None:
         name = self.config.drones[i].name
+        if self._phase == Phase.PREFLIGHT:
+            raise RunAborted(f"drone {name} lost before takeoff ({why}); check it and run again")
         self._active[i] = False
-        self._fault(f"drone {name} lost ({why}): landing it; the others hold", drone=name)
+        self._drones_lost += 1
+        flying = self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD)
+        if not flying:
+            self._fault(f"drone {name} lost ({why}) while {self._phase.value}: landing it", drone=name)
+        elif not self._active.any():
+            self._fault(f"drone {name} lost ({why}): every drone is lost, the run ends", drone=name)
+        elif self._phase == Phase.TAKEOFF:
+            self._fault(f"drone {name} lost ({why}) during takeoff: landing every drone", drone=name)
+        else:
+            self._fault(f"drone {name} lost ({why}): landing it; the others hold", drone=name)
         try:
-            self.swarm.land(indices=[i], wait=False)
+            self._landed_by(self.swarm.land(indices=[i], wait=False))
         except Exception as exc:
             self._say(f"  could not land {name}: {exc}")
-        if self._phase in (Phase.TAKEOFF, Phase.GUIDANCE):
+        if flying and (self._phase == Phase.TAKEOFF or not self._active.any()):
+            self._end(EndedBy.FAULT)
+            self._land()
+        elif self._phase == Phase.GUIDANCE:
             self._enter(Phase.HOLD)
+
+    def _landed_by(self, duration_s: float) -> None:
+        """Note a landing just commanded, that lasts ``duration_s`` [s]."""
+        self._landing_until_s = max(self._landing_until_s, self._now() + float(duration_s or 0.0) + LANDING_MARGIN_S)
 
     def _send_pattern(self, pattern: int) -> str:
         name = pattern_name(pattern)
@@ -328,25 +379,29 @@ class Runtime:
         cfg, now = self.config, self._now()
         in_phase = now - self._phase_started_s
         if self._interrupts and self._phase not in (Phase.LANDING, Phase.DONE):
-            self._event("stop_requested", by="interrupt")
+            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, phase=self._phase.value)
+            self._end(EndedBy.INTERRUPT)
             self._land()
             return ""
+        if self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD):
+            for i in np.flatnonzero(self._active & ~self._tracked()):
+                if self._phase not in (Phase.LANDING, Phase.DONE):
+                    self._drone_lost(int(i), f"not tracked for {cfg.loop.drone_lost_s} s")
         if self._phase == Phase.PREFLIGHT:
             self._preflight_tick(in_phase)
         elif self._phase == Phase.TAKEOFF:
             self._takeoff_tick(in_phase)
         elif self._phase == Phase.GUIDANCE:
-            lost = np.flatnonzero(self._active & ~self._tracked())
-            for i in lost:
-                self._drone_lost(int(i), f"not tracked for {cfg.loop.drone_lost_s} s")
-            if self._phase == Phase.GUIDANCE:
-                pattern = self._guidance()
-                if cfg.loop.guidance_s and in_phase >= cfg.loop.guidance_s:
-                    self._event("stop_requested", by="guidance_s")
-                    self._land()
-                return pattern
+            pattern = self._guidance()
+            if cfg.loop.guidance_s and in_phase >= cfg.loop.guidance_s:
+                self._event("stop_requested", by="guidance_s")
+                self._end(EndedBy.PLAN)
+                self._land()
+            return pattern
         elif self._phase == Phase.HOLD:
             if cfg.loop.guidance_s and now - self._guidance_started_s >= cfg.loop.guidance_s:
+                self._event("stop_requested", by="guidance_s")
+                self._end(EndedBy.PLAN)
                 self._land()
         elif self._phase == Phase.LANDING:
             self._landing_tick(in_phase)
@@ -375,6 +430,7 @@ class Runtime:
         self._event("preflight", step="estimators settled")
         if self.dry_run:
             self._say("dry run: preflight passed; not taking off")
+            self._end(EndedBy.PLAN)
             self._enter(Phase.DONE)
         else:
             self._enter(Phase.TAKEOFF)
@@ -411,6 +467,7 @@ class Runtime:
             worst = self.config.drones[int(np.nanargmax(error))].name
             self._fault(f"formation not reached after {flight.arrive_timeout_s} s (worst {worst}, "
                         f"{np.nanmax(error):.2f} m off): landing")
+            self._end(EndedBy.FAULT)
             self._land()
 
     def _land(self) -> None:
@@ -418,7 +475,7 @@ class Runtime:
         self._goals = None
         self._last_tick = None
         try:
-            self.swarm.land_all(wait=False, reason="run ended")
+            self._landed_by(self.swarm.land_all(wait=False, reason="run ended"))
         except Exception as exc:
             self._fault(f"landing command failed: {exc}")
         if self.glove is not None:
@@ -428,22 +485,27 @@ class Runtime:
         flight = self.config.flight
         heights = self._drone_pos[:, 2]
         tracked = self._tracked()
-        landed = np.all(~tracked | (heights <= flight.landed_height_m))
+        # A drone the motion capture no longer sees is down once its commanded landing is over.
+        unseen_down = self._now() >= self._landing_until_s
+        landed = np.all(np.where(tracked, heights <= flight.landed_height_m, unseen_down))
         if landed and in_phase > 0.5:
             self._enter(Phase.DONE)
         elif in_phase > flight.land_timeout_s:
-            up = [d.name for d, h, t in zip(self.config.drones, heights, tracked) if t and h > flight.landed_height_m]
-            self._fault(f"landing took longer than {flight.land_timeout_s} s ({', '.join(up)} still up)")
+            up = [d.name for d, h, t in zip(self.config.drones, heights, tracked) if not t or h > flight.landed_height_m]
+            self._fault(f"landing took longer than {flight.land_timeout_s} s ({', '.join(up)} not seen down)")
+            self._land_timed_out = True
             self._enter(Phase.DONE)
 
     # ------------------------------------------------------------------ signals
 
     def _interrupt(self, signum, frame) -> None:
         self._interrupts += 1
+        self._interrupt_signal = signal.Signals(signum).name
         if self._interrupts == 1:
             self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
         elif self.swarm is not None:
             self._emergency = True
+            self._end(EndedBy.EMERGENCY_STOP)
             self._say("\nCtrl-C again: emergency stop, motors cut")
             self.swarm.emergency_stop()
 
@@ -458,7 +520,11 @@ class Runtime:
         cfg = self.config
         self._t0 = time.monotonic()
         run_dir = new_run_dir(self._run_root, cfg.name)
-        self.log = RunLogWriter(run_dir, record.columns(cfg.formation), cfg.text)
+        try:
+            self.log = RunLogWriter(run_dir, record.columns(cfg.formation), cfg.text)
+        except BaseException:
+            shutil.rmtree(run_dir, ignore_errors=True)  # a run directory without a log helps nobody
+            raise
         # Run times are seconds since this instant of CLOCK_MONOTONIC (shared by every process
         # on the machine, so the simulators' records line up with the run's).
         self._event("start", monotonic_s=self._t0)
@@ -468,7 +534,6 @@ class Runtime:
         if in_main:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, self._interrupt)
-        ok = False
         switch_interval = sys.getswitchinterval()
         try:
             self._open()
@@ -480,10 +545,11 @@ class Runtime:
             sys.setswitchinterval(0.001)
             gc.freeze()
             self._enter(Phase.PREFLIGHT)
-            ok = self._loop(timer)
+            self._loop(timer)
             if self._emergency:
                 self._fault("emergency stop: motors cut by a second Ctrl-C")
         except Exception as exc:
+            self._end(EndedBy.REFUSED if self._phase == Phase.PREFLIGHT else EndedBy.FAULT)
             self._fault(f"run stopped: {exc}", error=type(exc).__name__)
             self._say(f"error: {exc}")
             if self.swarm is not None and self._phase not in (Phase.PREFLIGHT, Phase.DONE):
@@ -497,10 +563,20 @@ class Runtime:
             self._close()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            completed = self._completed()
+            code = exit_code(self._ended_by, completed)
+            self._event("end", ended_by=self._ended_by.value if self._ended_by else None, completed=completed,
+                        exit_code=int(code))
             self.log.flush()
-            summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=ok)
+            summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=completed,
+                                ended_by=self._ended_by.value if self._ended_by else None, exit_code=int(code))
             self.log.close(summary)
-        return RunResult(run_dir, summary, ok and not self._emergency)
+        return RunResult(run_dir, summary, completed, self._ended_by, code)
+
+    def _completed(self) -> bool:
+        """Flew the plan and landed every drone on command (see :mod:`swarmtouch.runtime.outcome`)."""
+        return (self._ended_by == EndedBy.PLAN and self._phase == Phase.DONE and not self._emergency
+                and self._drones_lost == 0 and not self._land_timed_out)
 
     def _wait_for_tick(self, last_start: float, next_tick: float) -> float:
         """Block until this tick should start; returns the next fixed-rate deadline."""
@@ -522,7 +598,7 @@ class Runtime:
             next_tick = time.monotonic()
         return next_tick + period
 
-    def _loop(self, timer: TickTimer) -> bool:
+    def _loop(self, timer: TickTimer) -> None:
         cfg = self.config
         next_tick = time.monotonic()
         last_start = -math.inf
@@ -532,6 +608,12 @@ class Runtime:
             start = last_start = time.monotonic()
             self._handle_notes()
             arrival = self._measure()
+            fresh = arrival is not None and arrival != self._last_arrival_s
+            if fresh:
+                timer.frame(arrival)
+                if self._last_arrival_s is not None and arrival - self._last_arrival_s > MOCAP_SILENCE_S:
+                    self._event("mocap_silence", gap_ms=round((arrival - self._last_arrival_s) * 1e3, 1))
+                self._last_arrival_s = arrival
             pattern = self._step_phase()
             flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
             if flying:
@@ -542,7 +624,7 @@ class Runtime:
             self._send_extpos()
             end = time.monotonic()
             latency_ms, period_ms, overrun = timer.record(start - self._t0, sent - self._t0, end - self._t0,
-                                                          arrival if flying else None)
+                                                          arrival if flying and fresh else None)
             self.log.tick(record.row(record.TickState(
                 t_s=start - self._t0, phase=self._phase.value,
                 hand_pos_m=self._hand_pose.pos_m if self._hand_pose is not None else None,
@@ -553,7 +635,6 @@ class Runtime:
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
                 next_status = start - self._t0 + cfg.loop.status_period_s
                 self._status_line()
-        return self._phase == Phase.DONE
 
     def _status_line(self) -> None:
         tick = self._last_tick

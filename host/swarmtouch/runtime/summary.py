@@ -18,17 +18,20 @@ def _finite(values: np.ndarray) -> np.ndarray:
     return values[np.isfinite(values)]
 
 
-def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *, completed: bool) -> dict[str, Any]:
+def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *, completed: bool,
+              ended_by: str | None = None, exit_code: int | None = None) -> dict[str, Any]:
     """Summary of a run from its (flushed) tick log.
 
     Returns a JSON-ready dict: ``tracking_error_m`` (goal vs measured, RMS and max over guidance
     ticks, per drone), ``max_stretch_pct`` and ``min_stretch_pct`` (formation metric vs nominal),
-    ``patterns`` (time and name of every pattern sent), ``glove_events``, ``timing``, ``faults``,
-    ``phases`` and ``completed``.
+    ``patterns`` (time and name of every pattern sent), ``glove_events``, ``timing`` (with the
+    motion capture's silences), ``faults``, ``phases``, ``completed`` (flew the plan and landed
+    every drone on command), ``ended_by`` and ``exit_code`` (:mod:`swarmtouch.runtime.outcome`).
     """
     run = load_run(run_dir)
     phase = run.ticks.get("phase", np.array([], dtype=object))
     guidance = phase == "guidance"
+    t = run.ticks.get("t_s", np.array([]))
     tracking: dict[str, Any] = {}
     for drone in config.formation.drones:
         goal = np.stack([run.ticks[f"goal_{drone}_{a}_m"] for a in "xyz"], axis=1)[guidance]
@@ -40,8 +43,12 @@ def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *
     return {
         "run": config.name,
         "completed": completed,
+        "ended_by": ended_by,
+        "exit_code": exit_code,
         "phases": [e["name"] for e in run.events_of("phase")],
-        "guidance_s": round(float(guidance.sum() * config.loop.period_s), 3),
+        # The span of the guidance ticks (a count of ticks times the period would come short by
+        # every tick a loaded machine skipped).
+        "guidance_s": round(float(t[guidance][-1] - t[guidance][0] + config.loop.period_s), 3) if guidance.any() else 0.0,
         "tracking_error_m": tracking,
         "max_stretch_pct": round(float(deviation.max()), 2) if deviation.size else None,
         "min_stretch_pct": round(float(deviation.min()), 2) if deviation.size else None,
@@ -55,7 +62,8 @@ def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *
 
 def describe(summary: dict[str, Any]) -> str:
     """The summary as a few lines for the console."""
-    lines = [f"run '{summary['run']}': {'completed' if summary['completed'] else 'did NOT complete'} "
+    ended = "" if summary["completed"] else f", ended by {summary.get('ended_by') or 'an error'}"
+    lines = [f"run '{summary['run']}': {'completed' if summary['completed'] else 'did NOT complete'}{ended} "
              f"({' -> '.join(summary['phases'])}); {summary['guidance_s']} s of guidance"]
     errors = [v["rms"] for v in summary["tracking_error_m"].values() if v["rms"] is not None]
     if errors:
@@ -70,6 +78,9 @@ def describe(summary: dict[str, Any]) -> str:
     if t["ticks"]:
         lines.append(f"  loop: latency p50 {t['latency_p50_ms']} ms, p99 {t['latency_p99_ms']} ms; "
                      f"jitter p99 {t['jitter_p99_ms']} ms; overruns {t['overruns']} of {t['ticks']} ticks")
+    if t.get("mocap_silences"):
+        lines.append(f"  motion capture silent {t['mocap_silences']} time(s), {t['mocap_silent_s']} s in all "
+                     f"(longest gap {t['mocap_longest_gap_ms']:.0f} ms)")
     for fault in summary["faults"]:
         lines.append(f"  fault: {fault}")
     return "\n".join(lines)
