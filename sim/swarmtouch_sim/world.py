@@ -9,6 +9,9 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 - ``lose-hand SECONDS``: the hand is untracked for that long (fault tests);
 - ``kill-drone I``: drone I stops answering its link (fault tests);
 - ``kill-glove``: the XBee emulator stops delivering (fault tests);
+- ``pause-mocap SECONDS``: the fake Motive server sends no frames for that long (fault tests);
+- ``kill-mocap``: the fake Motive server stops for good (fault tests);
+- ``lose-body NAME``: the motion capture stops tracking rigid body NAME (fault tests);
 - ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
 """
 
@@ -20,6 +23,7 @@ import math
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +35,11 @@ from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig
 from swarmtouch_sim.mocap.server import FakeMotiveConfig, FakeMotiveServer
 from swarmtouch_sim.swarm.config import SwarmConfig
 from swarmtouch_sim.swarm.simulator import SimulatedSwarm
+
+#: How long the world goes on [s] when its stdin closes without ``quit`` (the runtime died, e.g.
+#: SIGKILL): long enough for truth.csv to show what the drones do on their own (the Crazyflie
+#: firmware levels after 0.5 s without setpoints and stops the motors after 2 s).
+ORPHAN_LINGER_S = 3.0
 
 #: Where the demo's hand starts [m; world]: drones trail behind it along -x.
 HAND_START_M = (1.0, 0.6, 1.0)
@@ -119,6 +128,19 @@ class TriggeredTrajectory:
         return pose
 
 
+class PausableMotiveServer(FakeMotiveServer):
+    """The fake Motive server, with a pause (frames are built on time but not sent) for faults."""
+
+    paused_until_s = -math.inf  # time.monotonic() until which no frame goes out
+
+    def pause(self, seconds: float) -> None:
+        self.paused_until_s = time.monotonic() + seconds
+
+    def _send_frame(self, packet: bytes) -> None:
+        if time.monotonic() >= self.paused_until_s:
+            super()._send_frame(packet)
+
+
 class SimGlove:
     """The glove emulator (the firmware's core, natively) at the real baud rate, behind an XBee
     pair (``"xbee"``: the host's module in API mode 2) or a bare pty (``"serial"``)."""
@@ -190,7 +212,7 @@ class SimWorld:
                                 config=SceneConfig(position_noise_m=noise_m) if noise_m else None)
         # No marker stream: the runtime reads rigid bodies only, and (as the README advises for
         # Motive) markers would quadruple the natnet decode cost of a large swarm.
-        self.server = FakeMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz,
+        self.server = PausableMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz,
                                                                     stream_markers=False))
         self.glove_kind = glove
         self.glove = None
@@ -227,6 +249,12 @@ class SimWorld:
             self.swarm.set_responding(int(words[1]), False)
         elif words[0] == "kill-glove" and self.glove is not None:
             self.glove.kill()
+        elif words[0] == "pause-mocap":
+            self.server.pause(float(words[1]))
+        elif words[0] == "kill-mocap":
+            self.server.close()
+        elif words[0] == "lose-body":
+            self.scene.set_tracking_lost(words[1])
         else:
             return f"error: unknown command {line.strip()!r}"
         return "ok"
@@ -270,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
             if line.strip() == "quit":
                 break
             print(world.command(line), flush=True)
+        else:  # stdin closed without "quit": the runtime died
+            time.sleep(ORPHAN_LINGER_S)
     finally:
         world.close(args.out)
     return 0

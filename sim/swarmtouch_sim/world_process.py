@@ -71,6 +71,11 @@ class WorldProcess:
             raise WorldError(f"world command {line!r} failed: {reply!r}")
         return reply.strip()
 
+    def kill(self) -> None:
+        """SIGKILL the world (the swarm, the motion capture and the glove die at once; fault tests)."""
+        self._process.kill()
+        self._process.wait()
+
     def close(self, timeout_s: float = 20.0) -> str:
         """Ask the world to quit (writing its logs); returns its stderr."""
         if self._process.poll() is None:
