@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
-import threading
+import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from swarmtouch import protocol
-from swarmtouch.runlog import RunData, load_run
+from swarmtouch.runlog import RunData, load_run, mcap_messages
+from swarmtouch.runlog.writer import TICK_TOPIC
 from swarmtouch.runtime.demo import run_demo
-from swarmtouch.runtime.runner import Phase
 
 DRONES = ("cf1", "cf2", "cf3", "cf4")
 
@@ -25,7 +27,7 @@ class DemoRun:
 
     result: object
     run: RunData
-    truth: dict[str, np.ndarray]
+    truth: dict[str, np.ndarray] | None  # None when the world died without writing it
     motors: list[dict]
     world_stderr: str
 
@@ -43,7 +45,10 @@ class DemoRun:
         return self.truth["t_s"]
 
 
-def _read_truth(path: Path) -> dict[str, np.ndarray]:
+def read_truth(path: Path) -> dict[str, np.ndarray] | None:
+    """The world's ``truth.csv`` as columns (None if the world never wrote it)."""
+    if not path.exists():
+        return None
     with open(path) as f:
         rows = list(csv.reader(f))
     header, body = rows[0], np.array(rows[1:], dtype=float)
@@ -54,22 +59,10 @@ def demo(tmp_path: Path, *, actions=None, **options) -> DemoRun:
     """Run the demo into ``tmp_path``; ``actions(runtime, world, phase)`` is called on phase changes."""
     result, stderr = run_demo(run_root=tmp_path, console=None, world_actions=actions, **options)
     run = load_run(result.run_dir)
-    truth = _read_truth(result.run_dir / "world_truth.csv")
+    truth = read_truth(result.run_dir / "world_truth.csv")
     motors_path = result.run_dir / "world_glove_motors.jsonl"
     motors = [json.loads(line) for line in motors_path.read_text().splitlines()] if motors_path.exists() else []
     return DemoRun(result, run, truth, motors, stderr)
-
-
-def after_guidance_starts(delay_s: float, action):
-    """A world_actions callback that runs ``action(runtime, world)`` ``delay_s`` into guidance."""
-
-    def on_phase(runtime, world, phase):
-        if phase == Phase.GUIDANCE:
-            timer = threading.Timer(delay_s, action, args=(runtime, world))
-            timer.daemon = True
-            timer.start()
-
-    return on_phase
 
 
 def first_step_duties(pattern: str) -> dict[int, int]:
@@ -94,3 +87,63 @@ def wait(condition, timeout_s: float = 10.0) -> bool:
             return True
         time.sleep(0.05)
     return False
+
+
+def demo_process(tmp_path: Path, guidance_s: float) -> subprocess.Popen:
+    """``swarmtouch demo`` as its own process (for signals and exit codes); kill it in ``finally``."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    return subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", str(guidance_s),
+                             "--runs", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=env)
+
+
+def wait_for_line(process: subprocess.Popen, text: str, timeout_s: float = 60.0) -> list[str]:
+    """Read ``process``'s output until a line contains ``text``; returns the lines read."""
+    lines, deadline = [], time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = process.stdout.readline()
+        assert line, "the demo exited early:\n" + "".join(lines)
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"no {text!r} within {timeout_s} s:\n" + "".join(lines))
+
+
+def only_run_dir(root: Path) -> Path:
+    """The one run directory under ``root``."""
+    (run_dir,) = [p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    return run_dir
+
+
+def fastest_descent_mps(truth: dict[str, np.ndarray], drone: str, above_m: float = 0.0) -> float:
+    """The drone's fastest descent [m/s] while higher than ``above_m``."""
+    z = truth[f"{drone}_z_m"]
+    v = np.diff(z) / np.diff(truth["t_s"])
+    v = v[z[:-1] > above_m]
+    return float(-v.min()) if v.size else 0.0
+
+
+def check_run_files(run_dir: Path, *, killed: bool = False) -> RunData:
+    """Every file of a run directory parses: ticks.csv (every tick the loop counted, no gap
+    longer than a stall of a loaded machine), events.jsonl (every line JSON;
+    after a kill the last may be cut), run.mcap (every tick of ticks.csv, or after a kill all but
+    the last flush period's), summary.json (none after a kill)."""
+    lines = (run_dir / "events.jsonl").read_text().splitlines()
+    for n, line in enumerate(lines):
+        if not (killed and n == len(lines) - 1):
+            json.loads(line)
+    run = load_run(run_dir)
+    t = run.column("t_s")
+    assert t.size > 0 and np.all(np.diff(t) < 0.5), f"a gap of {np.diff(t).max():.2f} s in the tick log"
+    mcap_ticks = [m["t_s"] for topic, m in mcap_messages(run_dir / "run.mcap") if topic == TICK_TOPIC]
+    if killed:
+        assert not (run_dir / "summary.json").exists()
+        assert mcap_ticks == list(t[:len(mcap_ticks)]), "run.mcap lost ticks in the middle"
+        assert mcap_ticks and mcap_ticks[-1] >= t[-1] - 1.0, \
+            f"run.mcap ends at {mcap_ticks[-1] if mcap_ticks else None} s, ticks.csv at {t[-1]} s"
+    else:
+        assert mcap_ticks == list(t), "run.mcap and ticks.csv disagree"
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert summary["completed"] == (summary["exit_code"] == 0)
+        assert summary["timing"]["ticks"] == t.size, "ticks.csv lost ticks"
+    return run

@@ -14,6 +14,7 @@ import pytest
 
 from swarmtouch.paramsets import ConfigError
 from swarmtouch.runtime.config import load_runtime_config
+from swarmtouch.runtime.outcome import ExitCode
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "host" / "swarmtouch" / "configs" / "paper_lab.toml"
 DOCUMENT = tomllib.loads(EXAMPLE.read_text())
@@ -67,6 +68,6 @@ def test_run_refuses_a_broken_config_before_connecting_anything(tmp_path):
     result = subprocess.run([sys.executable, "-m", "swarmtouch", "run", "--config", str(broken)],
                             capture_output=True, text=True, timeout=60, cwd=tmp_path,
                             env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
-    assert result.returncode == 2
+    assert result.returncode == ExitCode.REFUSED
     assert "config error: loop.rate_hz: must be > 0" in result.stdout
     assert not (tmp_path / "runs").exists()

@@ -1,0 +1,228 @@
+"""The fault matrix: every runtime fault, injected into a simulated flight, ends as the README's
+fault table says.
+
+Per row: the run ends within 10 s of its end condition (the fault, or the plan's end for a fault
+the flight rides through) with the documented exit code; every drone that flew is landed (or
+cut, as documented), by the simulated world's own record; ticks.csv, events.jsonl, run.mcap and
+summary.json all parse, and the events name the fault.
+
+Rows that need a signal or an exit code run ``swarmtouch demo`` as a process; the others run the
+demo in this process and inject through the world's commands (the exit code is then
+``RunResult.exit_code``, the very value the demo command returns).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from runtime_testkit import (DRONES, check_run_files, demo, demo_process, fastest_descent_mps, only_run_dir,
+                             read_truth, wait_for_line)
+from swarmtouch.runlog import mcap_messages
+from swarmtouch.runlog.writer import TICK_TOPIC
+from swarmtouch.runtime.outcome import ExitCode
+from swarmtouch.runtime.runner import Phase
+
+#: Guidance of a row [s]: short, the faults come 1 s into it.
+GUIDANCE_S = 3.0
+INJECT_S = 1.0
+#: The run must end within this of its end condition [s] (issue 11).
+END_WITHIN_S = 10.0
+
+LANDED, CUT, DOWN = "landed", "cut", "down"  # gently (< 1 m/s), falling (> 2 m/s), on the ground either way
+
+
+@dataclass
+class Row:
+    """One fault: how to inject it, and how the run must end."""
+
+    id: str
+    inject: Callable | str  # world command(s) ("a; b"), a callable(world), or a signal name ("SIGINT", "SIGINT SIGINT")
+    code: int
+    event: str  # regex that some event line ("kind: text/by/...") must match
+    drones: dict[str, str] = field(default_factory=lambda: dict.fromkeys(DRONES, LANDED))
+    ends_run: bool = True  # the end condition is the fault itself (else the plan's end)
+    guidance_s: float = GUIDANCE_S
+    phase: Phase = Phase.GUIDANCE  # injected INJECT_S after this phase starts
+    check: Callable | None = None  # extra assertions on (run, truth)
+
+
+def _goals_held(run, mask, drones) -> None:
+    for drone in drones:
+        goal = np.stack([run.column(f"goal_{drone}_{a}_m") for a in "xyz"], axis=1)[mask]
+        assert np.ptp(goal, axis=0).max() < 1e-9, f"{drone}'s goal moved while it should hold"
+
+
+def _hand_held(run, truth) -> None:
+    lost = next(e for e in run.events_of("fault") if "hand not tracked" in e["text"])
+    found = run.events_of("hand_found")[0]
+    assert 0.4 < found["t_s"] - lost["t_s"] < 1.5  # lost for 1.5 s, noticed after 0.5 s
+    t = run.column("t_s")
+    _goals_held(run, (t > lost["t_s"] + 0.02) & (t < found["t_s"] - 0.02), DRONES)
+
+
+def _others_held(run, truth) -> None:
+    hold = run.column("phase") == "hold"
+    assert hold.sum() > 40
+    _goals_held(run, hold, DRONES[:3])
+
+
+def _silence_reported(run, truth) -> None:
+    (gap,) = run.events_of("mocap_silence")
+    assert 250 < gap["gap_ms"] < 600
+    timing = run.summary["timing"]
+    assert timing["mocap_silences"] == 1 and timing["mocap_longest_gap_ms"] == pytest.approx(gap["gap_ms"], abs=20)
+
+
+def _not_crashed(truth) -> None:
+    for drone in DRONES:
+        assert not truth[f"{drone}_crashed"].any(), f"{drone} crashed"
+
+
+def _figures_left_for_later(run, truth) -> None:
+    # Ctrl-C means "stop now": the demo does not keep the user waiting for its figures.
+    assert not (run.path / "plots").exists()
+
+
+def _latency_counts_ticks_only(run, truth) -> None:
+    # The motion capture died mid-flight: the percentiles are over ticks with a fresh frame (no
+    # stale frame's age), and the silence is reported on its own.
+    timing = run.summary["timing"]
+    assert timing["latency_max_ms"] < 100, timing
+    assert timing["mocap_silent_s"] > 1.0 and timing["mocap_longest_gap_ms"] > 1000
+
+
+ROWS = [
+    Row("sigint", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGINT", check=_figures_left_for_later),
+    Row("second-sigint", "SIGINT SIGINT", ExitCode.EMERGENCY_STOP, r"fault: emergency stop",
+        drones=dict.fromkeys(DRONES, CUT)),
+    Row("sigterm", "SIGTERM", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGTERM"),
+    # Landed from a climb cut short; the link's landing (its duration from the height when it was
+    # commanded, while the drone still climbs) stops the motors 10-15 cm up: down, not crashed.
+    Row("interrupt-during-takeoff", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*takeoff",
+        phase=Phase.TAKEOFF, drones=dict.fromkeys(DRONES, DOWN), check=lambda run, truth: _not_crashed(truth)),
+    # The runtime cannot act: each drone's firmware watchdog stops its motors (README).
+    Row("sigkill", "SIGKILL", -signal.SIGKILL, "", drones=dict.fromkeys(DRONES, DOWN)),
+    Row("glove-killed", "kill-glove", ExitCode.COMPLETED, r"fault: glove link lost", ends_run=False),
+    Row("hand-lost", "lose-hand 1.5", ExitCode.COMPLETED, r"fault: hand not tracked", ends_run=False,
+        guidance_s=4.0, check=_hand_held),
+    Row("mocap-paused", "pause-mocap 0.35", ExitCode.COMPLETED, r"mocap_silence", ends_run=False,
+        check=_silence_reported),
+    Row("mocap-killed", "kill-mocap", ExitCode.FAULT, r"fault: drone cf\d lost .*every drone is lost",
+        check=_latency_counts_ticks_only),
+    Row("drone-link-lost", "kill-drone 3", ExitCode.FAULT, r"fault: drone cf4 lost .*link", ends_run=False,
+        drones={**dict.fromkeys(DRONES[:3], LANDED), "cf4": DOWN}, check=_others_held),
+    Row("drone-lost-in-mocap", "lose-body cf2", ExitCode.FAULT, r"fault: drone cf2 lost .*not tracked",
+        ends_run=False, drones={**dict.fromkeys(DRONES, LANDED), "cf2": DOWN}),
+    Row("drone-lost-during-takeoff", "lose-body cf3", ExitCode.FAULT, r"fault: drone cf3 lost .*during takeoff",
+        phase=Phase.TAKEOFF, drones={**dict.fromkeys(DRONES, LANDED), "cf3": DOWN}),
+    Row("all-drones-lost-guidance-0", "; ".join(f"lose-body {d}" for d in DRONES), ExitCode.FAULT,
+        r"every drone is lost", guidance_s=0.0, drones=dict.fromkeys(DRONES, DOWN)),
+    Row("swarm-simulator-killed", lambda world: world.kill(), ExitCode.FAULT, r"every drone is lost",
+        drones={}),
+]
+
+
+def _event_lines(run) -> list[str]:
+    return [f"{e['kind']}: " + " ".join(str(v) for k, v in e.items() if k not in ("kind", "t_s")) for e in run.events]
+
+
+def _check_drones(row: Row, truth) -> None:
+    if not row.drones:
+        return  # the world died with its record
+    assert truth is not None, "the world wrote no truth.csv"
+    for drone, how in row.drones.items():
+        z = truth[f"{drone}_z_m"]
+        assert z.max() > 0.1, f"{drone} never flew"
+        assert z[-1] < 0.05, f"{drone} is still up ({z[-1]:.2f} m)"
+        if how == LANDED:
+            # Gently down to the landed height (flight.landed_height_m), where the link stops the
+            # motors (from a takeoff cut short that is ~8 cm up: a drop of a few cm).
+            descent = fastest_descent_mps(truth, drone, above_m=0.1)
+            assert descent < 1.0, f"{drone} dropped ({descent:.1f} m/s), it should have landed"
+            assert not truth[f"{drone}_crashed"].any(), f"{drone} crashed"
+        elif how == CUT:
+            descent = fastest_descent_mps(truth, drone)
+            assert descent > 2.0, f"{drone} came down at {descent:.1f} m/s: its motors were not cut"
+
+
+def _run_in_process(row: Row, tmp_path):
+    injected: list[float] = []
+
+    def inject(world) -> None:
+        injected.append(time.monotonic())
+        if callable(row.inject):
+            row.inject(world)
+        else:
+            for command in row.inject.split(";"):
+                world.command(command)
+
+    def on_phase(runtime, world, phase) -> None:
+        if phase == row.phase:
+            timer = threading.Timer(INJECT_S, inject, args=(world,))
+            timer.daemon = True
+            timer.start()
+
+    run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase)
+    ended = time.monotonic()
+    assert injected, "the fault was never injected"
+    end_condition = injected[0] if row.ends_run else injected[0] - INJECT_S + row.guidance_s
+    return run.result.exit_code, end_condition, ended, run.result.run_dir, run.truth
+
+
+def _run_as_process(row: Row, tmp_path):
+    process = demo_process(tmp_path, 60.0)
+    try:
+        wait_for_line(process, f"] {row.phase.value}")
+        time.sleep(INJECT_S)
+        sent = time.monotonic()
+        for name in row.inject.split():
+            process.send_signal(getattr(signal, name))
+            time.sleep(0.3)
+        process.communicate(timeout=60)
+        ended = time.monotonic()
+    finally:
+        process.kill()
+        process.wait()
+    run_dir = only_run_dir(tmp_path)
+    if row.inject == "SIGKILL":
+        # The orphaned world goes on for a while, then writes its record where the demo left it.
+        truth_path = tmp_path / ".world" / "truth.csv"
+        deadline = time.monotonic() + 30
+        while not truth_path.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(0.5)  # let it finish writing
+        truth = read_truth(truth_path)
+    else:
+        truth = read_truth(run_dir / "world_truth.csv")
+    return process.returncode, sent, ended, run_dir, truth
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[r.id for r in ROWS])
+def test_fault(row: Row, tmp_path):
+    as_process = isinstance(row.inject, str) and row.inject.split()[0].startswith("SIG")
+    code, end_condition, ended, run_dir, truth = (_run_as_process if as_process else _run_in_process)(row, tmp_path)
+    killed = row.inject == "SIGKILL"
+    run = check_run_files(run_dir, killed=killed)
+    assert code == row.code, f"exit code {code}, expected {row.code}; faults: {run.summary.get('faults')}"
+    assert ended - end_condition < END_WITHIN_S, f"the run ended {ended - end_condition:.1f} s after its end condition"
+    if killed:  # the logs hold the flight up to the kill: ticks.csv to the last tick, run.mcap to 1 s before
+        flight_s = end_condition - run.events_of("start")[0]["monotonic_s"]
+        assert run.column("t_s")[-1] > flight_s - 0.5
+        last_mcap = max(m["t_s"] for topic, m in mcap_messages(run_dir / "run.mcap") if topic == TICK_TOPIC)
+        assert last_mcap > flight_s - 1.0, f"run.mcap ends {flight_s - last_mcap:.1f} s before the kill"
+    else:
+        assert run.summary["exit_code"] == row.code
+        assert run.summary["phases"][-1] == ("landing" if code == ExitCode.EMERGENCY_STOP else "done")
+        assert any(re.search(row.event, line) for line in _event_lines(run)), _event_lines(run)
+    _check_drones(row, truth)
+    if row.check is not None:
+        row.check(run, truth)
+
