@@ -62,7 +62,8 @@ class WorldProcess:
         return result[0] if result else None
 
     def command(self, line: str, timeout_s: float = 5.0) -> str:
-        """Send one command (``hand``, ``lose-hand 1.0``, ``kill-drone 2``, ``kill-glove``)."""
+        """Send one command (``hand``, ``lose-hand 1.0``, ``kill-drone 2``, ``kill-glove``,
+        ``pause-mocap 0.3``, ``kill-mocap``, ``lose-body cf2``)."""
         with self._lock:
             self._process.stdin.write(line.strip() + "\n")
             self._process.stdin.flush()

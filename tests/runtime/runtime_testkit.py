@@ -19,6 +19,8 @@ from swarmtouch.runlog.writer import TICK_TOPIC
 from swarmtouch.runtime.demo import run_demo
 
 DRONES = ("cf1", "cf2", "cf3", "cf4")
+#: Guidance of the shared nominal demo flight (conftest.nominal_demo) [s].
+NOMINAL_GUIDANCE_S = 12.0
 
 
 @dataclass

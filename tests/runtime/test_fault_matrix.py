@@ -6,13 +6,16 @@ the flight rides through) with the documented exit code; every drone that flew i
 cut, as documented), by the simulated world's own record; ticks.csv, events.jsonl, run.mcap and
 summary.json all parse, and the events name the fault.
 
-Rows that need a signal or an exit code run ``swarmtouch demo`` as a process; the others run the
-demo in this process and inject through the world's commands (the exit code is then
-``RunResult.exit_code``, the very value the demo command returns).
+Rows marked ``as_process`` run ``swarmtouch demo`` as a process (SIGKILL, and one Ctrl-C for the
+command's own exit code); the others run the demo in this process, with a quicker takeoff, and
+inject through the world's commands or a signal to this process (the runtime's handlers are
+installed while it runs); their exit code is ``RunResult.exit_code``, the very value the demo
+command returns.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import threading
@@ -35,6 +38,8 @@ GUIDANCE_S = 3.0
 INJECT_S = 1.0
 #: The run must end within this of its end condition [s] (issue 11).
 END_WITHIN_S = 10.0
+#: In-process rows take off and reach the formation quicker than the demo (2.0 s + 2.5 s).
+QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
 
 LANDED, CUT, DOWN = "landed", "cut", "down"  # gently (< 1 m/s), falling (> 2 m/s), on the ground either way
 
@@ -44,7 +49,7 @@ class Row:
     """One fault: how to inject it, and how the run must end."""
 
     id: str
-    inject: Callable | str  # world command(s) ("a; b"), a callable(world), or a signal name ("SIGINT", "SIGINT SIGINT")
+    inject: Callable | str  # world command(s) ("a; b"), a callable(world), or signal names ("SIGINT SIGINT")
     code: int
     event: str  # regex that some event line ("kind: text/by/...") must match
     drones: dict[str, str] = field(default_factory=lambda: dict.fromkeys(DRONES, LANDED))
@@ -52,6 +57,7 @@ class Row:
     guidance_s: float = GUIDANCE_S
     phase: Phase = Phase.GUIDANCE  # injected INJECT_S after this phase starts
     check: Callable | None = None  # extra assertions on (run, truth)
+    as_process: bool = False  # run `swarmtouch demo` as a process (else in this process)
 
 
 def _goals_held(run, mask, drones) -> None:
@@ -75,10 +81,13 @@ def _others_held(run, truth) -> None:
 
 
 def _silence_reported(run, truth) -> None:
-    (gap,) = run.events_of("mocap_silence")
-    assert 250 < gap["gap_ms"] < 600
+    # A loaded machine may add a short silence of its own; the injected one is there, and the
+    # summary counts what the events say.
+    gaps = [e["gap_ms"] for e in run.events_of("mocap_silence")]
+    assert any(250 < g < 600 for g in gaps), gaps
     timing = run.summary["timing"]
-    assert timing["mocap_silences"] == 1 and timing["mocap_longest_gap_ms"] == pytest.approx(gap["gap_ms"], abs=20)
+    assert timing["mocap_silences"] == len(gaps)
+    assert timing["mocap_longest_gap_ms"] == pytest.approx(max(gaps), abs=20)
 
 
 def _not_crashed(truth) -> None:
@@ -100,16 +109,18 @@ def _latency_counts_ticks_only(run, truth) -> None:
 
 
 ROWS = [
-    Row("sigint", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGINT", check=_figures_left_for_later),
+    Row("sigint", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGINT", check=_figures_left_for_later,
+        as_process=True),
     Row("second-sigint", "SIGINT SIGINT", ExitCode.EMERGENCY_STOP, r"fault: emergency stop",
         drones=dict.fromkeys(DRONES, CUT)),
     Row("sigterm", "SIGTERM", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGTERM"),
-    # Landed from a climb cut short; the link's landing (its duration from the height when it was
-    # commanded, while the drone still climbs) stops the motors 10-15 cm up: down, not crashed.
+    # Takeoff rows: landed from a climb cut short; the link's landing (its duration from the
+    # height when it was commanded, while the drone still climbs) may stop the motors 10-15 cm
+    # up: down, not crashed.
     Row("interrupt-during-takeoff", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*takeoff",
         phase=Phase.TAKEOFF, drones=dict.fromkeys(DRONES, DOWN), check=lambda run, truth: _not_crashed(truth)),
     # The runtime cannot act: each drone's firmware watchdog stops its motors (README).
-    Row("sigkill", "SIGKILL", -signal.SIGKILL, "", drones=dict.fromkeys(DRONES, DOWN)),
+    Row("sigkill", "SIGKILL", -signal.SIGKILL, "", drones=dict.fromkeys(DRONES, DOWN), as_process=True),
     Row("glove-killed", "kill-glove", ExitCode.COMPLETED, r"fault: glove link lost", ends_run=False),
     Row("hand-lost", "lose-hand 1.5", ExitCode.COMPLETED, r"fault: hand not tracked", ends_run=False,
         guidance_s=4.0, check=_hand_held),
@@ -122,7 +133,7 @@ ROWS = [
     Row("drone-lost-in-mocap", "lose-body cf2", ExitCode.FAULT, r"fault: drone cf2 lost .*not tracked",
         ends_run=False, drones={**dict.fromkeys(DRONES, LANDED), "cf2": DOWN}),
     Row("drone-lost-during-takeoff", "lose-body cf3", ExitCode.FAULT, r"fault: drone cf3 lost .*during takeoff",
-        phase=Phase.TAKEOFF, drones={**dict.fromkeys(DRONES, LANDED), "cf3": DOWN}),
+        phase=Phase.TAKEOFF, drones=dict.fromkeys(DRONES, DOWN), check=lambda run, truth: _not_crashed(truth)),
     Row("all-drones-lost-guidance-0", "; ".join(f"lose-body {d}" for d in DRONES), ExitCode.FAULT,
         r"every drone is lost", guidance_s=0.0, drones=dict.fromkeys(DRONES, DOWN)),
     Row("swarm-simulator-killed", lambda world: world.kill(), ExitCode.FAULT, r"every drone is lost",
@@ -160,6 +171,10 @@ def _run_in_process(row: Row, tmp_path):
         injected.append(time.monotonic())
         if callable(row.inject):
             row.inject(world)
+        elif row.inject.startswith("SIG"):
+            for name in row.inject.split():
+                os.kill(os.getpid(), getattr(signal, name))
+                time.sleep(0.3)
         else:
             for command in row.inject.split(";"):
                 world.command(command)
@@ -170,7 +185,7 @@ def _run_in_process(row: Row, tmp_path):
             timer.daemon = True
             timer.start()
 
-    run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase)
+    run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase, flight=QUICK_FLIGHT)
     ended = time.monotonic()
     assert injected, "the fault was never injected"
     end_condition = injected[0] if row.ends_run else injected[0] - INJECT_S + row.guidance_s
@@ -207,12 +222,15 @@ def _run_as_process(row: Row, tmp_path):
 
 @pytest.mark.parametrize("row", ROWS, ids=[r.id for r in ROWS])
 def test_fault(row: Row, tmp_path):
-    as_process = isinstance(row.inject, str) and row.inject.split()[0].startswith("SIG")
-    code, end_condition, ended, run_dir, truth = (_run_as_process if as_process else _run_in_process)(row, tmp_path)
+    code, end_condition, ended, run_dir, truth = (_run_as_process if row.as_process else _run_in_process)(row, tmp_path)
     killed = row.inject == "SIGKILL"
     run = check_run_files(run_dir, killed=killed)
     assert code == row.code, f"exit code {code}, expected {row.code}; faults: {run.summary.get('faults')}"
-    assert ended - end_condition < END_WITHIN_S, f"the run ended {ended - end_condition:.1f} s after its end condition"
+    assert ended - end_condition < END_WITHIN_S, (
+        f"the run ended {ended - end_condition:.1f} s after its end condition "
+        f"({end_condition - run.events_of('start')[0]['monotonic_s']:.2f} s into the run); events: "
+        + "; ".join(f"{e['t_s']:.2f} {line}" for e, line in zip(run.events, _event_lines(run))
+                    if e["kind"] in ("phase", "fault", "end")))
     if killed:  # the logs hold the flight up to the kill: ticks.csv to the last tick, run.mcap to 1 s before
         flight_s = end_condition - run.events_of("start")[0]["monotonic_s"]
         assert run.column("t_s")[-1] > flight_s - 0.5

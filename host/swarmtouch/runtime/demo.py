@@ -30,13 +30,14 @@ def _table(name: str, values: dict) -> str:
     return f"[{name}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items() if v is not None)
 
 
-def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> str:
-    """The runtime config (TOML) that reaches the simulated world described by ``info``."""
+def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None) -> str:
+    """The runtime config (TOML) that reaches the simulated world described by ``info``;
+    ``flight`` overrides keys of its ``[flight]`` table."""
     parts = [
         "# Written by `swarmtouch demo` for the simulated world it started.\n",
         _table("run", {"name": name}),
         _table("loop", {"rate_hz": 80.0, "guidance_s": float(guidance_s)}),
-        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5}),
+        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5, **(flight or {})}),
         _table("mocap", {**info["mocap"], "hand_body": "hand"}),
     ]
     for drone, uri in zip(info["drones"], info["uris"]):
@@ -53,7 +54,7 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> st
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
              formation: str = "rhombus",
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
-             world_actions: Callable | None = None) -> tuple[RunResult, str]:
+             world_actions: Callable | None = None, flight: dict | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -75,6 +76,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Progress lines.
     world_actions : callable, optional
         ``world_actions(runtime, world, phase)`` on every phase change (fault tests use it).
+    flight : dict, optional
+        Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
 
     Returns
     -------
@@ -100,7 +103,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
     try:
         cache = run_root / ".toc-cache"  # cflib caches the drones' TOCs here (faster connects)
         cache.mkdir(parents=True, exist_ok=True)
-        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s)
+        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
         config = load_runtime_config(__import__("tomllib").loads(text), text=text)
         runtime: Runtime | None = None
 

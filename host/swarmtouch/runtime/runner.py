@@ -169,7 +169,8 @@ class Runtime:
         self._ended_by: EndedBy | None = None
         self._drones_lost = 0
         self._land_timed_out = False
-        self._landing_until_s = 0.0  # every commanded landing is over by then (run clock)
+        self._landing_until_s = np.zeros(n)  # each drone's commanded landing is over by then (run clock)
+        self._link_lost = np.zeros(n, dtype=bool)  # it cannot hear us: nothing to wait for
         self._faults: list[str] = []
         self._patterns_sent: list[tuple[float, str]] = []
         self.mocap = self.swarm = self.glove = None
@@ -236,6 +237,8 @@ class Runtime:
                 self._say(f"[{self._now():6.2f} s] glove link is back")
             elif note.kind == "drone_link_lost":
                 i = note.fields["index"]
+                if i is not None:
+                    self._link_lost[i] = True
                 if i is not None and self._active[i]:
                     self._drone_lost(i, f"link lost: {note.fields['reason']}")
 
@@ -332,7 +335,7 @@ class Runtime:
         else:
             self._fault(f"drone {name} lost ({why}): landing it; the others hold", drone=name)
         try:
-            self._landed_by(self.swarm.land(indices=[i], wait=False))
+            self._landed_by(self.swarm.land(indices=[i], wait=False), [i])
         except Exception as exc:
             self._say(f"  could not land {name}: {exc}")
         if flying and (self._phase == Phase.TAKEOFF or not self._active.any()):
@@ -341,9 +344,11 @@ class Runtime:
         elif self._phase == Phase.GUIDANCE:
             self._enter(Phase.HOLD)
 
-    def _landed_by(self, duration_s: float) -> None:
-        """Note a landing just commanded, that lasts ``duration_s`` [s]."""
-        self._landing_until_s = max(self._landing_until_s, self._now() + float(duration_s or 0.0) + LANDING_MARGIN_S)
+    def _landed_by(self, duration_s: float, indices: list[int] | None = None) -> None:
+        """Note a landing of ``indices`` (all drones by default) just commanded, lasting ``duration_s`` [s]."""
+        rows = slice(None) if indices is None else indices
+        until = self._now() + float(duration_s or 0.0) + LANDING_MARGIN_S
+        self._landing_until_s[rows] = np.maximum(self._landing_until_s[rows], until)
 
     def _send_pattern(self, pattern: int) -> str:
         name = pattern_name(pattern)
@@ -485,8 +490,9 @@ class Runtime:
         flight = self.config.flight
         heights = self._drone_pos[:, 2]
         tracked = self._tracked()
-        # A drone the motion capture no longer sees is down once its commanded landing is over.
-        unseen_down = self._now() >= self._landing_until_s
+        # A drone the motion capture no longer sees is down once its commanded landing is over,
+        # or at once if its link is dead (its own firmware stops it; no command can reach it).
+        unseen_down = (self._now() >= self._landing_until_s) | self._link_lost
         landed = np.all(np.where(tracked, heights <= flight.landed_height_m, unseen_down))
         if landed and in_phase > 0.5:
             self._enter(Phase.DONE)
