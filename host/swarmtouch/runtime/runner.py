@@ -54,6 +54,10 @@ HAND_FRAME_FRESH_S = 0.12
 #: sees is given before it counts as down (the link stops its motors 0.3 s after the duration).
 LANDING_MARGIN_S = 0.5
 
+#: How long the run waits for its links to close [s] (a healthy close of the demo's links takes
+#: 0.3-1.6 s).
+CLOSE_WAIT_S = 4.0
+
 
 class Phase(str, enum.Enum):
     """Where a run is."""
@@ -278,14 +282,31 @@ class Runtime:
         self._controller = FormationController(cfg.formation, cfg.controller)
 
     def _close(self) -> None:
+        """Close every part at once, waiting at most :data:`CLOSE_WAIT_S` for all.
+
+        By now every drone is down (or the link's own close lands it first); what is left is
+        tearing links down, which for dead links took up to 11 s (cflib joins its threads, each
+        sender waits for its queue): a part still closing then finishes in the background.
+        """
+        closing = []
         for name in ("glove", "swarm", "mocap"):
             part = getattr(self, name)
-            if part is None:
-                continue
-            try:
-                part.close()
-            except Exception as exc:  # closing must reach every part
-                self._say(f"  closing {name}: {exc}")
+            if part is not None:
+                thread = threading.Thread(target=self._close_part, args=(name, part), name=f"close-{name}", daemon=True)
+                thread.start()
+                closing.append((name, thread))
+        deadline = time.monotonic() + CLOSE_WAIT_S
+        for name, thread in closing:
+            thread.join(max(0.0, deadline - time.monotonic()))
+            if thread.is_alive():
+                self._event("close_slow", part=name, waited_s=CLOSE_WAIT_S)
+                self._say(f"  closing {name} takes longer than {CLOSE_WAIT_S} s: left to finish in the background")
+
+    def _close_part(self, name: str, part: Any) -> None:
+        try:
+            part.close()
+        except Exception as exc:  # closing must reach every part
+            self._say(f"  closing {name}: {exc}")
 
     # ------------------------------------------------------------------ per tick
 
