@@ -138,9 +138,11 @@ def run_patterns(args: argparse.Namespace) -> int:
                 print(f"    {{ levels = [{levels}], duration_ms = {s.duration_ms}, gap_ms = {s.gap_ms} }},")
             print("]")
         return 0
-    print("Built-in patterns (finger:level per step, then on-time / gap; fingers 1 thumb .. 5 little):")
+    print("Built-in patterns (finger:level per step, then on-time / gap; fingers 1 thumb .. 5 little; side: where "
+          "obstacles pushed the formation, left = thumb and index, right = ring and little):")
     for p in patterns:
-        print(f"  {p.name} (id {p.id})  {p.state:<10} {p.trend:<10}  " + "  |  ".join(map(describe_step, p.steps)))
+        print(f"  {p.name} (id {p.id})  {p.state:<10} {p.trend:<10} {p.side:<5}  "
+              + "  |  ".join(map(describe_step, p.steps)))
     levels = ", ".join(f"{lv.name} {lv.frequency_hz} Hz (duty {lv.default_duty})" for lv in protocol.LEVELS if lv.value)
     print(f"Levels: {levels}.")
     print(f"Custom slots custom0..custom{protocol.MAX_CUSTOM_PATTERNS - 1}: `swarmtouch glove define FILE`.")
@@ -194,6 +196,7 @@ def run_status(args: argparse.Namespace) -> int:
     print(f"glove firmware {status.fw_major}.{status.fw_minor}.{status.fw_patch}, protocol 0x{status.schema_hash:08X}, "
           f"up {status.uptime_ms / 1000:.1f} s, through {link.transport.describe()} (round trip {rtt_s * 1000:.1f} ms)")
     print(f"playing: {pattern_name(status.pattern)} (priority {status.priority})")
+    print(_supply_line(status.supply_mv, link.config.supply_warning_mv))
     print(f"calibration from {source}, kick {calibration.kick_ms} ms:")
     print_table(calibration.duty)
     glove_counts = {name: getattr(status, name) for name in ("frames_ok", "bad_cobs", "bad_length", "oversize",
@@ -204,6 +207,15 @@ def run_status(args: argparse.Namespace) -> int:
             "retries": counters.retries, "delivery_failures": counters.delivery_failures}
     print("host frames: " + ", ".join(f"{k} {v}" for k, v in host.items()))
     return 0
+
+
+def _supply_line(supply_mv: int, warning_mv: int) -> str:
+    if not supply_mv:
+        return "supply: not measured yet"
+    line = f"supply: {supply_mv / 1000:.2f} V"
+    if warning_mv and supply_mv < warning_mv:
+        line += f"  LOW: below supply_warning_mv = {warning_mv}; charge or replace the glove's battery"
+    return line
 
 
 @_command_main

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from swarmtouch.paramsets import ConfigError
+from swarmtouch.paramsets import ConfigError, check_output_dir
 from swarmtouch.runtime.outcome import ExitCode
 
 
@@ -25,8 +26,9 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         config = load_runtime_config(args.config)
+        check_output_dir(config.log_dir, "run.log_dir")
     except ConfigError as exc:
-        print(f"config error: {exc}")
+        print(f"config error: {exc}", file=sys.stderr)
         return ExitCode.REFUSED
     result = Runtime(config, dry_run=args.dry_run).run()
     print(describe(result.summary))

@@ -12,6 +12,12 @@ How this uses the client, and why:
   not know. We do not rely on the frame's "tracked models changed" flag, because ``natnet``
   does not read NatNet 4.x's precision timestamp and so decodes that flag from the wrong bytes
   on every 4.x stream.
+- Sockets, sender filtering and keep-alives are :class:`FilteringNatNetClient`'s: bound to
+  ``local_ip``, packets from any host but ``server_ip`` dropped and counted
+  (``stats().foreign_packets``), unicast keep-alives once a second.
+- Frames that arrive before the first model definitions cannot be named: they are held (the
+  newest one) and published once the definitions are in, never as frames with every body
+  missing.
 - Motive's default world is y-up; ours is z-up. Set Motive's streaming "Up Axis" to Z (as
   Crazyswarm does), or set ``up_axis = "y"`` here to convert.
 """
@@ -31,8 +37,10 @@ import natnet
 
 from swarmtouch.mocap.config import require
 from swarmtouch.mocap.frame import BodyPose, MocapFrame, pose_is_finite
+from swarmtouch.mocap.natnet_client import FilteringNatNetClient
 from swarmtouch.mocap.quat import y_up_to_z_up
 from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource
+from swarmtouch.paramsets import check_ranges, ranged
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +51,10 @@ RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 # How often the receive thread wakes when no packet comes, to check for stop and (unicast)
 # let the client send its keep-alive.
 IDLE_WAKE_S = 0.1
+# Distinct foreign senders warned about by name (then only counted).
+MAX_FOREIGN_WARNINGS = 8
+# Undecodable packets logged one by one (then only counted).
+MAX_DECODE_WARNINGS = 3
 
 
 def _valid_ipv4(text: str) -> bool:
@@ -60,9 +72,10 @@ class NatNetConfig:
     Attributes
     ----------
     server_ip : str
-        Address of the Motive PC.
+        Address of the Motive PC; packets from any other sender are dropped and counted.
     local_ip : str
-        This machine's address on the network Motive streams to (multicast is joined there).
+        This machine's address on the network Motive streams to (multicast is joined there;
+        unicast sockets are bound to it).
     multicast : bool
         Must match Motive's streaming "Transmission Type" (Multicast is Motive's default).
     multicast_address : str
@@ -83,9 +96,9 @@ class NatNetConfig:
     multicast_address: str = "239.255.42.99"
     command_port: int = 1510
     data_port: int = 1511
-    connect_timeout_s: float = 5.0
+    connect_timeout_s: float = ranged(5.0, gt=0, le=600)
     up_axis: Literal["z", "y"] = "z"
-    modeldef_retry_s: float = 1.0
+    modeldef_retry_s: float = ranged(1.0, gt=0, le=60)
 
     def __post_init__(self) -> None:
         for name in ("server_ip", "local_ip", "multicast_address"):
@@ -99,8 +112,7 @@ class NatNetConfig:
         for name in ("command_port", "data_port"):
             value = getattr(self, name)
             require(0 < value < 65536, f"{name} = {value}: must be a UDP port, 1-65535")
-        require(self.connect_timeout_s > 0, f"connect_timeout_s = {self.connect_timeout_s}: must be > 0")
-        require(self.modeldef_retry_s > 0, f"modeldef_retry_s = {self.modeldef_retry_s}: must be > 0")
+        check_ranges(self)
 
 
 class NatNetSource(MocapSource):
@@ -125,6 +137,8 @@ class NatNetSource(MocapSource):
         self._unknown_ids: set[int] = set()
         self._last_modeldef_request = -math.inf
         self._modeldefs_received = 0
+        self._held: tuple["natnet.DataFrame", float] | None = None  # newest frame before the definitions
+        self._foreign_senders: set[tuple[str, int]] = set()
         self._sockets: list[socket.socket] = []
 
     # ------------------------------------------------------------------ info
@@ -151,7 +165,8 @@ class NatNetSource(MocapSource):
     # ------------------------------------------------------------------ MocapSource
     def _connect(self) -> None:
         cfg = self.config
-        client = natnet.NatNetClient(
+        client = FilteringNatNetClient(
+            on_foreign_packet=self._on_foreign_packet,
             server_ip_address=cfg.server_ip,
             local_ip_address=cfg.local_ip,
             multicast_address=cfg.multicast_address,
@@ -234,7 +249,11 @@ class NatNetSource(MocapSource):
             if self._stop.is_set():
                 return  # the sockets were closed under the client on purpose
             self._count_decode_error()
-            log.warning("natnet could not decode a packet from %s: %s: %s", self.config.server_ip, type(exc).__name__, exc)
+            errors = self.stats().decode_errors
+            if errors <= MAX_DECODE_WARNINGS:  # a stream of bad packets must not flood the log
+                more = "; further ones are only counted (stats().decode_errors)" if errors == MAX_DECODE_WARNINGS else ""
+                log.warning("natnet could not decode a packet from %s: %s: %s%s", self.config.server_ip,
+                            type(exc).__name__, exc, more)
 
     def _request_model_def(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -245,15 +264,35 @@ class NatNetSource(MocapSource):
             except OSError as exc:
                 log.warning("natnet: model definition request failed: %s", exc)
 
+    @property
+    def keepalives_sent(self) -> int:
+        """Unicast keep-alives sent to Motive so far."""
+        return 0 if self._client is None else self._client.keepalives_sent
+
+    def _on_foreign_packet(self, sender: tuple[str, int]) -> None:
+        self._count_foreign_packet()
+        if sender not in self._foreign_senders and len(self._foreign_senders) < MAX_FOREIGN_WARNINGS:
+            self._foreign_senders.add(sender)
+            log.warning("natnet: dropping packets from %s:%d, which is not server_ip %s (counted in "
+                        "stats().foreign_packets); if that host is your Motive, set mocap.server_ip to it",
+                        sender[0], sender[1], self.config.server_ip)
+
     def _on_model_def(self, descriptions: "natnet.DataDescriptions") -> None:
         names = {rb.id_num: rb.name for rb in descriptions.rigid_bodies if rb.name is not None}
         with self._names_lock:
             self._names = names
         self._unknown_ids.difference_update(names)
         self._modeldefs_received += 1
+        held, self._held = self._held, None
+        if held is not None:
+            self._on_frame(*held)
 
-    def _on_frame(self, data: "natnet.DataFrame") -> None:
-        arrival_s = self._clock()
+    def _on_frame(self, data: "natnet.DataFrame", arrival_s: float | None = None) -> None:
+        if arrival_s is None:
+            arrival_s = self._clock()
+        if self._modeldefs_received == 0:
+            self._held = (data, arrival_s)  # ids without names yet: hold, do not publish as missing
+            return
         convert = self.config.up_axis == "y"
         bodies: dict[str, BodyPose] = {}
         names = self._names

@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from swarmtouch import provenance
 from swarmtouch.controller import ControllerTick, FormationController
 from swarmtouch.hand_velocity import HandPose
 from swarmtouch.links.glove_patterns import pattern_name
@@ -154,6 +155,9 @@ class Runtime:
         self._t0 = 0.0
         n = len(config.drones)
         self._drone_pos = np.full((n, 3), np.nan)
+        self._obstacle_pos: dict[str, tuple[float, float, float]] = {}
+        self._obstacles_placed = False
+        self._obstacles_warned = False
         self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         self._drone_seen_s = np.full(n, -math.inf)
         self._hand_seen_s = -math.inf
@@ -225,6 +229,9 @@ class Runtime:
     def _on_glove_restored(self, identity: Any) -> None:
         self._notes.append(_Note("glove_restored", {}))
 
+    def _on_glove_supply_low(self, supply_mv: int) -> None:
+        self._notes.append(_Note("glove_supply_low", {"supply_mv": supply_mv}))
+
     def _handle_notes(self) -> None:
         while self._notes:
             note = self._notes.popleft()
@@ -239,6 +246,10 @@ class Runtime:
             elif note.kind == "glove_restored":
                 self._event("glove_restored")
                 self._say(f"[{self._now():6.2f} s] glove link is back")
+            elif note.kind == "glove_supply_low":
+                threshold_mv = self.config.glove.link.supply_warning_mv
+                self._event("glove_supply_low", supply_mv=note.fields["supply_mv"], threshold_mv=threshold_mv)
+                self._say(f"[{self._now():6.2f} s] glove supply {note.fields['supply_mv']} mV, below {threshold_mv} mV")
             elif note.kind == "drone_link_lost":
                 i = note.fields["index"]
                 if i is not None:
@@ -256,13 +267,16 @@ class Runtime:
         self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost)
         report = self.swarm.connect()
         self._say(f"  drones: {report.summary()}")
+        provenance.add_to_json(self.log.path / "versions.json", {"drones": provenance.swarm_firmware(self.swarm)})
         if cfg.glove is not None:
             self.glove = self._factories["glove"](cfg.glove.link, on_event=self._on_glove_event,
-                                                  on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored)
+                                                  on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored,
+                                                  on_supply_low=self._on_glove_supply_low)
             try:
                 identity = self.glove.connect()
                 self._say(f"  glove: schema 0x{identity.schema_hash:08X}, firmware "
                           f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}")
+                provenance.add_to_json(self.log.path / "versions.json", {"glove": provenance.glove_identity(identity)})
             except Exception as exc:
                 if cfg.glove.required:
                     raise
@@ -275,11 +289,15 @@ class Runtime:
         take far longer than a tick; doing that here keeps the first guidance tick on time.
         """
         cfg = self.config
-        scratch = FormationController(cfg.formation, cfg.controller)
+        scratch = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
         nominal = np.asarray(cfg.formation.nominal_m) + (0.0, 0.0, 1.0)
         for k in range(3):
             scratch.step(k * cfg.loop.period_s, HandPose(np.array([0.0, 0.0, 1.0]), stamp_s=k * cfg.loop.period_s), nominal)
-        self._controller = FormationController(cfg.formation, cfg.controller)
+        self._controller = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
+        if cfg.obstacles:
+            self._event("obstacles", obstacles=[
+                {"name": o.name, "center_m": o.center_m, "body": o.body, "radius_m": o.radius_m, "height_m": o.height_m}
+                for o in cfg.obstacles], margin_m=cfg.controller.obstacles.margin_m)
 
     def _close(self) -> None:
         """Close every part at once, waiting at most :data:`CLOSE_WAIT_S` for all.
@@ -322,6 +340,10 @@ class Runtime:
         if hand is not None:
             self._hand_pose = HandPose(np.asarray(hand.pos_m, float), np.asarray(hand.quat_xyzw, float), frame.timestamp_s)
             self._hand_seen_s = arrival
+        for body in self._controller.obstacle_field.bodies if self._controller is not None else ():
+            pose = frame.tracked(body)
+            if pose is not None:
+                self._obstacle_pos[body] = pose.pos_m
         for i, body in enumerate(self.config.bodies):
             pose = frame.tracked(body)
             if pose is not None:
@@ -395,7 +417,16 @@ class Runtime:
             return ""
         # Only a fresh frame is the hand's pose now; an older one would look like a hand at rest.
         fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
-        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos)
+        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos, self._obstacle_pos)
+        field = self._controller.obstacle_field
+        if len(field) and not self._obstacles_placed:
+            if not field.unknown:
+                self._obstacles_placed = True  # where they are once all are known: for the plots
+                self._event("obstacle_positions", centers_m=field.centers_m.round(4).tolist())
+            elif not self._obstacles_warned:
+                self._obstacles_warned = True
+                self._fault(f"obstacles not seen by the motion capture yet, not avoided until they are: "
+                            f"{', '.join(field.unknown)}; check their rigid-body names")
         self._last_tick = tick
         self._goals = tick.goals_m
         return self._send_pattern(tick.pattern) if tick.pattern is not None else ""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarmtouch.paramsets import check_ranges, ranged
+
 ON_MISSING_CHOICES = ("abort", "continue")
 ON_LOST_CHOICES = ("land_all", "continue")
 
@@ -21,7 +23,9 @@ class SwarmLinkConfig:
         ``"abort"``: if any drone does not connect, close every link and raise.
         ``"continue"``: fly with the drones that connected (the report names the others).
     toc_cache_dir
-        Directory for cflib's TOC cache (speeds up reconnects), or None.
+        Directory for the drones' TOC cache (speeds up reconnects), or None. It must be yours
+        and not writable by group or others; files are parsed strictly, never as cflib does
+        (with ``eval``); see :mod:`swarmtouch.links.crazyflie.toc_cache`.
     lost_link_timeout_s
         A drone from which nothing (ping echo, log data) arrived for this long is lost.
     on_link_lost
@@ -50,47 +54,36 @@ class SwarmLinkConfig:
         How often link health is checked.
     """
 
-    connect_timeout_s: float = 10.0
+    connect_timeout_s: float = ranged(10.0, gt=0, le=300)
     on_missing: str = "abort"
     toc_cache_dir: str | None = None
-    lost_link_timeout_s: float = 0.5
+    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="it must exceed cflib's 0.1 s ping period")
     on_link_lost: str = "land_all"
-    telemetry_period_ms: int = 50
-    estimator_settle_timeout_s: float = 10.0
-    estimator_variance_threshold: float = 0.001
-    estimator_log_period_ms: int = 100
-    estimator_window: int = 10
+    telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
+    estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)
+    estimator_variance_threshold: float = ranged(0.001, gt=0, le=1)
+    estimator_log_period_ms: int = ranged(100, ge=10, le=2550)
+    estimator_window: int = ranged(10, ge=2, le=1000)
     use_kalman_estimator: bool = True
-    param_timeout_s: float = 2.0
-    landing_speed_mps: float = 0.4
-    min_landing_duration_s: float = 1.0
-    notify_stop_remain_valid_ms: int = 200
-    emergency_stop_repeats: int = 3
-    watchdog_period_s: float = 0.05
+    param_timeout_s: float = ranged(2.0, gt=0, le=60)
+    landing_speed_mps: float = ranged(0.4, gt=0, le=2)
+    min_landing_duration_s: float = ranged(1.0, gt=0, le=60)
+    notify_stop_remain_valid_ms: int = ranged(200, ge=0, le=5000)
+    emergency_stop_repeats: int = ranged(3, ge=1, le=100)
+    watchdog_period_s: float = ranged(0.05, gt=0, le=1)
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         if self.on_missing not in ON_MISSING_CHOICES:
             raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
         if self.on_link_lost not in ON_LOST_CHOICES:
             raise ValueError(f"on_link_lost must be one of {ON_LOST_CHOICES}, got {self.on_link_lost!r}")
-        positive = ("connect_timeout_s", "lost_link_timeout_s", "estimator_settle_timeout_s",
-                    "param_timeout_s", "landing_speed_mps", "watchdog_period_s")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.lost_link_timeout_s <= 0.15:
-            raise ValueError("lost_link_timeout_s must exceed cflib's 0.1 s ping period, got "
-                             f"{self.lost_link_timeout_s}")
-        if not (0 <= self.telemetry_period_ms <= 2550 and self.telemetry_period_ms % 10 == 0):
-            raise ValueError("telemetry_period_ms must be 0 or a multiple of 10 up to 2550, got "
+        if self.telemetry_period_ms % 10:
+            raise ValueError(f"telemetry_period_ms: must be 0 or a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.telemetry_period_ms}")
-        if not (10 <= self.estimator_log_period_ms <= 2550 and self.estimator_log_period_ms % 10 == 0):
-            raise ValueError("estimator_log_period_ms must be a multiple of 10 in 10..2550, got "
+        if self.estimator_log_period_ms % 10:
+            raise ValueError(f"estimator_log_period_ms: must be a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.estimator_log_period_ms}")
-        if self.estimator_window < 2:
-            raise ValueError(f"estimator_window must be at least 2, got {self.estimator_window}")
-        if self.emergency_stop_repeats < 1:
-            raise ValueError("emergency_stop_repeats must be at least 1")
 
 
 class SwarmLinkError(RuntimeError):
