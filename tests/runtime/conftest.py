@@ -9,6 +9,6 @@ from runtime_testkit import NOMINAL_GUIDANCE_S, demo
 
 @pytest.fixture(scope="session")
 def nominal_demo(tmp_path_factory):
-    """One demo flight with the paper's sweep and the glove, shared by the tests that only read
-    it (test_demo, test_plots): each flight costs ~15 s of the suite."""
+    """One demo flight with the paper's sweep and the glove, for the tests that only read it
+    (each flight costs ~15 s of the suite)."""
     return demo(tmp_path_factory.mktemp("demo"), guidance_s=NOMINAL_GUIDANCE_S)

@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np
 from swarmtouch import protocol
 from swarmtouch.runlog import RunData, load_run, mcap_messages
 from swarmtouch.runlog.writer import TICK_TOPIC
+from swarmtouch.runtime.runner import Phase
 from swarmtouch.runtime.demo import run_demo
 
 DRONES = ("cf1", "cf2", "cf3", "cf4")
@@ -65,6 +67,18 @@ def demo(tmp_path: Path, *, actions=None, **options) -> DemoRun:
     motors_path = result.run_dir / "world_glove_motors.jsonl"
     motors = [json.loads(line) for line in motors_path.read_text().splitlines()] if motors_path.exists() else []
     return DemoRun(result, run, truth, motors, stderr)
+
+
+def after_guidance_starts(delay_s: float, action):
+    """A world_actions callback that runs ``action(runtime, world)`` ``delay_s`` into guidance."""
+
+    def on_phase(runtime, world, phase):
+        if phase == Phase.GUIDANCE:
+            timer = threading.Timer(delay_s, action, args=(runtime, world))
+            timer.daemon = True
+            timer.start()
+
+    return on_phase
 
 
 def first_step_duties(pattern: str) -> dict[int, int]:

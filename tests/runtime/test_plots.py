@@ -9,6 +9,7 @@ import sys
 import matplotlib.image
 import pytest
 
+from runtime_testkit import demo
 from swarmtouch.runtime.plots import PlotError, main_axis, plot_run
 from swarmtouch.runlog import RunLogWriter, load_run, new_run_dir
 
@@ -16,9 +17,9 @@ FIGURES = ["fig3_velocity_vs_impedance.png", "fig4_hand_goal_actual.png", "fig5_
            "fig6_distance_vs_velocity.png", "fig7_positions.png", "patterns.png"]
 
 
-@pytest.fixture
-def short_run(nominal_demo):
-    return nominal_demo  # the shared demo flight (conftest)
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    return demo(tmp_path_factory.mktemp("plots"), guidance_s=6.0, glove=False)
 
 
 def test_plot_draws_every_figure_of_the_paper(short_run, tmp_path):
