@@ -62,7 +62,8 @@ class WorldProcess:
         return result[0] if result else None
 
     def command(self, line: str, timeout_s: float = 5.0) -> str:
-        """Send one command (``hand``, ``lose-hand 1.0``, ``kill-drone 2``, ``kill-glove``)."""
+        """Send one command (``hand``, ``lose-hand 1.0``, ``kill-drone 2``, ``kill-glove``,
+        ``pause-mocap 0.3``, ``kill-mocap``, ``lose-body cf2``)."""
         with self._lock:
             self._process.stdin.write(line.strip() + "\n")
             self._process.stdin.flush()
@@ -70,6 +71,11 @@ class WorldProcess:
         if reply is None or not reply.startswith("ok"):
             raise WorldError(f"world command {line!r} failed: {reply!r}")
         return reply.strip()
+
+    def kill(self) -> None:
+        """SIGKILL the world (the swarm, the motion capture and the glove die at once; fault tests)."""
+        self._process.kill()
+        self._process.wait()
 
     def close(self, timeout_s: float = 20.0) -> str:
         """Ask the world to quit (writing its logs); returns its stderr."""

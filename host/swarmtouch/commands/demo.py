@@ -63,10 +63,13 @@ def check_inputs(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the demo; returns an :class:`~swarmtouch.runtime.outcome.ExitCode` (README: "Exit codes")."""
+    from swarmtouch.runtime.outcome import ExitCode
+
     problem = usage_problem(args)
     if problem:
         print(f"swarmtouch demo: {problem}", file=sys.stderr)
-        return 2
+        return ExitCode.USAGE
     check_inputs(args)  # a ConfigError becomes one line and exit 1 (swarmtouch.cli)
 
     from swarmtouch.runtime.demo import run_demo
@@ -80,20 +83,26 @@ def run(args: argparse.Namespace) -> int:
                          glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
     print()
     print(describe(result.summary))
-    if result.summary.get("guidance_s"):
+    if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
+        # Ctrl-C means "stop now": the figures would keep the user waiting seconds longer.
+        print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")
+    elif result.summary.get("guidance_s"):
         plots = plot_run(result.run_dir)
         print(f"figures: {plots[0].parent}")
     print(f"run directory: {result.run_dir}")
     collisions = _obstacle_collisions(result.run_dir / "world_truth.csv") if args.obstacles else 0
     if args.obstacles:
         print(f"obstacle collisions (the world's flags): {collisions}")
-    return 0 if result.ok and not collisions else 1
+    # A drone inside an obstacle is a fault of the flight, even if it landed on command.
+    return ExitCode.FAULT if collisions and result.exit_code == ExitCode.COMPLETED else result.exit_code
 
 
 def _obstacle_collisions(truth_csv: Path) -> int:
     """Samples of the world's record with a drone inside an obstacle's cylinder."""
     import csv
 
+    if not truth_csv.exists():
+        return 0  # the world died without its record
     with open(truth_csv, newline="") as handle:
         rows = csv.DictReader(handle)
         return sum(1 for row in rows for key, value in row.items() if key.endswith("_collision") and float(value))

@@ -8,6 +8,7 @@ natnet and digi-xbee, exactly as it would fly a lab's hardware.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Callable
 
@@ -29,13 +30,14 @@ def _table(name: str, values: dict) -> str:
     return f"[{name}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items() if v is not None)
 
 
-def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> str:
-    """The runtime config (TOML) that reaches the simulated world described by ``info``."""
+def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None) -> str:
+    """The runtime config (TOML) that reaches the simulated world described by ``info``;
+    ``flight`` overrides keys of its ``[flight]`` table."""
     parts = [
         "# Written by `swarmtouch demo` for the simulated world it started.\n",
         _table("run", {"name": name}),
         _table("loop", {"rate_hz": 80.0, "guidance_s": float(guidance_s)}),
-        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5}),
+        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5, **(flight or {})}),
         _table("mocap", {**info["mocap"], "hand_body": "hand"}),
     ]
     for drone, uri in zip(info["drones"], info["uris"]):
@@ -62,7 +64,7 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo") -> st
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
-             world_actions: Callable | None = None) -> tuple[RunResult, str]:
+             world_actions: Callable | None = None, flight: dict | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -87,22 +89,34 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Progress lines.
     world_actions : callable, optional
         ``world_actions(runtime, world, phase)`` on every phase change (fault tests use it).
+    flight : dict, optional
+        Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
 
     Returns
     -------
     (RunResult, str)
         The run, and the world's stderr.
+
+    A start that fails before the runtime runs (the world does not start, the config it
+    writes is refused) raises and leaves no run directory and no ``.world/`` behind; once the
+    runtime runs, its run directory holds the world's record too, and ``summary.json`` says
+    how the run ended (``completed``, ``ended_by``, ``exit_code``).
     """
     from swarmtouch_sim.world_process import WorldProcess
 
     out_dir = run_root / ".world"
-    world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
-                         formation=formation, **({"obstacles": obstacles} if obstacles else {}))
+    result: RunResult | None = None
+    try:
+        world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
+                             formation=formation, **({"obstacles": obstacles} if obstacles else {}))
+    except BaseException:
+        shutil.rmtree(out_dir, ignore_errors=True)  # what a world that died starting wrote
+        raise
     stderr = ""
     try:
         cache = run_root / ".toc-cache"  # the drones' TOCs are cached here (faster connects)
         cache.mkdir(mode=0o700, parents=True, exist_ok=True)  # the link refuses a group-writable one
-        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s)
+        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
         config = load_runtime_config(__import__("tomllib").loads(text), text=text)
         runtime: Runtime | None = None
 
@@ -116,9 +130,9 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         result = runtime.run()
     finally:
         stderr = world.close()
-    # The world's own record (truth, glove motors) belongs with the run.
-    if out_dir.exists():
-        for item in out_dir.iterdir():
-            item.rename(result.run_dir / f"world_{item.name}")
-        out_dir.rmdir()
+        # The world's own record (truth, glove motors) belongs with the run; without a run, nowhere.
+        if out_dir.exists() and result is not None:
+            for item in out_dir.iterdir():
+                item.rename(result.run_dir / f"world_{item.name}")
+        shutil.rmtree(out_dir, ignore_errors=True)
     return result, stderr
