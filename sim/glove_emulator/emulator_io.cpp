@@ -98,6 +98,11 @@ void printTime(const Now& now) {
   fflush(stdout);
 }
 
+void printReset(const Now& now) {
+  printf("{\"type\":\"reset\",\"t_ms\":%lu}\n", static_cast<unsigned long>(now.glove_ms));
+  fflush(stdout);
+}
+
 void printSupply(uint16_t mv) {
   printf("{\"type\":\"supply\",\"mv\":%u}\n", mv);
   fflush(stdout);

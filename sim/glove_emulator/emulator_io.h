@@ -58,6 +58,8 @@ class EmulatedSupply : public swarmtouch::glove::SupplySensor {
 void printReady(const std::string& port, bool stepped, uint32_t baud, const Now& now);
 /// {"type":"time","t_ms":..}
 void printTime(const Now& now);
+/// {"type":"reset","t_ms":..}: the answer to `reset` (the core was started again, as at power-up).
+void printReset(const Now& now);
 /// {"type":"supply","mv":..}: the answer to `supply MV`.
 void printSupply(uint16_t mv);
 /// {"type":"counters",...}: the glove's frame counters and what is playing.

@@ -175,6 +175,12 @@ class Emulator {
       }
       supply_.mv = static_cast<uint16_t>(ms);
       printSupply(supply_.mv);
+    } else if (line == "reset") {
+      // A power cycle (brown-out, reset button): RAM is gone and the core starts again from
+      // EEPROM, announcing itself with Boot; only the clock goes on, as the emulator's output does.
+      glove_.reset(new swarmtouch::glove::Glove(motors_, uart_, eeprom_, supply_));
+      glove_->begin(now_.glove_ms);
+      printReset(now_);
     } else if (line == "quit") {
       quit_ = true;
     } else if (sscanf(line.c_str(), "advance %lu %c", &ms, &extra) == 1) {
@@ -184,7 +190,7 @@ class Emulator {
       }
       advance(static_cast<uint32_t>(ms));
     } else {
-      printError("unknown command '" + line + "': use advance MS, now, counters, supply MV or quit");
+      printError("unknown command '" + line + "': use advance MS, now, counters, supply MV, reset or quit");
     }
   }
 

@@ -13,6 +13,9 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 - ``kill-mocap``: the fake Motive server stops for good (fault tests);
 - ``lose-body NAME``: the motion capture stops tracking rigid body NAME (fault tests);
 - ``glove-supply MV``: the glove's supply voltage, as its firmware measures it (fault tests);
+- ``restart-glove``: the glove power-cycles (a brown-out): its core starts again and sends Boot;
+- ``glove-noise N``: N bytes of radio noise, foreign-schema frames among them, reach the glove;
+- ``glove-status-delay SECONDS``: every XBee Transmit Status comes that much later (a slow route);
 - ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
 
 With ``--obstacles FILE.csv`` (``name,x_m,y_m[,z_m,radius_m,height_m]``, e.g. a shared flight's
@@ -174,9 +177,18 @@ class SimGlove:
 
     def kill(self) -> None:
         """The radio goes out of range: nothing reaches the glove any more."""
+        self._radio("kill-glove").set_link_down(True)
+
+    def noise(self, n_bytes: int) -> None:
+        """``n_bytes`` of radio noise with foreign-schema frames in it, delivered to the glove."""
+        from swarmtouch_sim.glove.line_noise import line_noise
+
+        self._radio("glove-noise").inject_to_glove(line_noise(n_bytes, seed=n_bytes))
+
+    def _radio(self, command: str):
         if self.xbee is None:
-            raise ValueError("kill-glove needs the XBee glove (--glove xbee)")
-        self.xbee.set_link_down(True)
+            raise ValueError(f"{command} needs the XBee glove (--glove xbee)")
+        return self.xbee
 
     def close(self, out: Path | None) -> None:
         if out is not None:
@@ -288,6 +300,12 @@ class SimWorld:
             self.server.close()
         elif words[0] == "lose-body":
             self.scene.set_tracking_lost(words[1])
+        elif words[0] == "restart-glove" and self.glove is not None:
+            self.glove.emulator.reset()
+        elif words[0] == "glove-noise" and self.glove is not None:
+            self.glove.noise(int(words[1]))
+        elif words[0] == "glove-status-delay" and self.glove is not None:
+            self.glove._radio("glove-status-delay").set_status_delay(float(words[1]))
         elif words[0] == "glove-supply" and self.glove is not None:
             self.glove.emulator.set_supply_mv(int(words[1]))
         else:

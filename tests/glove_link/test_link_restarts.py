@@ -9,19 +9,12 @@ from __future__ import annotations
 
 import logging
 import random
-import struct
 
-from swarmtouch import protocol
+from swarmtouch_sim.glove.line_noise import foreign_frame
 
 from glove_helpers import run_fed, serial_settings, wait_until
 
 RESTART_WARNING = "the glove restarted"
-
-
-def foreign_frame(schema_hash: int, seq: int = 0) -> bytes:
-    """A well-formed frame (good CRC) from a peer built from another spec: a Play of pattern 1."""
-    body = struct.pack("<IBB", schema_hash, seq, protocol.Play.MSG_ID) + bytes((1, 1, 0))
-    return b"\x00" + protocol.cobs_encode(body + struct.pack("<H", protocol.crc16(body))) + b"\x00"
 
 
 def restart_warnings(caplog) -> list[str]:

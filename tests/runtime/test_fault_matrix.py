@@ -108,6 +108,34 @@ def _latency_counts_ticks_only(run, truth) -> None:
     assert timing["mocap_silent_s"] > 1.0 and timing["mocap_longest_gap_ms"] > 1000
 
 
+def _glove_counters(run) -> dict:
+    (counters,) = run.events_of("glove_link")  # written once, as the run closes its links
+    return counters
+
+
+def _glove_faults(run) -> list[str]:
+    return [e["text"] for e in run.events_of("fault") if "glove" in e["text"]]
+
+
+def _glove_restarted_once(run, truth) -> None:
+    counters = _glove_counters(run)
+    assert counters["glove_restarts"] == 1 and counters["link_losses"] == 0, counters
+    assert len(_glove_faults(run)) == 1, _glove_faults(run)
+
+
+def _noise_is_no_restart(run, truth) -> None:
+    # The firmware answers each foreign-schema frame with its Identity: answers, not restarts.
+    counters = _glove_counters(run)
+    assert counters["identity_replies"] >= 1 and counters["glove_restarts"] == 0, counters
+    assert _glove_faults(run) == [], _glove_faults(run)
+
+
+def _slow_status_ridden_through(run, truth) -> None:
+    counters = _glove_counters(run)
+    assert counters["link_losses"] == 0 and counters["delivery_failures"] == 0, counters
+    assert _glove_faults(run) == [], _glove_faults(run)
+
+
 ROWS = [
     Row("sigint", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGINT", check=_figures_left_for_later,
         as_process=True),
@@ -122,6 +150,12 @@ ROWS = [
     # The runtime cannot act: each drone's firmware watchdog stops its motors (README).
     Row("sigkill", "SIGKILL", -signal.SIGKILL, "", drones=dict.fromkeys(DRONES, DOWN), as_process=True),
     Row("glove-killed", "kill-glove", ExitCode.COMPLETED, r"fault: glove link lost", ends_run=False),
+    Row("glove-restarted", "restart-glove", ExitCode.COMPLETED, r"fault: the glove restarted", ends_run=False,
+        check=_glove_restarted_once),
+    Row("glove-line-noise", "glove-noise 3000", ExitCode.COMPLETED, r"^glove_link: ", ends_run=False,
+        check=_noise_is_no_restart),
+    Row("xbee-slow-status", "glove-status-delay 0.8", ExitCode.COMPLETED, r"^glove_link: ", ends_run=False,
+        check=_slow_status_ridden_through),
     Row("hand-lost", "lose-hand 1.5", ExitCode.COMPLETED, r"fault: hand not tracked", ends_run=False,
         guidance_s=4.0, check=_hand_held),
     Row("mocap-paused", "pause-mocap 0.35", ExitCode.COMPLETED, r"mocap_silence", ends_run=False,

@@ -199,6 +199,10 @@ class GloveLink:
         gone; an Identity nobody asked for is only the glove's answer to a foreign-schema frame).
         Patterns are not replayed: the caller decides what the glove should play now. The
         config's ``custom_patterns`` are defined again before any command queued after it.
+    on_restarted : callable, optional
+        ``on_restarted(identity: protocol.Identity)`` when the glove announces a restart with
+        Boot (a brown-out, its reset button), called instead of ``on_link_restored`` for it, so
+        a caller can tell a restart from a link coming back.
     on_supply_low : callable, optional
         ``on_supply_low(supply_mv: int)`` when the glove's measured supply falls below
         ``config.supply_warning_mv`` (once per dip, see :mod:`swarmtouch.links.glove_supply`).
@@ -213,12 +217,14 @@ class GloveLink:
     def __init__(self, config: GloveLinkConfig, *, on_event: Callable[[Event], None] | None = None,
                  on_link_lost: Callable[[str], None] | None = None,
                  on_link_restored: Callable[[Identity], None] | None = None,
+                 on_restarted: Callable[[Identity], None] | None = None,
                  on_supply_low: Callable[[int], None] | None = None,
                  transport_factory: TransportFactory = create_transport) -> None:
         self.config = config
         self._on_event = on_event
         self._on_link_lost = on_link_lost
         self._on_link_restored = on_link_restored
+        self._on_restarted = on_restarted
         self._on_supply_low = on_supply_low
         self._supply = SupplyMonitor(config.supply_warning_mv)
         self._uploads: list[CommandHandle] = []
@@ -742,7 +748,7 @@ class GloveLink:
         else:
             log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
         self._define_custom_patterns()
-        self._notify(self._on_link_restored, self._identity)
+        self._notify(self._on_restarted or self._on_link_restored, self._identity)
 
     def _define_custom_patterns(self) -> list[CommandHandle]:
         """Queue the config's custom patterns ahead of every waiting command; returns their handles."""

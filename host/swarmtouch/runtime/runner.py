@@ -22,8 +22,10 @@ the phase, so nothing needs a lock and nothing is lost.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import enum
 import gc
+import json
 import math
 import shutil
 import signal
@@ -104,6 +106,16 @@ class _Note:
 
     kind: str
     fields: dict[str, Any] = field(default_factory=dict)
+
+
+def _glove_counters(glove: Any) -> dict:
+    """The glove link's counters as plain JSON (empty if the link cannot give them)."""
+    try:
+        counters = glove.counters()
+        fields = {f.name: getattr(counters, f.name) for f in dataclasses.fields(counters)}
+        return json.loads(json.dumps({k: dict(v) if hasattr(v, "items") else v for k, v in fields.items()}, default=str))
+    except Exception as exc:  # a broken link still closes; the event says why it is empty
+        return {"error": str(exc)}
 
 
 def _glove_link(*args, **kwargs):
@@ -229,6 +241,9 @@ class Runtime:
     def _on_glove_restored(self, identity: Any) -> None:
         self._notes.append(_Note("glove_restored", {}))
 
+    def _on_glove_restarted(self, identity: Any) -> None:
+        self._notes.append(_Note("glove_restarted", {}))
+
     def _on_glove_supply_low(self, supply_mv: int) -> None:
         self._notes.append(_Note("glove_supply_low", {"supply_mv": supply_mv}))
 
@@ -246,6 +261,10 @@ class Runtime:
             elif note.kind == "glove_restored":
                 self._event("glove_restored")
                 self._say(f"[{self._now():6.2f} s] glove link is back")
+            elif note.kind == "glove_restarted":
+                patterns = len(self.config.glove.link.custom_patterns)
+                self._fault(f"the glove restarted (brown-out or reset): its calibration came back from EEPROM"
+                            + (f", its {patterns} custom pattern(s) are defined again" if patterns else ""))
             elif note.kind == "glove_supply_low":
                 threshold_mv = self.config.glove.link.supply_warning_mv
                 self._event("glove_supply_low", supply_mv=note.fields["supply_mv"], threshold_mv=threshold_mv)
@@ -271,6 +290,7 @@ class Runtime:
         if cfg.glove is not None:
             self.glove = self._factories["glove"](cfg.glove.link, on_event=self._on_glove_event,
                                                   on_link_lost=self._on_glove_lost, on_link_restored=self._on_glove_restored,
+                                                  on_restarted=self._on_glove_restarted,
                                                   on_supply_low=self._on_glove_supply_low)
             try:
                 identity = self.glove.connect()
@@ -306,6 +326,8 @@ class Runtime:
         tearing links down, which for dead links took up to 11 s (cflib joins its threads, each
         sender waits for its queue): a part still closing then finishes in the background.
         """
+        if self.glove is not None:  # what the glove link rode through (retries, noise, restarts)
+            self._event("glove_link", **_glove_counters(self.glove))
         closing = []
         for name in ("glove", "swarm", "mocap"):
             part = getattr(self, name)

@@ -229,6 +229,11 @@ class GloveEmulator:
         """Set the supply voltage the glove measures (reported in Status) [mV]."""
         self._control(f"supply {int(mv)}", "supply")
 
+    def reset(self) -> None:
+        """Power-cycle the glove: its core starts again from EEPROM (RAM, custom patterns and
+        what was playing are gone) and announces itself with Boot; the port stays open."""
+        self._control("reset", "reset")
+
     def _control(self, command: str, reply_type: str) -> dict:
         process = self._process
         if process is None or process.poll() is not None:
