@@ -162,4 +162,46 @@ def check_run_files(run_dir: Path, *, killed: bool = False) -> RunData:
         summary = json.loads((run_dir / "summary.json").read_text())
         assert summary["completed"] == (summary["exit_code"] == 0)
         assert summary["timing"]["ticks"] == t.size, "ticks.csv lost ticks"
+    check_foxglove_channels(run_dir / "run.mcap", len(mcap_ticks), run.config)
     return run
+
+
+class JsonDecoders:
+    """The mcap reader's decoder factory for JSON channels (protobuf: mcap_protobuf's)."""
+
+    def decoder_for(self, message_encoding, schema):
+        return json.loads if message_encoding == "json" else None
+
+
+def foxglove_messages(path: Path) -> dict[str, list]:
+    """Every decoded message of a run.mcap by topic, read front to back (a killed file has no index)."""
+    from mcap.exceptions import EndOfFile
+    from mcap.reader import NonSeekingReader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    out: dict[str, list] = {}
+    with open(path, "rb") as f:
+        try:
+            for _, channel, _, decoded in NonSeekingReader(
+                    f, decoder_factories=[DecoderFactory(), JsonDecoders()]).iter_decoded_messages(log_time_order=False):
+                out.setdefault(channel.topic, []).append(decoded)
+        except EndOfFile:
+            pass
+    return out
+
+
+def check_foxglove_channels(path: Path, ticks: int, config: dict) -> dict[str, list]:
+    """run.mcap's Foxglove channels (issue 14): one transform set, scene update, goal and
+    measured poses and drone state per tick (within 2 %: the loop and the writer are one thread
+    apart), every drone in every SceneUpdate, every message decodable."""
+    messages = foxglove_messages(path)
+    for topic in ("/scene", "/tf", "/goals", "/drones/measured", "/drones/state"):
+        got = len(messages.get(topic, []))
+        assert abs(got - ticks) <= max(2, 0.02 * ticks), f"{topic}: {got} messages for {ticks} ticks"
+    drones = [d["name"] if isinstance(d, dict) else d for d in config.get("drones", [])] or list(DRONES)
+    for update in messages["/scene"]:
+        ids = {e.id for e in update.entities}
+        missing = [d for d in drones if f"drone/{d}" not in ids or f"goal/{d}" not in ids]
+        assert not missing, f"a SceneUpdate lacks {missing}"
+    assert len(messages.get("/log", [])) == len(messages.get("/swarmtouch/event", [])), "an event without its Log line"
+    return messages

@@ -27,6 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
+    from swarmtouch.foxglove.cli_options import add_options
+
+    add_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -72,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         return ExitCode.USAGE
     check_inputs(args)  # a ConfigError becomes one line and exit 1 (swarmtouch.cli)
 
+    from swarmtouch.foxglove.cli_options import live_address
     from swarmtouch.runtime.demo import run_demo
     from swarmtouch.runtime.plots import plot_run
     from swarmtouch.runtime.summary import describe
@@ -80,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
           "and digi-xbee\n")
     hand = f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand
     result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
-                         glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
+                         glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles,
+                         foxglove=live_address(args))
     print()
     print(describe(result.summary))
     if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from swarmtouch.foxglove.cli_options import add_options as add_foxglove_options
+from swarmtouch.foxglove.cli_options import live_address
 from swarmtouch.paramsets import ConfigError, check_output_dir
 from swarmtouch.runtime.outcome import ExitCode
 
@@ -15,6 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--config", type=Path, required=True, help="runtime config (see swarmtouch/configs/paper_lab.toml)")
     parser.add_argument("--dry-run", action="store_true", help="connect and run the preflight, but do not take off")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the figures at the end")
+    add_foxglove_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -30,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return ExitCode.REFUSED
-    result = Runtime(config, dry_run=args.dry_run).run()
+    result = Runtime(config, dry_run=args.dry_run, foxglove=live_address(args)).run()
     print(describe(result.summary))
     if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
         print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")

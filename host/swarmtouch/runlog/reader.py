@@ -60,8 +60,9 @@ def _column(values: list[str]) -> np.ndarray:
         return np.array(values, dtype=object)
 
 
-def mcap_messages(path: Path) -> list[tuple[str, dict[str, Any]]]:
-    """Every ``(topic, message)`` of a ``run.mcap``, in file order, also from a killed run.
+def mcap_records(path: Path) -> list[tuple[Any, Any, Any]]:
+    """Every ``(schema, channel, message)`` record of a ``run.mcap``, in file order, also from a
+    killed run.
 
     A run killed hard (SIGKILL, power loss) leaves a file with its chunks but without the
     summary, index and footer that ``mcap.reader.make_reader`` seeks to. The file is then read
@@ -71,14 +72,22 @@ def mcap_messages(path: Path) -> list[tuple[str, dict[str, Any]]]:
     from mcap.exceptions import EndOfFile
     from mcap.reader import NonSeekingReader
 
-    out: list[tuple[str, dict[str, Any]]] = []
+    out: list[tuple[Any, Any, Any]] = []
     with open(path, "rb") as f:
         try:
-            for _, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
-                out.append((channel.topic, json.loads(message.data)))
+            for record in NonSeekingReader(f).iter_messages(log_time_order=False):
+                out.append(record)
         except EndOfFile:
             pass  # the file ends inside a record: everything before it is kept
     return out
+
+
+def mcap_messages(path: Path) -> list[tuple[str, dict[str, Any]]]:
+    """Every JSON ``(topic, message)`` of a ``run.mcap`` (ticks, events, drone state, glove), in
+    file order, also from a killed run (:func:`mcap_records`); the protobuf-encoded Foxglove
+    messages are left out."""
+    return [(channel.topic, json.loads(message.data)) for _, channel, message in mcap_records(path)
+            if channel.message_encoding == "json"]
 
 
 def load_run(path: Path) -> RunData:

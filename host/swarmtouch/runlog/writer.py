@@ -8,7 +8,10 @@ Layout of ``runs/<stamp>-<name>/``:
 - ``events.jsonl``: phase changes, faults, patterns sent, glove events, one JSON object a line,
   flushed every event;
 - ``run.mcap``: the same ticks and events for Foxglove / PlotJuggler (JSON-encoded messages on
-  ``/swarmtouch/tick`` and ``/swarmtouch/event``): a chunk is written at least every
+  ``/swarmtouch/tick`` and ``/swarmtouch/event``), and, given a scene builder, Foxglove's
+  well-known messages for its 3D, Plot and Log panels (:mod:`swarmtouch.foxglove.scene`:
+  protobuf-encoded with the schemas of ``foxglove-sdk``), metadata ``config`` and ``versions``
+  and the config as an attachment ``config.toml``; a chunk is written at least every
   :data:`MCAP_FLUSH_S`, the summary and index on close (a killed run's file has its chunks but
   no index; :func:`swarmtouch.runlog.reader.mcap_messages` reads it);
 - ``summary.json``: written on close.
@@ -42,7 +45,7 @@ EVENT_TOPIC = "/swarmtouch/event"
 #: ticks (~60 kB for the demo's four drones): the per-chunk overhead (record headers and one
 #: message index) is under 1 % of that, and a hard kill loses at most this much.
 MCAP_FLUSH_S = 0.5
-_PACKAGES = ("swarmtouch", "numpy", "scipy", "cflib", "natnet", "digi-xbee", "pyserial", "mcap")
+_PACKAGES = ("swarmtouch", "numpy", "scipy", "cflib", "natnet", "digi-xbee", "pyserial", "mcap", "foxglove-sdk")
 
 
 def new_run_dir(root: Path, name: str) -> Path:
@@ -97,9 +100,18 @@ class RunLogWriter:
         The run's configuration, stored verbatim as ``config.toml``.
     clock_ns : callable, optional
         Wall-clock time for MCAP log times [ns since the epoch].
+    scene : SceneBuilder, optional
+        Adds the Foxglove channels (:mod:`swarmtouch.foxglove.scene`), built on the writer thread.
+
+    Attributes
+    ----------
+    live : object or None
+        Set to a :class:`swarmtouch.foxglove.live.LiveServer` to send every message written to
+        ``run.mcap`` also to Foxglove over WebSocket (from the writer thread).
     """
 
-    def __init__(self, path: Path, columns: Sequence[str], config_text: str, *, clock_ns=time.time_ns) -> None:
+    def __init__(self, path: Path, columns: Sequence[str], config_text: str, *, clock_ns=time.time_ns,
+                 scene: Any = None) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
         if len(set(self.columns)) != len(self.columns):
@@ -119,6 +131,14 @@ class RunLogWriter:
         event_schema = {"type": "object", "properties": {"t_s": {"type": "number"}, "kind": {"type": "string"}}}
         self._tick_channel = self._channel(TICK_TOPIC, "swarmtouch.Tick", tick_schema)
         self._event_channel = self._channel(EVENT_TOPIC, "swarmtouch.Event", event_schema)
+        self._scene = scene
+        self._topic_channels: dict[str, tuple] = {}
+        self.live: Any = None
+        self.scene_error: BaseException | None = None
+        if scene is not None:
+            now = self._clock_ns()
+            self._mcap.add_metadata("config", {"config.toml": config_text})
+            self._mcap.add_attachment(now, now, "config.toml", "application/toml", config_text.encode())
         self._sequence = 0
         self.ticks_written = 0
         self.events_written = 0
@@ -136,12 +156,36 @@ class RunLogWriter:
         self._sequence += 1
         self._mcap.add_message(channel, log_time_ns, json.dumps(record).encode(), log_time_ns, self._sequence)
 
-    def tick(self, values: Sequence[Any]) -> None:
-        """Queue one tick; ``values`` in the order of :attr:`columns` (never blocks on I/O)."""
+    def _publish_object(self, topic: str, log_time_ns: int, message: Any) -> None:
+        """Write a Foxglove message object (or a dict, as JSON) and hand it to the live server."""
+        known = self._topic_channels.get(topic)
+        if known is None:  # registered on first use: the schema lands just before its first message
+            if isinstance(message, dict):
+                from swarmtouch.foxglove.scene import json_schema
+
+                schema = (f"swarmtouch{topic.replace('/', '.')}", "jsonschema", json.dumps(json_schema(topic)).encode())
+            else:
+                sdk_schema = message.get_schema()
+                schema = (sdk_schema.name, sdk_schema.encoding, sdk_schema.data)
+            encoding = "json" if isinstance(message, dict) else schema[1]
+            schema_id = self._mcap.register_schema(*schema)
+            known = self._topic_channels[topic] = (self._mcap.register_channel(topic, encoding, schema_id), encoding, schema)
+        channel, encoding, schema = known
+        data = json.dumps(message).encode() if isinstance(message, dict) else message.encode()
+        self._sequence += 1
+        self._mcap.add_message(channel, log_time_ns, data, log_time_ns, self._sequence)
+        if self.live is not None:
+            self.live.log(topic, encoding, schema, data, log_time_ns)
+
+    def tick(self, values: Sequence[Any], extra: Any = None) -> None:
+        """Queue one tick; ``values`` in the order of :attr:`columns` (never blocks on I/O).
+
+        ``extra`` is the tick's :class:`~swarmtouch.foxglove.scene.TickExtra` (for the scene).
+        """
         if len(values) != len(self.columns):
             raise ValueError(f"tick has {len(values)} values for {len(self.columns)} columns")
         self._check()
-        self._queue.put(("tick", self._clock_ns(), values))
+        self._queue.put(("tick", self._clock_ns(), (values, extra)))
 
     def event(self, t_s: float, kind: str, **fields: Any) -> None:
         """Queue one event (``kind`` like ``"phase"``, ``"pattern"``, ``"fault"``)."""
@@ -176,12 +220,17 @@ class RunLogWriter:
             try:
                 for kind, stamp, item in batch:
                     if kind == "tick":
-                        self._ticks.writerow(item)
-                        self._publish(self._tick_channel, stamp, {c: _json_value(v) for c, v in zip(self.columns, item)})
+                        values, extra = item
+                        self._ticks.writerow(values)
+                        self._publish(self._tick_channel, stamp, {c: _json_value(v) for c, v in zip(self.columns, values)})
+                        if self._scene is not None and extra is not None:
+                            self._guarded(self._publish_scene, values, extra, stamp)
                         self.ticks_written += 1
                     elif kind == "event":
                         self._events_file.write(json.dumps(item) + "\n")
                         self._publish(self._event_channel, stamp, item)
+                        if self._scene is not None:
+                            self._guarded(self._publish_event_objects, stamp, item)
                         self.events_written += 1
                     elif kind == "stop":
                         stop = True
@@ -198,6 +247,27 @@ class RunLogWriter:
             if stop:
                 return
 
+    def _publish_scene(self, values: Sequence[Any], extra: Any, stamp: int) -> None:
+        for topic, message in self._scene.messages(values, extra, stamp):
+            self._publish_object(topic, stamp, message)
+
+    def _guarded(self, publish, *args) -> None:
+        """The Foxglove channels are extra: if they fail, they stop (one event says why), the log goes on."""
+        try:
+            publish(*args)
+        except Exception as exc:  # noqa: BLE001 - ticks.csv, events.jsonl and the tick channel matter more
+            self._scene = None
+            self.scene_error = exc
+            self._events_file.write(json.dumps({"kind": "fault", "text": f"Foxglove channels stopped: {exc!r}"}) + "\n")
+
+    def _publish_event_objects(self, stamp: int, record: Mapping[str, Any]) -> None:
+        from swarmtouch.foxglove.scene import GLOVE_TOPIC, LOG_TOPIC, glove_event_message, log_message
+
+        self._publish_object(LOG_TOPIC, stamp, log_message(record, stamp))
+        glove = glove_event_message(record)
+        if glove is not None:
+            self._publish_object(GLOVE_TOPIC, stamp, glove)
+
     def close(self, summary: Mapping[str, Any] | None = None) -> None:
         """Drain the queue, write ``summary.json`` and finalise the files (safe to call twice)."""
         if self._closed:
@@ -207,6 +277,9 @@ class RunLogWriter:
         self._thread.join()
         if summary is not None:
             (self.path / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+        if self._scene is not None:  # at the end: the drones' and the glove's firmware are in by now
+            found = json.loads((self.path / "versions.json").read_text())
+            self._mcap.add_metadata("versions", {k: v if isinstance(v, str) else json.dumps(v) for k, v in found.items()})
         self._mcap.finish()
         for f in (self._mcap_file, self._ticks_file, self._events_file):
             f.close()

@@ -64,7 +64,8 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", fligh
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
-             world_actions: Callable | None = None, flight: dict | None = None) -> tuple[RunResult, str]:
+             world_actions: Callable | None = None, flight: dict | None = None,
+             foxglove: tuple[str, int] | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -89,6 +90,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Progress lines.
     world_actions : callable, optional
         ``world_actions(runtime, world, phase)`` on every phase change (fault tests use it).
+    foxglove : (host, port), optional
+        Serve the flight live to Foxglove (``swarmtouch demo --foxglove``).
     flight : dict, optional
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
 
@@ -126,7 +129,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
             if world_actions is not None:
                 world_actions(runtime, world, phase)
 
-        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root)
+        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root, foxglove=foxglove)
         result = runtime.run()
     finally:
         stderr = world.close()

@@ -42,6 +42,7 @@ from swarmtouch import provenance
 from swarmtouch.controller import ControllerTick, FormationController
 from swarmtouch.hand_velocity import HandPose
 from swarmtouch.links.glove_patterns import pattern_name
+from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_for
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
 from swarmtouch.runtime.config import RuntimeConfig
@@ -148,12 +149,16 @@ class Runtime:
         Directory for the run directory (``config.log_dir`` by default).
     factories : dict, optional
         ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
+    foxglove : (host, port), optional
+        Serve the run live to Foxglove there (:mod:`swarmtouch.foxglove`).
     """
 
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
                  on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
-                 factories: dict[str, Callable] | None = None) -> None:
+                 factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None) -> None:
         self.config = config
+        self.foxglove = FoxglovePublisher(len(config.drones), live=foxglove)
+        self._emergency_by = "a second Ctrl-C"
         self.dry_run = dry_run
         self._console = console
         self._on_phase = on_phase
@@ -584,10 +589,26 @@ class Runtime:
         if self._interrupts == 1:
             self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
         elif self.swarm is not None:
+            self._say("\nCtrl-C again: emergency stop, motors cut")
+            self.emergency_stop()
+
+    def emergency_stop(self) -> None:
+        """Cut every motor now and end the run, as a second Ctrl-C does (callable from any thread)."""
+        if self.swarm is not None:
             self._emergency = True
             self._end(EndedBy.EMERGENCY_STOP)
-            self._say("\nCtrl-C again: emergency stop, motors cut")
             self.swarm.emergency_stop()
+
+    def _remote_command(self, command: str, origin: str) -> str:
+        """``land_all`` or ``emergency_stop`` from a remote panel, logged with its origin."""
+        self._event("command", command=command, origin=origin)
+        self._say(f"[{self._now():6.2f} s] {command} from {origin}")
+        if command == "emergency_stop":
+            self._emergency_by = origin
+            self.emergency_stop()
+            return "emergency stop: motors cut"
+        self.request_stop()
+        return "landing every drone"
 
     def request_stop(self) -> None:
         """Land and end the run, as the first Ctrl-C does (callable from any thread)."""
@@ -601,8 +622,16 @@ class Runtime:
         self._t0 = time.monotonic()
         run_dir = new_run_dir(self._run_root, cfg.name)
         try:
-            self.log = RunLogWriter(run_dir, record.columns(cfg.formation), cfg.text)
+            columns = record.columns(cfg.formation)
+            self.log = RunLogWriter(run_dir, columns, cfg.text, scene=scene_for(cfg, columns))
+            live = self.foxglove.start(self.log, on_land=lambda: self._remote_command("land_all", "foxglove"),
+                                       on_emergency_stop=lambda: self._remote_command("emergency_stop", "foxglove"))
+            if live:
+                self._say(live)
         except BaseException:
+            if self.log is not None:
+                self.log.close()
+            self.foxglove.close()
             shutil.rmtree(run_dir, ignore_errors=True)  # a run directory without a log helps nobody
             raise
         # Run times are seconds since this instant of CLOCK_MONOTONIC (shared by every process
@@ -627,7 +656,7 @@ class Runtime:
             self._enter(Phase.PREFLIGHT)
             self._loop(timer)
             if self._emergency:
-                self._fault("emergency stop: motors cut by a second Ctrl-C")
+                self._fault(f"emergency stop: motors cut by {self._emergency_by}")
         except Exception as exc:
             self._end(EndedBy.REFUSED if self._phase == Phase.PREFLIGHT else EndedBy.FAULT)
             self._fault(f"run stopped: {exc}", error=type(exc).__name__)
@@ -648,6 +677,7 @@ class Runtime:
             self._event("end", ended_by=self._ended_by.value if self._ended_by else None, completed=completed,
                         exit_code=int(code))
             self.log.flush()
+            self.foxglove.close()
             summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=completed,
                                 ended_by=self._ended_by.value if self._ended_by else None, exit_code=int(code))
             self.log.close(summary)
@@ -711,7 +741,8 @@ class Runtime:
                 drone_pos_m=self._drone_pos, goals_m=self._goals if flying else None,
                 controller=self._last_tick if self._phase == Phase.GUIDANCE else None,
                 pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
-            ), cfg.formation))
+            ), cfg.formation), self.foxglove.extra(self.swarm, self._drone_quat, self._hand_pose, self._obstacle_pos,
+                                                   self._link_lost))
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
                 next_status = start - self._t0 + cfg.loop.status_period_s
                 self._status_line()

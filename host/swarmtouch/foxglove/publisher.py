@@ -1,0 +1,88 @@
+"""What the runtime hands the Foxglove channels: the scene builder for its run, each tick's
+:class:`~swarmtouch.foxglove.scene.TickExtra`, and (with ``--foxglove``) the live server.
+
+The runtime calls :meth:`FoxglovePublisher.extra` once per tick: it copies a few small arrays
+(about 10 us at 4 drones, bench/bench_foxglove.py); every message is built and encoded on the
+run log's writer thread, never in the loop.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from swarmtouch.foxglove.scene import SceneBuilder, TickExtra
+
+#: Battery and link state are read from the swarm link every this many ticks (10 Hz at 80 Hz):
+#: cflib's telemetry arrives at 20 Hz by default, and each read takes a lock per drone.
+STATE_EVERY_TICKS = 8
+
+
+def scene_for(config: Any, columns: list[str]) -> SceneBuilder:
+    """The scene builder for a :class:`~swarmtouch.runtime.config.RuntimeConfig`."""
+    formation = config.formation
+    safety = config.controller.safety
+    return SceneBuilder(columns, formation.drones, [(link.child, link.parent) for link in formation.links],
+                        (safety.geofence_min_m, safety.geofence_max_m), config.obstacles)
+
+
+class FoxglovePublisher:
+    """Per-tick extras for the Foxglove channels, and the live server when asked for.
+
+    Parameters
+    ----------
+    n_drones : int
+    live : (host, port) or None
+        Serve the channels over WebSocket there (``swarmtouch run/demo --foxglove``).
+    """
+
+    def __init__(self, n_drones: int, live: tuple[str, int] | None = None) -> None:
+        self._n = n_drones
+        self._live_at = live
+        self._ticks = 0
+        self._vbat = [math.nan] * n_drones
+        self._link = ["unknown"] * n_drones
+        self.server = None
+
+    def start(self, log: Any, *, on_land: Callable[[], str], on_emergency_stop: Callable[[], str]) -> str | None:
+        """Start the live server (if asked for) and feed it from ``log``'s writer thread; returns
+        the line telling the user where to connect (None without a server)."""
+        if self._live_at is None:
+            return None
+        from swarmtouch.foxglove.live import LiveServer
+
+        host, port = self._live_at
+        self.server = LiveServer(host, port, on_land=on_land, on_emergency_stop=on_emergency_stop)
+        log.live = self.server
+        return f"  Foxglove: Open connection -> ws://{host}:{self.server.port} (services /land_all, /emergency_stop)"
+
+    def extra(self, swarm: Any, drone_quat: np.ndarray, hand_pose: Any, obstacle_pos: dict,
+              link_lost: np.ndarray) -> TickExtra:
+        """This tick's extras (copies: the loop goes on changing its arrays)."""
+        if self._ticks % STATE_EVERY_TICKS == 0 and swarm is not None:
+            self._read_swarm(swarm, link_lost)
+        self._ticks += 1
+        quat = getattr(hand_pose, "quat_xyzw", None) if hand_pose is not None else None
+        return TickExtra(drone_quat.tolist(), None if quat is None else tuple(quat), dict(obstacle_pos),
+                         tuple(self._link), tuple(self._vbat))
+
+    def _read_swarm(self, swarm: Any, link_lost: np.ndarray) -> None:
+        telemetry = getattr(swarm, "telemetry", None)
+        if callable(telemetry):
+            for i, sample in telemetry().items():
+                if 0 <= i < self._n:
+                    self._vbat[i] = sample.vbat_v
+        drones = getattr(swarm, "drones", None) or []
+        for d in drones:
+            i = getattr(d, "index", None)
+            if i is not None and 0 <= i < self._n:
+                self._link[i] = str(getattr(d, "phase", "unknown"))
+        for i in np.flatnonzero(link_lost).tolist():
+            self._link[i] = "lost"
+
+    def close(self) -> None:
+        if self.server is not None:
+            self.server.close()
+            self.server = None

@@ -1,0 +1,241 @@
+"""Foxglove's well-known messages for one tick of a run: a pure builder, no threads, no I/O.
+
+:class:`SceneBuilder` turns a tick record (the row of :mod:`swarmtouch.runtime.record`) plus a
+:class:`TickExtra` (what the row does not hold: orientations, moving obstacles, link state,
+batteries) into ``(topic, message)`` pairs of ``foxglove-sdk`` message objects:
+
+- ``/tf`` ``foxglove.FrameTransforms``: ``world`` -> each drone, ``hand``, each obstacle;
+- ``/scene`` ``foxglove.SceneUpdate``: entities with stable ids (``drone/<name>``,
+  ``goal/<name>``, ``links``, ``hand``, ``geofence``, ``obstacle/<name>``) so Foxglove
+  interpolates between frames;
+- ``/goals`` and ``/drones/measured`` ``foxglove.PosesInFrame``;
+- ``/drones/state`` (JSON): battery voltage and link state per drone;
+- ``/glove`` (JSON): the pattern sent this tick (only on ticks that sent one).
+
+Events become ``foxglove.Log`` on ``/log`` (:func:`log_message`). The same objects go to
+``run.mcap`` (encoded, by :mod:`swarmtouch.runlog.writer`) and to a live WebSocket server.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+from foxglove import messages as fm
+
+WORLD = "world"
+TF_TOPIC = "/tf"
+SCENE_TOPIC = "/scene"
+GOALS_TOPIC = "/goals"
+MEASURED_TOPIC = "/drones/measured"
+DRONE_STATE_TOPIC = "/drones/state"
+GLOVE_TOPIC = "/glove"
+LOG_TOPIC = "/log"
+#: A link this far from rest (|x_imp|) is drawn fully red [m]; green at rest.
+STRETCH_FULL_M = 0.15
+DRONE_DIAMETER_M = 0.1
+#: The hand's velocity arrow: this long per m/s [s].
+ARROW_S = 0.4
+
+#: JSON schemas of SwarmTouch's own channels (Foxglove shows their fields in Plot and Raw Messages).
+DRONE_STATE_SCHEMA = {"type": "object", "properties": {"t_s": {"type": "number"}, "drones": {
+    "type": "object", "additionalProperties": {"type": "object", "properties": {
+        "vbat_v": {"type": ["number", "null"]}, "link": {"type": "string"}, "tracked": {"type": "boolean"}}}}}}
+GLOVE_SCHEMA = {"type": "object", "properties": {"t_s": {"type": "number"}, "pattern_sent": {"type": "string"},
+                                                 "event": {"type": "string"}, "pattern": {"type": "string"},
+                                                 "glove_uptime_ms": {"type": "integer"}}}
+
+_LEVELS = {"fault": fm.LogLevel.Warning, "close_slow": fm.LogLevel.Warning, "glove_supply_low": fm.LogLevel.Warning,
+           "mocap_silence": fm.LogLevel.Warning}
+
+
+@dataclass
+class TickExtra:
+    """What one tick knew beyond its row (copied by the loop, read by the writer thread).
+
+    Attributes
+    ----------
+    drone_quat_xyzw : sequence of 4-tuples
+        Each drone's measured orientation.
+    hand_quat_xyzw : 4-tuple or None
+    obstacle_pos_m : dict
+        Moving obstacles' measured positions by mocap body.
+    link : sequence of str
+        Each drone's link state (``ok``, ``lost``, ``landed``...).
+    vbat_v : sequence of float
+        Each drone's battery voltage (NaN until telemetry arrives or where there is none).
+    """
+
+    drone_quat_xyzw: Sequence[Sequence[float]]
+    hand_quat_xyzw: Sequence[float] | None = None
+    obstacle_pos_m: Mapping[str, Sequence[float]] = field(default_factory=dict)
+    link: Sequence[str] = ()
+    vbat_v: Sequence[float] = ()
+
+
+def _stamp(ns: int) -> fm.Timestamp:
+    return fm.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _finite(*values: Any) -> bool:
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+def _quat(q: Sequence[float] | None) -> fm.Quaternion:
+    if q is None or not _finite(*q):
+        return fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    return fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
+
+
+def _pose(p: Sequence[float], q: Sequence[float] | None = None) -> fm.Pose:
+    return fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]), orientation=_quat(q))
+
+
+def stretch_color(stretch_m: float) -> fm.Color:
+    """Green at rest to red at :data:`STRETCH_FULL_M` of impedance displacement."""
+    k = min(1.0, max(0.0, stretch_m / STRETCH_FULL_M)) if math.isfinite(stretch_m) else 0.0
+    return fm.Color(r=k, g=1.0 - k, b=0.1, a=1.0)
+
+
+def log_message(record: Mapping[str, Any], stamp_ns: int) -> fm.Log:
+    """One events.jsonl line as a ``foxglove.Log`` (faults and warnings at level Warning)."""
+    kind = str(record.get("kind", ""))
+    rest = {k: v for k, v in record.items() if k not in ("t_s", "kind")}
+    text = rest.pop("text", None)
+    message = f"{kind}: {text}" if text else kind
+    if rest:
+        message += " " + json.dumps(rest, default=str)
+    return fm.Log(timestamp=_stamp(stamp_ns), level=_LEVELS.get(kind, fm.LogLevel.Info), message=message,
+                  name="swarmtouch")
+
+
+def glove_event_message(record: Mapping[str, Any]) -> dict | None:
+    """The glove channel's message for a ``glove_event`` event (what the firmware reports playing)."""
+    if record.get("kind") != "glove_event":
+        return None
+    return {k: record[k] for k in ("t_s", "event", "pattern", "glove_uptime_ms") if k in record}
+
+
+class SceneBuilder:
+    """Builds a tick's Foxglove messages from its row.
+
+    Parameters
+    ----------
+    columns : sequence of str
+        The tick columns (:func:`swarmtouch.runtime.record.columns`).
+    drones : sequence of str
+        Drone names in formation order.
+    links : sequence of (child, parent)
+        The impedance links.
+    geofence_m : (min xyz, max xyz)
+    obstacles : sequence of ObstacleSpec-like
+        ``name``, ``radius_m``, ``center_m`` (xy or None), ``body`` (mocap body or None), ``height_m``.
+    """
+
+    def __init__(self, columns: Sequence[str], drones: Sequence[str], links: Sequence[tuple[str, str]],
+                 geofence_m: tuple[Sequence[float], Sequence[float]], obstacles: Sequence[Any] = ()) -> None:
+        index = {c: i for i, c in enumerate(columns)}
+        xyz = lambda stem: tuple(index[f"{stem}_{a}_m"] for a in "xyz")  # noqa: E731
+        self.drones = tuple(drones)
+        self._t = index["t_s"]
+        self._hand = xyz("hand")
+        self._hand_v = tuple(index[f"hand_v{a}_mps"] for a in "xyz")
+        self._pattern = index["pattern"]
+        self._pos = [xyz(f"pos_{d}") for d in self.drones]
+        self._goal = [xyz(f"goal_{d}") for d in self.drones]
+        slot = {d: i for i, d in enumerate(self.drones)}
+        self._links = [(slot.get(c), slot.get(p), xyz(f"imp_{c}_{p}")) for c, p in links]  # None: the hand
+        lo, hi = geofence_m
+        self._geofence = fm.CubePrimitive(
+            pose=_pose([(a + b) / 2 for a, b in zip(lo, hi)]),
+            size=fm.Vector3(x=hi[0] - lo[0], y=hi[1] - lo[1], z=hi[2] - lo[2]), color=fm.Color(r=0.3, g=0.5, b=1.0, a=0.08))
+        self._obstacles = list(obstacles)
+
+    def messages(self, row: Sequence[Any], extra: TickExtra, stamp_ns: int) -> list[tuple[str, Any]]:
+        """The tick's ``(topic, message)`` pairs (JSON channels as dicts)."""
+        ts = _stamp(stamp_ns)
+        pick = lambda cols: [row[i] if row[i] is not None else math.nan for i in cols]  # noqa: E731
+        pos = [pick(c) for c in self._pos]
+        goals = [pick(c) for c in self._goal]
+        hand = pick(self._hand)
+        transforms, entities = [], []
+        for name, p, g, q in zip(self.drones, pos, goals, extra.drone_quat_xyzw):
+            if _finite(*p):
+                transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=name,
+                                                    translation=fm.Vector3(x=p[0], y=p[1], z=p[2]), rotation=_quat(q)))
+            entities.append(fm.SceneEntity(  # always sent (an empty one while untracked): one per drone per tick
+                timestamp=ts, frame_id=WORLD, id=f"drone/{name}",
+                spheres=[fm.SpherePrimitive(pose=_pose(p, q), size=fm.Vector3(x=DRONE_DIAMETER_M, y=DRONE_DIAMETER_M, z=0.03),
+                                            color=fm.Color(r=0.1, g=0.4, b=1.0, a=1.0))] if _finite(*p) else [],
+                texts=[fm.TextPrimitive(pose=_pose([p[0], p[1], p[2] + 0.08]), billboard=True, font_size=14.0,
+                                        scale_invariant=True, color=fm.Color(r=1, g=1, b=1, a=1), text=name)]
+                if _finite(*p) else []))
+            entities.append(fm.SceneEntity(
+                timestamp=ts, frame_id=WORLD, id=f"goal/{name}",
+                spheres=[fm.SpherePrimitive(pose=_pose(g), size=fm.Vector3(x=0.05, y=0.05, z=0.05),
+                                            color=fm.Color(r=1.0, g=0.8, b=0.1, a=0.7))] if _finite(*g) else []))
+        lines = []
+        for child, parent, imp in self._links:
+            a = hand if child is None else pos[child]
+            b = hand if parent is None else pos[parent]
+            if _finite(*a, *b):
+                stretch = math.sqrt(sum(v * v for v in pick(imp)))
+                lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
+                                              points=[fm.Point3(x=a[0], y=a[1], z=a[2]), fm.Point3(x=b[0], y=b[1], z=b[2])],
+                                              color=stretch_color(stretch)))
+        entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id="links", lines=lines))
+        hand_entity = fm.SceneEntity(timestamp=ts, frame_id=WORLD, id="hand")
+        if _finite(*hand):
+            transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id="hand",
+                                                translation=fm.Vector3(x=hand[0], y=hand[1], z=hand[2]),
+                                                rotation=_quat(extra.hand_quat_xyzw)))
+            v = pick(self._hand_v)
+            arrows = []
+            speed = math.sqrt(sum(c * c for c in v)) if _finite(*v) else 0.0
+            if speed > 1e-3:
+                # An arrow points along its pose's +x: the rotation taking +x onto v (half-way vector).
+                ux, uy, uz = (c / speed for c in v)
+                qx, qy, qz, qw = 0.0, -uz, uy, 1.0 + ux
+                norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+                quat = (qx / norm, qy / norm, qz / norm, qw / norm) if norm > 1e-9 else (0.0, 0.0, 1.0, 0.0)
+                arrows.append(fm.ArrowPrimitive(pose=_pose(hand, quat), shaft_length=speed * ARROW_S, shaft_diameter=0.015,
+                                                head_length=0.05, head_diameter=0.04, color=fm.Color(r=1.0, g=0.3, b=0.8, a=1.0)))
+            hand_entity = fm.SceneEntity(
+                timestamp=ts, frame_id=WORLD, id="hand", arrows=arrows,
+                cubes=[fm.CubePrimitive(pose=_pose(hand, extra.hand_quat_xyzw), size=fm.Vector3(x=0.1, y=0.06, z=0.02),
+                                        color=fm.Color(r=1.0, g=0.3, b=0.8, a=1.0))])
+        entities.append(hand_entity)
+        entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id="geofence", cubes=[self._geofence]))
+        for obstacle in self._obstacles:
+            centre = extra.obstacle_pos_m.get(obstacle.body) if obstacle.body else None
+            xy = (centre[0], centre[1]) if centre is not None else obstacle.center_m
+            if xy is None:
+                continue
+            height = obstacle.height_m or 2.0
+            transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=f"obstacle/{obstacle.name}",
+                                                translation=fm.Vector3(x=xy[0], y=xy[1], z=0.0), rotation=_quat(None)))
+            entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id=f"obstacle/{obstacle.name}", cylinders=[
+                fm.CylinderPrimitive(pose=_pose([xy[0], xy[1], height / 2]),
+                                     size=fm.Vector3(x=2 * obstacle.radius_m, y=2 * obstacle.radius_m, z=height),
+                                     bottom_scale=1.0, top_scale=1.0, color=fm.Color(r=0.8, g=0.2, b=0.2, a=0.5))]))
+        out: list[tuple[str, Any]] = [
+            (TF_TOPIC, fm.FrameTransforms(transforms=transforms)),
+            (SCENE_TOPIC, fm.SceneUpdate(entities=entities)),
+            (GOALS_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=[_pose(g) for g in goals if _finite(*g)])),
+            (MEASURED_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD,
+                                             poses=[_pose(p, q) for p, q in zip(pos, extra.drone_quat_xyzw) if _finite(*p)])),
+            (DRONE_STATE_TOPIC, {"t_s": row[self._t], "drones": {
+                name: {"vbat_v": (v if _finite(v) else None) if k < len(extra.vbat_v) else None,
+                       "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": _finite(*pos[k])}
+                for k, (name, v) in enumerate(zip(self.drones, list(extra.vbat_v) + [math.nan] * len(self.drones)))}}),
+        ]
+        if row[self._pattern]:
+            out.append((GLOVE_TOPIC, {"t_s": row[self._t], "pattern_sent": row[self._pattern]}))
+        return out
+
+
+def json_schema(topic: str) -> dict:
+    """The JSON schema of SwarmTouch's own JSON channel ``topic``."""
+    return {DRONE_STATE_TOPIC: DRONE_STATE_SCHEMA, GLOVE_TOPIC: GLOVE_SCHEMA}[topic]
