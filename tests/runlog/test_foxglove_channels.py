@@ -67,6 +67,8 @@ def test_every_tick_has_transforms_scene_entities_poses_and_state(tmp_path):
     assert by_topic["/drones/state"][0]["drones"]["cf1"]["vbat_v"] == 3.9
     assert by_topic["/drones/state"][0]["drones"]["cf3"]["vbat_v"] is None
     assert [m["pattern_sent"] for m in by_topic["/glove"]] == ["stretch"]
+    assert by_topic["/formation"][-1]["hand_speed_mps"] is None  # no controller tick: no estimate
+    assert set(by_topic["/formation"][-1]["link_stretch_m"]) == {f"{l.child}_{l.parent}" for l in FORMATION.links}
     assert any("something" in m.message for m in by_topic["/log"])
     assert metadata["config"] == {"config.toml": 'name = "fox"\n'}
     assert "swarmtouch" in metadata["versions"]

@@ -195,7 +195,7 @@ def check_foxglove_channels(path: Path, ticks: int, config: dict) -> dict[str, l
     measured poses and drone state per tick (within 2 %: the loop and the writer are one thread
     apart), every drone in every SceneUpdate, every message decodable."""
     messages = foxglove_messages(path)
-    for topic in ("/scene", "/tf", "/goals", "/drones/measured", "/drones/state"):
+    for topic in ("/scene", "/tf", "/goals", "/drones/measured", "/drones/state", "/formation"):
         got = len(messages.get(topic, []))
         assert abs(got - ticks) <= max(2, 0.02 * ticks), f"{topic}: {got} messages for {ticks} ticks"
     drones = [d["name"] if isinstance(d, dict) else d for d in config.get("drones", [])] or list(DRONES)

@@ -10,7 +10,7 @@ from runtime_testkit import DRONES, check_run_files
 
 SCHEMAS = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate", "/goals": "foxglove.PosesInFrame",
            "/drones/measured": "foxglove.PosesInFrame", "/log": "foxglove.Log",
-           "/drones/state": "swarmtouch.drones.state", "/glove": "swarmtouch.glove",
+           "/drones/state": "swarmtouch.drones.state", "/glove": "swarmtouch.glove", "/formation": "swarmtouch.formation",
            "/swarmtouch/tick": "swarmtouch.Tick", "/swarmtouch/event": "swarmtouch.Event"}
 
 
@@ -47,3 +47,6 @@ def test_the_scene_follows_the_flight_and_the_log_holds_every_event(nominal_demo
     state = messages["/drones/state"][-1]["drones"]
     assert set(state) == set(DRONES) and all(s["link"] != "unknown" for s in state.values())
     assert any(m.get("pattern_sent") for m in messages["/glove"])
+    speeds = [m["hand_speed_mps"] for m in messages["/formation"] if m["hand_speed_mps"] is not None]
+    assert max(speeds) > 0.5  # the sweep
+    assert any(m["deviation_pct"] is not None and m["link_stretch_m"]["cf1_hand"] for m in messages["/formation"])

@@ -10,6 +10,8 @@ batteries) into ``(topic, message)`` pairs of ``foxglove-sdk`` message objects:
   interpolates between frames;
 - ``/goals`` and ``/drones/measured`` ``foxglove.PosesInFrame``;
 - ``/drones/state`` (JSON): battery voltage and link state per drone;
+- ``/formation`` (JSON): the stretch (deviation from nominal, each link's impedance
+  displacement) and the hand's speed, for the Plot panel;
 - ``/glove`` (JSON): the pattern sent this tick (only on ticks that sent one).
 
 Events become ``foxglove.Log`` on ``/log`` (:func:`log_message`). The same objects go to
@@ -32,6 +34,7 @@ GOALS_TOPIC = "/goals"
 MEASURED_TOPIC = "/drones/measured"
 DRONE_STATE_TOPIC = "/drones/state"
 GLOVE_TOPIC = "/glove"
+FORMATION_TOPIC = "/formation"
 LOG_TOPIC = "/log"
 #: A link this far from rest (|x_imp|) is drawn fully red [m]; green at rest.
 STRETCH_FULL_M = 0.15
@@ -43,6 +46,9 @@ ARROW_S = 0.4
 DRONE_STATE_SCHEMA = {"type": "object", "properties": {"t_s": {"type": "number"}, "drones": {
     "type": "object", "additionalProperties": {"type": "object", "properties": {
         "vbat_v": {"type": ["number", "null"]}, "link": {"type": "string"}, "tracked": {"type": "boolean"}}}}}}
+FORMATION_SCHEMA = {"type": "object", "properties": {
+    "t_s": {"type": "number"}, "deviation_pct": {"type": ["number", "null"]}, "hand_speed_mps": {"type": ["number", "null"]},
+    "link_stretch_m": {"type": "object", "additionalProperties": {"type": ["number", "null"]}}}}
 GLOVE_SCHEMA = {"type": "object", "properties": {"t_s": {"type": "number"}, "pattern_sent": {"type": "string"},
                                                  "event": {"type": "string"}, "pattern": {"type": "string"},
                                                  "glove_uptime_ms": {"type": "integer"}}}
@@ -143,6 +149,8 @@ class SceneBuilder:
         self._hand = xyz("hand")
         self._hand_v = tuple(index[f"hand_v{a}_mps"] for a in "xyz")
         self._pattern = index["pattern"]
+        self._deviation = index["deviation_pct"]
+        self._link_names = [f"{c}_{p}" for c, p in links]
         self._pos = [xyz(f"pos_{d}") for d in self.drones]
         self._goal = [xyz(f"goal_{d}") for d in self.drones]
         slot = {d: i for i, d in enumerate(self.drones)}
@@ -176,24 +184,26 @@ class SceneBuilder:
                 timestamp=ts, frame_id=WORLD, id=f"goal/{name}",
                 spheres=[fm.SpherePrimitive(pose=_pose(g), size=fm.Vector3(x=0.05, y=0.05, z=0.05),
                                             color=fm.Color(r=1.0, g=0.8, b=0.1, a=0.7))] if _finite(*g) else []))
-        lines = []
+        lines, stretches = [], []
         for child, parent, imp in self._links:
+            d = pick(imp)
+            stretch = math.sqrt(sum(v * v for v in d)) if _finite(*d) else None
+            stretches.append(stretch)
             a = hand if child is None else pos[child]
             b = hand if parent is None else pos[parent]
             if _finite(*a, *b):
-                stretch = math.sqrt(sum(v * v for v in pick(imp)))
                 lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
                                               points=[fm.Point3(x=a[0], y=a[1], z=a[2]), fm.Point3(x=b[0], y=b[1], z=b[2])],
-                                              color=stretch_color(stretch)))
+                                              color=stretch_color(stretch if stretch is not None else math.nan)))
         entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id="links", lines=lines))
         hand_entity = fm.SceneEntity(timestamp=ts, frame_id=WORLD, id="hand")
+        v = pick(self._hand_v)
+        speed = math.sqrt(sum(c * c for c in v)) if _finite(*v) else 0.0
         if _finite(*hand):
             transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id="hand",
                                                 translation=fm.Vector3(x=hand[0], y=hand[1], z=hand[2]),
                                                 rotation=_quat(extra.hand_quat_xyzw)))
-            v = pick(self._hand_v)
             arrows = []
-            speed = math.sqrt(sum(c * c for c in v)) if _finite(*v) else 0.0
             if speed > 1e-3:
                 # An arrow points along its pose's +x: the rotation taking +x onto v (half-way vector).
                 ux, uy, uz = (c / speed for c in v)
@@ -231,6 +241,11 @@ class SceneBuilder:
                        "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": _finite(*pos[k])}
                 for k, (name, v) in enumerate(zip(self.drones, list(extra.vbat_v) + [math.nan] * len(self.drones)))}}),
         ]
+        deviation = row[self._deviation]
+        out.append((FORMATION_TOPIC, {"t_s": row[self._t], "deviation_pct": deviation if _finite(deviation) else None,
+                                      "hand_speed_mps": round(speed, 4) if _finite(*v) else None,
+                                      "link_stretch_m": {n: (round(x, 5) if x is not None else None)
+                                                         for n, x in zip(self._link_names, stretches)}}))
         if row[self._pattern]:
             out.append((GLOVE_TOPIC, {"t_s": row[self._t], "pattern_sent": row[self._pattern]}))
         return out
@@ -238,4 +253,4 @@ class SceneBuilder:
 
 def json_schema(topic: str) -> dict:
     """The JSON schema of SwarmTouch's own JSON channel ``topic``."""
-    return {DRONE_STATE_TOPIC: DRONE_STATE_SCHEMA, GLOVE_TOPIC: GLOVE_SCHEMA}[topic]
+    return {DRONE_STATE_TOPIC: DRONE_STATE_SCHEMA, GLOVE_TOPIC: GLOVE_SCHEMA, FORMATION_TOPIC: FORMATION_SCHEMA}[topic]
