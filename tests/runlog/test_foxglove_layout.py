@@ -1,4 +1,5 @@
-"""The shipped Foxglove layout names only channels and services SwarmTouch provides."""
+"""The shipped Foxglove layout names only channels and services SwarmTouch provides; the live
+server refuses a taken port with one clear line."""
 
 from __future__ import annotations
 
@@ -31,3 +32,16 @@ def test_every_topic_the_layout_reads_is_written():
     read = set(config["3D!swarmtouch"]["topics"]) | {config["RosOut!log"]["topicToRender"]}
     read |= {p["value"].split(".")[0] for i, c in config.items() if i.startswith("Plot") for p in c["paths"]}
     assert read <= TOPICS, read - TOPICS
+
+
+def test_a_taken_port_is_one_clear_config_error():
+    import pytest
+
+    from swarmtouch.paramsets import ConfigError
+
+    first = live.LiveServer("127.0.0.1", 0, on_land=lambda: "", on_emergency_stop=lambda: "")
+    try:
+        with pytest.raises(ConfigError, match=rf"--foxglove: cannot serve on 127.0.0.1:{first.port} .*give another port"):
+            live.LiveServer("127.0.0.1", first.port, on_land=lambda: "", on_emergency_stop=lambda: "")
+    finally:
+        first.close()

@@ -11,6 +11,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -43,6 +44,24 @@ def _json_until(ws, predicate, timeout_s: float = 60.0) -> dict:
             if predicate(message):
                 return message
     raise AssertionError("no such message from the server")
+
+
+def call_service(ws, service_id: int, call_id: int, timeout_s: float = 30.0) -> dict:
+    """Call a service with an empty JSON request (Foxglove's binary ServiceCallRequest); its reply."""
+    encoding = b"json"
+    ws.send(struct.pack("<BIII", 0x02, service_id, call_id, len(encoding)) + encoding + b"{}")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        frame = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+        if isinstance(frame, bytes) and frame[0] == 0x03:
+            got_service, got_call, n = struct.unpack_from("<III", frame, 1)
+            assert (got_service, got_call) == (service_id, call_id)
+            return json.loads(frame[13 + n:])
+        assert not (isinstance(frame, str) and json.loads(frame).get("op") == "serviceCallFailure"), frame
+
+
+def services_of(ws) -> dict[str, dict]:
+    return {s["name"]: s for s in _json_until(ws, lambda m: m.get("op") == "advertiseServices")["services"]}
 
 
 def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
@@ -80,17 +99,7 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
             rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
             assert 0.7 * TICK_HZ < rate_hz < 1.3 * TICK_HZ, f"/scene at {rate_hz:.1f} Hz"
             ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": [7]}))
-            encoding = b"json"
-            ws.send(struct.pack("<BIII", 0x02, by_name["/land_all"]["id"], 1, len(encoding)) + encoding + b"{}")
-            deadline = time.monotonic() + 30
-            while True:
-                frame = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
-                if isinstance(frame, bytes) and frame[0] == 0x03:
-                    service_id, call_id, n = struct.unpack_from("<III", frame, 1)
-                    reply = json.loads(frame[13 + n:])
-                    break
-                assert not (isinstance(frame, str) and json.loads(frame).get("op") == "serviceCallFailure"), frame
-            assert (service_id, call_id) == (by_name["/land_all"]["id"], 1)
+            reply = call_service(ws, by_name["/land_all"]["id"], call_id=1)
             assert reply["ok"] and "landing" in reply["message"]
         process.wait(timeout=90)
     finally:
@@ -113,3 +122,34 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
     for drone in DRONES:
         z = truth[f"{drone}_z_m"]
         assert np.nanmax(z) > 0.5 and z[-1] < 0.05, f"{drone} did not fly and land ({z[-1]:.2f} m at the end)"
+
+
+def test_the_emergency_stop_service_cuts_the_motors(tmp_path):
+    from runtime_testkit import demo
+    from swarmtouch.runtime.outcome import ExitCode
+    from swarmtouch.runtime.runner import Phase
+
+    replies = []
+
+    def stop_from_foxglove(runtime, world, phase):
+        if phase != Phase.GUIDANCE:
+            return
+
+        def client():
+            time.sleep(1.0)
+            with connect(f"ws://127.0.0.1:{runtime.foxglove.server.port}", subprotocols=[SUBPROTOCOL],
+                         open_timeout=30, max_size=None) as ws:
+                replies.append(call_service(ws, services_of(ws)["/emergency_stop"]["id"], call_id=3))
+
+        threading.Thread(target=client, daemon=True).start()
+
+    run = demo(tmp_path, guidance_s=20.0, actions=stop_from_foxglove, foxglove=("127.0.0.1", 0))
+    assert replies and replies[0]["ok"] and "motors cut" in replies[0]["message"]
+    assert run.result.exit_code == ExitCode.EMERGENCY_STOP
+    commands = run.run.events_of("command")
+    assert [(e["command"], e["origin"]) for e in commands] == [("emergency_stop", "foxglove")]
+    assert any("motors cut by foxglove" in f for f in run.summary()["faults"])
+    assert run.summary()["guidance_s"] < 10.0
+    for drone in DRONES:  # cut in the air: the world saw each fall, none flew on
+        z = run.truth_z(drone)
+        assert z[-1] < 0.05, f"{drone} still at {z[-1]:.2f} m"

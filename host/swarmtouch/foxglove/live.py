@@ -43,9 +43,16 @@ class LiveServer:
         self._channels: dict[str, Channel] = {}
         self._lock = threading.Lock()
         services = [self._service(LAND_SERVICE, on_land), self._service(EMERGENCY_SERVICE, on_emergency_stop)]
-        self._server = foxglove.start_server(name="SwarmTouch", host=host, port=port, context=self._context,
-                                             services=services, capabilities=[foxglove.Capability.Services],
-                                             supported_encodings=["json"])
+        try:
+            self._server = foxglove.start_server(name="SwarmTouch", host=host, port=port, context=self._context,
+                                                 services=services, capabilities=[foxglove.Capability.Services],
+                                                 supported_encodings=["json"])
+        except RuntimeError as exc:  # foxglove.FoxgloveError: the port is taken, the address is not ours
+            from swarmtouch.paramsets import ConfigError
+
+            raise ConfigError(f"--foxglove: cannot serve on {host}:{port} ({exc}); give another port "
+                              f"(--foxglove {port + 1 if port else DEFAULT_PORT + 1}, or 0 for any free one) "
+                              "or a local address (--foxglove-host)") from None
         self.port = self._server.port
 
     @staticmethod
