@@ -4,6 +4,8 @@ attachment (runtime_testkit.check_run_files checks the channels of every fault-m
 
 from __future__ import annotations
 
+import json
+
 from mcap.reader import make_reader
 
 from runtime_testkit import DRONES, check_run_files
@@ -25,7 +27,9 @@ def test_the_demo_run_mcap_has_foxglove_channels_metadata_and_the_config(nominal
         attachments = {a.name: a.data for a in reader.iter_attachments()}
     assert topics == SCHEMAS
     config_text = (run_dir / "config.toml").read_text()
-    assert metadata["config"] == {"config.toml": config_text}
+    assert metadata["config"]["config.toml"] == config_text
+    resolved = json.loads(metadata["config"]["resolved.json"])
+    assert resolved["loop"]["rate_hz"] == 80.0 and resolved["loop"]["hand_lost_hold_s"] > 0 and [d["name"] for d in resolved["drones"]] == list(DRONES)
     assert "drones" in metadata["versions"] and "foxglove-sdk" in metadata["versions"]
     assert attachments == {"config.toml": config_text.encode()}
 

@@ -8,6 +8,8 @@ run log's writer thread, never in the loop.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from typing import Any, Callable
 
@@ -26,6 +28,12 @@ def scene_for(config: Any, columns: list[str]) -> SceneBuilder:
     safety = config.controller.safety
     return SceneBuilder(columns, formation.drones, [(link.child, link.parent) for link in formation.links],
                         (safety.geofence_min_m, safety.geofence_max_m), config.obstacles)
+
+
+def resolved_config(config: Any) -> str:
+    """The config as the run uses it, every default filled in (JSON; its TOML text left out)."""
+    resolved = {k: v for k, v in dataclasses.asdict(config).items() if k != "text"}
+    return json.dumps(resolved, default=str, indent=1)
 
 
 class FoxglovePublisher:

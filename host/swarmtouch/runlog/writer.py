@@ -102,6 +102,8 @@ class RunLogWriter:
         Wall-clock time for MCAP log times [ns since the epoch].
     scene : SceneBuilder, optional
         Adds the Foxglove channels (:mod:`swarmtouch.foxglove.scene`), built on the writer thread.
+    resolved_config : str, optional
+        The config with every default filled in (JSON), for the ``config`` metadata record.
 
     Attributes
     ----------
@@ -111,7 +113,7 @@ class RunLogWriter:
     """
 
     def __init__(self, path: Path, columns: Sequence[str], config_text: str, *, clock_ns=time.time_ns,
-                 scene: Any = None) -> None:
+                 scene: Any = None, resolved_config: str | None = None) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
         if len(set(self.columns)) != len(self.columns):
@@ -137,7 +139,8 @@ class RunLogWriter:
         self.scene_error: BaseException | None = None
         if scene is not None:
             now = self._clock_ns()
-            self._mcap.add_metadata("config", {"config.toml": config_text})
+            resolved = {"resolved.json": resolved_config} if resolved_config is not None else {}
+            self._mcap.add_metadata("config", {"config.toml": config_text, **resolved})
             self._mcap.add_attachment(now, now, "config.toml", "application/toml", config_text.encode())
         self._sequence = 0
         self.ticks_written = 0

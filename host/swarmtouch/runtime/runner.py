@@ -42,7 +42,7 @@ from swarmtouch import provenance
 from swarmtouch.controller import ControllerTick, FormationController
 from swarmtouch.hand_velocity import HandPose
 from swarmtouch.links.glove_patterns import pattern_name
-from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_for
+from swarmtouch.foxglove.publisher import FoxglovePublisher, resolved_config, scene_for
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
 from swarmtouch.runtime.config import RuntimeConfig
@@ -623,7 +623,8 @@ class Runtime:
         run_dir = new_run_dir(self._run_root, cfg.name)
         try:
             columns = record.columns(cfg.formation)
-            self.log = RunLogWriter(run_dir, columns, cfg.text, scene=scene_for(cfg, columns))
+            self.log = RunLogWriter(run_dir, columns, cfg.text, scene=scene_for(cfg, columns),
+                                    resolved_config=resolved_config(cfg))
             live = self.foxglove.start(self.log, on_land=lambda: self._remote_command("land_all", "foxglove"),
                                        on_emergency_stop=lambda: self._remote_command("emergency_stop", "foxglove"))
             if live:
