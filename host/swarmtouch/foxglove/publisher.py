@@ -2,7 +2,8 @@
 :class:`~swarmtouch.foxglove.scene.TickExtra`, and (with ``--foxglove``) the live server.
 
 The runtime calls :meth:`FoxglovePublisher.extra` once per tick: it copies a few small arrays
-(about 10 us at 4 drones, bench/bench_foxglove.py); every message is built and encoded on the
+(at 4 drones +1 us median, +0.02 ms p99 over queueing the tick alone: bench/bench_foxglove.py);
+every message is built and encoded on the
 run log's writer thread, never in the loop.
 """
 
@@ -63,6 +64,7 @@ class FoxglovePublisher:
 
         host, port = self._live_at
         self.server = LiveServer(host, port, on_land=on_land, on_emergency_stop=on_emergency_stop)
+        self._log = log
         log.live = self.server
         return f"  Foxglove: Open connection -> ws://{host}:{self.server.port} (services /land_all, /emergency_stop)"
 
@@ -91,6 +93,8 @@ class FoxglovePublisher:
             self._link[i] = "lost"
 
     def close(self) -> None:
+        """Stop the live server (the run log goes on writing run.mcap alone)."""
         if self.server is not None:
+            self._log.live = None
             self.server.close()
             self.server = None

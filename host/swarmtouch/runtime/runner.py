@@ -603,6 +603,9 @@ class Runtime:
         """``land_all`` or ``emergency_stop`` from a remote panel, logged with its origin."""
         self._event("command", command=command, origin=origin)
         self._say(f"[{self._now():6.2f} s] {command} from {origin}")
+        if self.swarm is None:
+            self.request_stop()  # the run ends before taking off
+            return "no drone connected yet: the run stops before take-off"
         if command == "emergency_stop":
             self._emergency_by = origin
             self.emergency_stop()
