@@ -87,3 +87,33 @@ def test_a_failing_scene_stops_the_foxglove_channels_and_not_the_log(tmp_path):
     events = [json.loads(line) for line in (log.path / "events.jsonl").read_text().splitlines()]
     assert events[0]["kind"] == "fault" and "Foxglove channels stopped" in events[0]["text"]
     assert sum(1 for topic, _ in mcap_messages(log.path / "run.mcap") if topic == "/swarmtouch/tick") == 2
+
+
+def _decoded(message):
+    """A foxglove-sdk message read back through its protobuf schema, as a reader would."""
+    from mcap.records import Schema
+
+    schema = message.get_schema()
+    decode = DecoderFactory().decoder_for("protobuf", Schema(id=1, name=schema.name, encoding=schema.encoding,
+                                                             data=schema.data))
+    return decode(message.encode())
+
+
+def test_obstacles_are_cylinders_where_the_config_or_the_mocap_puts_them():
+    from swarmtouch.obstacle_field import ObstacleSpec
+
+    columns = record.columns(FORMATION)
+    fixed = ObstacleSpec(name="pole", radius_m=0.2, center_m=(1.0, 0.5), height_m=1.8)
+    moving = ObstacleSpec(name="box", radius_m=0.3, body="box_body")
+    scene = SceneBuilder(columns, FORMATION.drones, [(link.child, link.parent) for link in FORMATION.links],
+                         ((-2.0, -2.0, 0.0), (2.0, 2.0, 2.5)), [fixed, moving])
+    quat = [[0.0, 0.0, 0.0, 1.0]] * FORMATION.n_drones
+    unseen = {t: _decoded(m) for t, m in scene.messages(_row(0), TickExtra(quat), 0) if not isinstance(m, dict)}
+    seen = {t: _decoded(m) for t, m in scene.messages(_row(1), TickExtra(quat, obstacle_pos_m={"box_body": (-1.0, 0.2, 0.4)}), 1)
+            if not isinstance(m, dict)}
+    cylinders = lambda update: {e.id: e.cylinders[0] for e in update.entities if e.cylinders}  # noqa: E731
+    assert set(cylinders(unseen["/scene"])) == {"obstacle/pole"}  # the moving one is not seen yet
+    pole, box = cylinders(seen["/scene"])["obstacle/pole"], cylinders(seen["/scene"])["obstacle/box"]
+    assert (pole.pose.position.x, pole.pose.position.y, pole.size.x, pole.size.z) == (1.0, 0.5, 0.4, 1.8)
+    assert (box.pose.position.x, box.pose.position.y) == (-1.0, 0.2) and box.size.x == 0.6
+    assert "obstacle/box" in {t.child_frame_id for t in seen["/tf"].transforms}
