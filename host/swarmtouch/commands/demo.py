@@ -27,7 +27,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
+    add_console_options(parser)
     parser.set_defaults(func=run)
+
+
+def add_console_options(parser: argparse.ArgumentParser) -> None:
+    """``--console [PORT]`` and ``--console-host`` (shared with ``swarmtouch run``)."""
+    parser.add_argument("--console", nargs="?", type=int, const=8080, default=None, metavar="PORT",
+                        help="serve the operator console on http://127.0.0.1:PORT/ (default port 8080)")
+    parser.add_argument("--console-host", default="127.0.0.1",
+                        help="address the console listens on (not loopback: a token is printed and required)")
 
 
 def usage_problem(args: argparse.Namespace) -> str | None:
@@ -38,6 +47,9 @@ def usage_problem(args: argparse.Namespace) -> str | None:
     from swarmtouch.runtime.config import LoopParams
 
     # The same rules as the config keys these options become.
+    problem = console_problem(args)
+    if problem:
+        return problem
     checks = (("--guidance", args.guidance, field_range(LoopParams, "guidance_s")),
               ("--peak-speed", args.peak_speed, field_range(SyntheticConfig, "peak_speed_mps")))
     for option, value, rule in checks:
@@ -46,6 +58,20 @@ def usage_problem(args: argparse.Namespace) -> str | None:
     if args.hand not in HAND_PROFILES and not Path(args.hand).exists():
         return (f"--hand {args.hand!r}: neither a hand profile ({', '.join(HAND_PROFILES)}) nor an existing file; "
                 "give one of those or the path of a recorded hand CSV, flight folder or ROS bag")
+    return None
+
+
+def console_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with ``--console``/``--console-host`` (the message), or None."""
+    if args.console is not None and not 0 <= args.console <= 65535:
+        return f"--console {args.console}: a TCP port is 0..65535 (0 picks a free one); e.g. --console 8080"
+    import ipaddress
+
+    if args.console_host != "localhost":
+        try:
+            ipaddress.ip_address(args.console_host)
+        except ValueError:
+            return f"--console-host {args.console_host!r}: give an IP address (127.0.0.1, 0.0.0.0, ::1)"
     return None
 
 
@@ -79,8 +105,12 @@ def run(args: argparse.Namespace) -> int:
     print("swarmtouch demo: simulated swarm + fake Motive + glove emulator, flown through cflib, natnet "
           "and digi-xbee\n")
     hand = f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand
-    result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
-                         glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles)
+    from swarmtouch.console.session import open_console
+
+    with open_console(args.console, args.console_host) as console_server:
+        result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
+                             glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles,
+                             console_server=console_server)
     print()
     print(describe(result.summary))
     if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):

@@ -15,6 +15,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--config", type=Path, required=True, help="runtime config (see swarmtouch/configs/paper_lab.toml)")
     parser.add_argument("--dry-run", action="store_true", help="connect and run the preflight, but do not take off")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the figures at the end")
+    from swarmtouch.commands.demo import add_console_options
+
+    add_console_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -23,14 +26,23 @@ def run(args: argparse.Namespace) -> int:
     from swarmtouch.runtime.config import load_runtime_config
     from swarmtouch.runtime.runner import Runtime
     from swarmtouch.runtime.summary import describe
+    from swarmtouch.commands.demo import console_problem
+    from swarmtouch.console import session
 
+    problem = console_problem(args)
+    if problem:
+        print(f"swarmtouch run: {problem}", file=sys.stderr)
+        return ExitCode.USAGE
     try:
         config = load_runtime_config(args.config)
         check_output_dir(config.log_dir, "run.log_dir")
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return ExitCode.REFUSED
-    result = Runtime(config, dry_run=args.dry_run).run()
+    with session.open_console(args.console, args.console_host) as console_server:
+        runtime = Runtime(config, dry_run=args.dry_run, publishers=session.publishers(console_server))
+        session.attach(console_server, runtime)
+        result = runtime.run()
     print(describe(result.summary))
     if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
         print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")

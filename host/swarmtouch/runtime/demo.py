@@ -64,7 +64,8 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", fligh
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
-             world_actions: Callable | None = None, flight: dict | None = None) -> tuple[RunResult, str]:
+             world_actions: Callable | None = None, flight: dict | None = None,
+             console_server=None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -91,6 +92,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         ``world_actions(runtime, world, phase)`` on every phase change (fault tests use it).
     flight : dict, optional
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
+    console_server : swarmtouch.console.server.ConsoleServer, optional
+        A running operator console to feed and take commands from.
 
     Returns
     -------
@@ -126,7 +129,11 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
             if world_actions is not None:
                 world_actions(runtime, world, phase)
 
-        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root)
+        from swarmtouch.console import session
+
+        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root,
+                          publishers=session.publishers(console_server))
+        session.attach(console_server, runtime)
         result = runtime.run()
     finally:
         stderr = world.close()

@@ -148,11 +148,15 @@ class Runtime:
         Directory for the run directory (``config.log_dir`` by default).
     factories : dict, optional
         ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
+    publishers : sequence, optional
+        Objects whose ``publish(runtime, t_s)`` the loop calls once per tick, after the tick's
+        log row (and once more with ``force=True`` when the loop ends); each must return at
+        once (the console's drops to <= 20 Hz and never waits).
     """
 
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
                  on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
-                 factories: dict[str, Callable] | None = None) -> None:
+                 factories: dict[str, Callable] | None = None, publishers: tuple = ()) -> None:
         self.config = config
         self.dry_run = dry_run
         self._console = console
@@ -162,6 +166,9 @@ class Runtime:
         self._notes: collections.deque[_Note] = collections.deque()
         self._interrupts = 0
         self._interrupt_signal = "request_stop"
+        self._stop_origin = "terminal"  # who asked to land (terminal keys, console, api)
+        self._emergency_origin = "terminal"
+        self._publishers = tuple(publishers)
         self._phase = Phase.PREFLIGHT
         self._phase_started_s = 0.0
         self._t0 = 0.0
@@ -458,7 +465,8 @@ class Runtime:
         cfg, now = self.config, self._now()
         in_phase = now - self._phase_started_s
         if self._interrupts and self._phase not in (Phase.LANDING, Phase.DONE):
-            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, phase=self._phase.value)
+            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, origin=self._stop_origin,
+                        phase=self._phase.value)
             self._end(EndedBy.INTERRUPT)
             self._land()
             return ""
@@ -584,14 +592,32 @@ class Runtime:
         if self._interrupts == 1:
             self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
         elif self.swarm is not None:
-            self._emergency = True
-            self._end(EndedBy.EMERGENCY_STOP)
             self._say("\nCtrl-C again: emergency stop, motors cut")
-            self.swarm.emergency_stop()
+            self.emergency_stop()
 
-    def request_stop(self) -> None:
-        """Land and end the run, as the first Ctrl-C does (callable from any thread)."""
+    def request_stop(self, origin: str = "terminal") -> None:
+        """Land and end the run, as the first Ctrl-C does (callable from any thread).
+
+        ``origin`` (``terminal``, ``console``...) goes into the ``stop_requested`` event.
+        """
+        if not self._interrupts:
+            self._stop_origin = origin
         self._interrupts = max(self._interrupts, 1)
+
+    def emergency_stop(self, origin: str = "terminal") -> bool:
+        """Cut every drone's motors now, as the second Ctrl-C does (callable from any thread).
+
+        Returns False when there is no swarm to stop yet; the loop then ends, and the run records
+        a fault naming ``origin``.
+        """
+        if self.swarm is None:
+            return False
+        if not self._emergency:
+            self._emergency_origin = origin
+        self._emergency = True
+        self._end(EndedBy.EMERGENCY_STOP)
+        self.swarm.emergency_stop()
+        return True
 
     # ------------------------------------------------------------------ the loop
 
@@ -627,7 +653,8 @@ class Runtime:
             self._enter(Phase.PREFLIGHT)
             self._loop(timer)
             if self._emergency:
-                self._fault("emergency stop: motors cut by a second Ctrl-C")
+                by = "a second Ctrl-C" if self._emergency_origin == "terminal" else f"the {self._emergency_origin}"
+                self._fault(f"emergency stop: motors cut by {by}", origin=self._emergency_origin)
         except Exception as exc:
             self._end(EndedBy.REFUSED if self._phase == Phase.PREFLIGHT else EndedBy.FAULT)
             self._fault(f"run stopped: {exc}", error=type(exc).__name__)
@@ -638,6 +665,8 @@ class Runtime:
                 except Exception:
                     pass
         finally:
+            for publisher in self._publishers:  # the run's last state, e.g. the drones down
+                publisher.publish(self, self._now(), force=True)
             sys.setswitchinterval(switch_interval)
             gc.unfreeze()
             self._close()
@@ -712,6 +741,8 @@ class Runtime:
                 controller=self._last_tick if self._phase == Phase.GUIDANCE else None,
                 pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
             ), cfg.formation))
+            for publisher in self._publishers:
+                publisher.publish(self, start - self._t0)
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
                 next_status = start - self._t0 + cfg.loop.status_period_s
                 self._status_line()

@@ -1,0 +1,90 @@
+"""From the 80 Hz loop to the console server: at most 20 snapshots a second, never waiting.
+
+The runtime calls :meth:`ConsolePublisher.publish` once per tick on its loop thread. Most ticks
+it returns at once (rate limit); otherwise it builds a snapshot (plain data, ~0.1 ms) and puts
+it in a one-slot mailbox that drops the older one: the server thread takes the newest whenever
+it can, so a slow or absent browser never holds the loop.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any, Callable
+
+from swarmtouch.console import snapshot
+
+#: Highest snapshot rate [Hz] (issue 13): smooth enough to watch, 1/4 of the loop's ticks.
+MAX_RATE_HZ = 20.0
+
+
+class LatestSlot:
+    """A one-item queue: :meth:`put` replaces what is there (counting the drop), :meth:`take` empties it.
+
+    Parameters
+    ----------
+    on_put : callable, optional
+        Called (from the putting thread) after each put; the server uses it to wake its loop.
+    """
+
+    def __init__(self, on_put: Callable[[], None] | None = None) -> None:
+        self._lock = threading.Lock()
+        self._item: Any = None
+        self.on_put = on_put
+        self.put_count = 0
+        self.dropped = 0
+
+    def put(self, item: Any) -> None:
+        with self._lock:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = item
+            self.put_count += 1
+        if self.on_put is not None:
+            self.on_put()
+
+    def take(self) -> Any:
+        """The newest item (or None), leaving the slot empty."""
+        with self._lock:
+            item, self._item = self._item, None
+            return item
+
+
+class ConsolePublisher:
+    """The runtime's per-tick hook that feeds the console.
+
+    Parameters
+    ----------
+    slot : LatestSlot
+        Where snapshots go (the server's).
+    rate_hz : float
+        Highest snapshot rate.
+    clock : callable
+        Wall-clock source stamped on each snapshot for the latency bench (``time.time``).
+    """
+
+    def __init__(self, slot: LatestSlot, rate_hz: float = MAX_RATE_HZ, clock: Callable[[], float] | None = None) -> None:
+        import time
+
+        self.slot = slot
+        self.period_s = 1.0 / rate_hz
+        self._clock = clock or time.time
+        self._next_s = -1.0
+        self.layout: dict[str, Any] | None = None
+        self.errors = 0
+
+    def publish(self, runtime: Any, now_s: float, *, force: bool = False) -> None:
+        """Offer the runtime's state at run time ``now_s`` [s]; returns at once between snapshots."""
+        if not force and now_s < self._next_s:
+            return
+        # 5 % slack, so every 4th tick of an 80 Hz loop (50 ms, a little early or late) sends: 20 Hz, not 16.
+        self._next_s = now_s + 0.95 * self.period_s
+        try:
+            if self.layout is None:
+                self.layout = snapshot.static_layout(runtime)
+            snap = snapshot.build(runtime, now_s)
+        except Exception as exc:  # the console must never stop a flight: it shows the error instead
+            self.errors += 1
+            snap = {"type": "error", "t_s": round(now_s, 3), "text": f"console snapshot failed: {exc!r}"}
+        snap["layout"] = self.layout
+        snap["sent_unix_s"] = self._clock()
+        self.slot.put(snap)

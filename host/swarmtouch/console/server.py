@@ -1,0 +1,246 @@
+"""The console's web server: aiohttp on its own thread and event loop, never touching the loop thread.
+
+``GET /`` is the page (``static/``, shipped in the package), ``GET /ws`` a WebSocket that
+streams the newest snapshot to each browser (each client has its own one-slot mailbox, so a
+slow tab drops snapshots instead of delaying the others) and takes commands::
+
+    {"cmd": "land", "token": "..."}                       -> the runtime's request_stop(origin)
+    {"cmd": "estop", "guard": "confirmed", "token": "..."} -> the runtime's emergency_stop(origin)
+
+Off loopback a token is required on the WebSocket (``?token=``) and on every command. A
+WebSocket whose browser ``Origin`` is not this server is refused, so a web page elsewhere
+cannot drive the swarm through the operator's browser.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import ipaddress
+import json
+import secrets
+import threading
+from importlib import resources
+from typing import Any, Callable
+from urllib.parse import urlsplit
+
+from aiohttp import WSMsgType, web
+
+from swarmtouch.console.publisher import LatestSlot
+from swarmtouch.paramsets import ConfigError
+
+#: Command names the page sends, and what the runtime calls them.
+COMMANDS = ("land", "estop")
+
+#: How long :meth:`ConsoleServer.start` waits for the socket to be bound [s].
+START_TIMEOUT_S = 10.0
+
+
+class ConsoleError(ConfigError):
+    """The console cannot start (port taken, bad host); the message says what to do (exit 1, one line)."""
+
+
+def is_loopback(host: str) -> bool:
+    """True for 127.0.0.0/8, ::1 and ``localhost``."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def new_token() -> str:
+    """A fresh random token (128 bits, URL-safe)."""
+    return secrets.token_urlsafe(16)
+
+
+class _Client:
+    def __init__(self, ws: web.WebSocketResponse) -> None:
+        self.ws = ws
+        self.wake = asyncio.Event()
+        self.sent = 0
+
+
+class ConsoleServer:
+    """The console's server thread.
+
+    Parameters
+    ----------
+    host : str
+        Address to bind (``127.0.0.1`` by default; anything else needs ``token``).
+    port : int
+        TCP port; 0 picks a free one (see :attr:`port` after :meth:`start`).
+    token : str, optional
+        Required on the WebSocket and every command; must be given when ``host`` is not loopback.
+    on_command : callable, optional
+        ``on_command(name, origin) -> str`` runs a command (``"land"``, ``"estop"``) and says
+        what happened; set it (or :attr:`on_command`) once the runtime exists.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, token: str | None = None,
+                 on_command: Callable[[str, str], str] | None = None) -> None:
+        if not is_loopback(host) and not token:
+            raise ConsoleError(f"--console-host {host}: not loopback, so the console needs a token")
+        self.host, self.port, self.token = host, port, token
+        self.on_command = on_command
+        self.slot = LatestSlot(on_put=self._wake_threadsafe)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._runner: web.AppRunner | None = None
+        self._clients: set[_Client] = set()
+        self._latest_text: str | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.commands_seen: list[dict[str, Any]] = []
+
+    # ------------------------------------------------------------------ thread side
+
+    @property
+    def url(self) -> str:
+        """The page's address (with the token, if there is one)."""
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
+
+    def start(self) -> "ConsoleServer":
+        """Bind and serve on a daemon thread; returns once the port is bound (raises ConsoleError if not)."""
+        self._thread = threading.Thread(target=self._main, name="console-server", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(START_TIMEOUT_S):
+            raise ConsoleError(f"console server did not start in {START_TIMEOUT_S} s")
+        if self._error is not None:
+            raise ConsoleError(f"console cannot listen on {self.host}:{self.port} ({self._error}); "
+                               "give another port with --console PORT") from None
+        return self
+
+    def stop(self) -> None:
+        """Close every WebSocket and the socket, and end the thread."""
+        loop = self._loop
+        if loop is not None and self._thread is not None and self._thread.is_alive():
+            asyncio.run_coroutine_threadsafe(self._shutdown(), loop)
+            self._thread.join(5.0)
+
+    def __enter__(self) -> "ConsoleServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _main(self) -> None:
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        try:
+            loop.run_until_complete(self._serve())
+        except BaseException as exc:  # reported by start()
+            self._error = exc
+            self._ready.set()
+            loop.close()
+            return
+        self._loop = loop
+        self._ready.set()
+        try:
+            loop.run_forever()
+        finally:
+            loop.close()
+
+    async def _serve(self) -> None:
+        app = web.Application()
+        app.router.add_get("/", self._index)
+        app.router.add_get("/ws", self._websocket)
+        app.router.add_static("/static/", str(resources.files("swarmtouch.console") / "static"))
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.host, self.port)
+        await site.start()
+        self.port = self._runner.addresses[0][1]
+
+    async def _shutdown(self) -> None:
+        for client in list(self._clients):
+            await client.ws.close()
+        if self._runner is not None:
+            await self._runner.cleanup()
+        asyncio.get_running_loop().stop()
+
+    def _wake_threadsafe(self) -> None:
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(self._fan_out)
+            except RuntimeError:  # closing
+                pass
+
+    def _fan_out(self) -> None:
+        snap = self.slot.take()
+        if snap is None:
+            return
+        self._latest_text = json.dumps(snap, separators=(",", ":"))
+        for client in self._clients:
+            client.wake.set()
+
+    # ------------------------------------------------------------------ HTTP
+
+    async def _index(self, request: web.Request) -> web.StreamResponse:
+        return web.FileResponse(resources.files("swarmtouch.console") / "static" / "index.html",
+                                headers={"Cache-Control": "no-store"})
+
+    def _token_ok(self, given: Any) -> bool:
+        if not self.token:
+            return True
+        return isinstance(given, str) and hmac.compare_digest(given.encode(), self.token.encode())
+
+    def _origin_ok(self, request: web.Request) -> bool:
+        origin = request.headers.get("Origin")
+        if origin is None:  # not a browser (a script on this machine): the token still applies
+            return True
+        return urlsplit(origin).netloc == request.host
+
+    async def _websocket(self, request: web.Request) -> web.StreamResponse:
+        if not self._origin_ok(request):
+            return web.Response(status=403, text="console: WebSocket from another site refused\n")
+        if not self._token_ok(request.query.get("token")):
+            return web.Response(status=403, text="console: missing or wrong token (open the URL printed at start)\n")
+        ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
+        await ws.prepare(request)
+        client = _Client(ws)
+        self._clients.add(client)
+        if self._latest_text is not None:
+            client.wake.set()
+        sender = asyncio.create_task(self._send_loop(client))
+        try:
+            async for msg in ws:
+                if msg.type == WSMsgType.TEXT:
+                    await ws.send_str(json.dumps(self._command(msg.data, request.remote or "?")))
+        finally:
+            self._clients.discard(client)
+            sender.cancel()
+        return ws
+
+    async def _send_loop(self, client: _Client) -> None:
+        while not client.ws.closed:
+            await client.wake.wait()
+            client.wake.clear()
+            if self._latest_text is not None:
+                try:
+                    await client.ws.send_str(self._latest_text)
+                except (ConnectionError, RuntimeError):
+                    return
+                client.sent += 1
+
+    def _command(self, text: str, remote: str) -> dict[str, Any]:
+        """Check and run one command; the reply says what happened (``ok`` false with the reason if refused)."""
+        try:
+            message = json.loads(text)
+            name = message["cmd"]
+        except (ValueError, TypeError, KeyError):
+            return {"type": "reply", "ok": False, "text": "not a command: send {\"cmd\": \"land\"} or {\"cmd\": \"estop\", ...}"}
+        reply = {"type": "reply", "cmd": name, "id": message.get("id")}
+        if not self._token_ok(message.get("token")):
+            return {**reply, "ok": False, "text": "wrong or missing token: command refused"}
+        if name not in COMMANDS:
+            return {**reply, "ok": False, "text": f"unknown command {name!r}: use one of {', '.join(COMMANDS)}"}
+        if name == "estop" and message.get("guard") not in ("confirmed", "held"):
+            return {**reply, "ok": False, "text": "emergency stop needs its guard: confirm, or hold the button for 1 s"}
+        self.commands_seen.append({"cmd": name, "remote": remote, "guard": message.get("guard")})
+        if self.on_command is None:
+            return {**reply, "ok": False, "text": "no run yet: nothing to stop"}
+        return {**reply, "ok": True, "text": self.on_command(name, "console")}
