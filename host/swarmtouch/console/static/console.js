@@ -139,7 +139,7 @@
 
   // ------------------------------------------------------------------ glove
   const FINGERS = [  // right hand, palm down, seen from above: thumb .. little
-    { name: "thumb", x: 22, y: 92, w: 16, h: 44, rot: -40 },
+    { name: "thumb", x: 30, y: 84, w: 17, h: 46, rot: -48 },
     { name: "index", x: 50, y: 20, w: 17, h: 62, rot: -6 },
     { name: "middle", x: 74, y: 10, w: 17, h: 70, rot: 0 },
     { name: "ring", x: 98, y: 18, w: 16, h: 64, rot: 6 },

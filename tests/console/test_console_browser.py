@@ -1,0 +1,102 @@
+"""The operator console in a real browser (Debian's Chromium) during a real demo flight.
+
+One flight (a demo costs ~40 s of CPU): the page shows four drones that move, a second tab works
+at the same time, Emergency stop does nothing without its guard, and Land all lands the
+simulated swarm through the runtime's stop path, recorded with origin = console.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from PIL import Image
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support import expected_conditions
+from selenium.webdriver.support.ui import WebDriverWait
+
+from console_browser_kit import DemoWithConsole, chromium, drone_marks, wait_for
+
+
+def _phase(driver) -> str:
+    return driver.find_element(By.ID, "phase").get_attribute("data-phase")
+
+
+def _received(driver) -> int:
+    return driver.execute_script("return window.swarmtouchConsole.stats.received")
+
+
+def test_console_shows_the_flight_and_land_all_lands_it(tmp_path):
+    demo = DemoWithConsole(tmp_path / "runs", guidance_s=60.0)
+    driver = None
+    try:
+        assert demo.url.startswith("http://127.0.0.1:")
+        driver = chromium(tmp_path / "profile")
+        driver.set_page_load_timeout(30)
+        driver.get(demo.url)
+        wait_for(lambda: _phase(driver) == "guidance", 120, "the guidance phase on the page")
+        time.sleep(1.0)
+        before = drone_marks(driver)
+        assert [d["name"] for d in before] == ["cf1", "cf2", "cf3", "cf4"]
+        assert all(d["pos_m"] and d["pos_m"][2] > 0.2 for d in before), before
+        moved = [0.0] * 4
+
+        def every_drone_moved() -> bool:
+            for k, (a, b) in enumerate(zip(drone_marks(driver), before)):
+                moved[k] = max(moved[k], float(np.hypot(a["x"] - b["x"], a["y"] - b["y"])))
+            return min(moved) > 5.0
+
+        wait_for(every_drone_moved, 15, "every drone to move on the page (the sweep)")
+        shot = tmp_path / "console.png"
+        driver.save_screenshot(str(shot))
+        image = np.asarray(Image.open(shot).convert("RGB"), float)
+        assert image.shape[0] > 500 and image.std() > 20 and len(np.unique(image.reshape(-1, 3), axis=0)) > 50
+        assert driver.execute_script("return document.querySelectorAll('#glove .fingertip').length") == 5
+        assert int(driver.find_element(By.ID, "chart").get_attribute("data-points")) > 10
+        rows = driver.find_elements(By.CSS_SELECTOR, "#drones tbody tr")
+        assert len(rows) == 4 and all(" V" in r.text and "up" in r.text for r in rows), [r.text for r in rows]
+
+        # A second tab at the same time: both keep receiving.
+        first = driver.current_window_handle
+        driver.switch_to.new_window("tab")
+        driver.get(demo.url)
+        wait_for(lambda: len([d for d in drone_marks(driver) if d["pos_m"]]) == 4, 20, "four drones in tab 2")
+        second_count = _received(driver)
+        driver.switch_to.window(first)
+        first_count = _received(driver)
+        time.sleep(1.0)
+        assert _received(driver) > first_count + 5
+        driver.switch_to.window(driver.window_handles[1])
+        assert _received(driver) > second_count + 5
+        driver.switch_to.window(first)
+
+        # Emergency stop without its guard: a click asks; cancelling leaves the swarm flying.
+        driver.find_element(By.ID, "estop").click()
+        alert = WebDriverWait(driver, 5).until(expected_conditions.alert_is_present())
+        assert "EMERGENCY STOP" in alert.text
+        alert.dismiss()
+        # A command without the guard is refused by the server too.
+        driver.execute_script("window.swarmtouchConsole.ws.send(JSON.stringify({cmd: 'estop'}))")
+        wait_for(lambda: "guard" in driver.find_element(By.ID, "message").text, 5, "the refusal")
+        time.sleep(0.5)
+        assert _phase(driver) == "guidance"
+
+        driver.find_element(By.ID, "land").click()
+        wait_for(lambda: _phase(driver) in ("landing", "done"), 5, "landing on the page")
+        code = demo.wait(60)
+    finally:
+        if driver is not None:
+            driver.quit()
+        demo.close()
+    output = "".join(demo.lines)
+    assert code == 130, output  # INTERRUPTED: stopped on request, every drone landed
+    events = demo.events()
+    stops = [e for e in events if e["kind"] == "stop_requested"]
+    assert stops and stops[0]["origin"] == "console", stops
+    assert not [e for e in events if e["kind"] == "fault" and "emergency" in e.get("text", "")]
+    truth = np.genfromtxt(demo.run_dir() / "world_truth.csv", delimiter=",", names=True)
+    t_stop = stops[0]["t_s"]
+    z = np.column_stack([truth[f"cf{i}_z_m"] for i in range(1, 5)])
+    down = np.flatnonzero((truth["t_s"] > t_stop) & np.all(z < 0.05, axis=1))
+    assert down.size, "the swarm never came below 5 cm"
+    assert truth["t_s"][down[0]] - t_stop <= 5.0, f"landed {truth['t_s'][down[0]] - t_stop:.2f} s after Land all"
