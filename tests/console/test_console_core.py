@@ -52,18 +52,18 @@ class _FakeSnapshots(ConsolePublisher):
     def publish(self, runtime, now_s, *, force=False):
         import swarmtouch.console.snapshot as snapshot
 
-        real = snapshot.build
-        snapshot.build = lambda rt, t: {"t_s": t}
+        real = snapshot.capture
+        snapshot.capture = lambda rt, t: type("C", (), {"t_s": t, "render": lambda self: {"t_s": t}})()
         try:
             super().publish(runtime, now_s, force=force)
         finally:
-            snapshot.build = real
+            snapshot.capture = real
 
 
 def test_publisher_sends_at_most_20_per_second_from_80_hz_ticks():
     slot = LatestSlot()
     sent = []
-    slot.on_put = lambda: sent.append(slot.take()["t_s"])
+    slot.on_put = lambda: sent.append(slot.take().render()["t_s"])
     pub = _FakeSnapshots(slot)
     for k in range(800):  # 10 s of 80 Hz ticks
         pub.publish(None, k / 80.0)

@@ -1,9 +1,9 @@
 """From the 80 Hz loop to the console server: at most 20 snapshots a second, never waiting.
 
 The runtime calls :meth:`ConsolePublisher.publish` once per tick on its loop thread. Most ticks
-it returns at once (rate limit); otherwise it builds a snapshot (plain data, ~0.1 ms) and puts
-it in a one-slot mailbox that drops the older one: the server thread takes the newest whenever
-it can, so a slow or absent browser never holds the loop.
+it returns at once (rate limit); otherwise it copies the tick's state (:func:`snapshot.capture`)
+into a one-slot mailbox that drops the older one: the server thread takes the newest whenever
+it can and formats it there, so a slow or absent browser never holds the loop.
 """
 
 from __future__ import annotations
@@ -49,6 +49,25 @@ class LatestSlot:
             return item
 
 
+class Outgoing:
+    """A captured tick on its way to the server thread, which calls :meth:`render`."""
+
+    __slots__ = ("capture", "layout", "sent_unix_s")
+
+    def __init__(self, capture: snapshot.Capture, layout: dict[str, Any], sent_unix_s: float) -> None:
+        self.capture, self.layout, self.sent_unix_s = capture, layout, sent_unix_s
+
+    def render(self) -> dict[str, Any]:
+        """The snapshot with the layout and the wall-clock time it left the loop (for the latency bench)."""
+        try:
+            snap = self.capture.render()
+        except Exception as exc:  # a link torn down mid-render: show it, do not kill the server
+            snap = {"type": "error", "t_s": round(self.capture.t_s, 3), "text": f"console snapshot failed: {exc!r}"}
+        snap["layout"] = self.layout
+        snap["sent_unix_s"] = self.sent_unix_s
+        return snap
+
+
 class ConsolePublisher:
     """The runtime's per-tick hook that feeds the console.
 
@@ -81,10 +100,8 @@ class ConsolePublisher:
         try:
             if self.layout is None:
                 self.layout = snapshot.static_layout(runtime)
-            snap = snapshot.build(runtime, now_s)
+            item = Outgoing(snapshot.capture(runtime, now_s), self.layout, self._clock())
         except Exception as exc:  # the console must never stop a flight: it shows the error instead
             self.errors += 1
-            snap = {"type": "error", "t_s": round(now_s, 3), "text": f"console snapshot failed: {exc!r}"}
-        snap["layout"] = self.layout
-        snap["sent_unix_s"] = self._clock()
-        self.slot.put(snap)
+            item = {"type": "error", "t_s": round(now_s, 3), "text": f"console snapshot failed: {exc!r}"}
+        self.slot.put(item)

@@ -32,6 +32,11 @@ from swarmtouch.paramsets import ConfigError
 #: Command names the page sends, and what the runtime calls them.
 COMMANDS = ("land", "estop")
 
+#: How often the server thread looks in the snapshot slot [s]. Polled rather than woken: a wake-up
+#: from the loop thread is a syscall there (the self-pipe), which gives up the GIL and cost the
+#: loop 1-4 ms per snapshot to win it back (bench/bench_console.py: publish p99 3.0 ms woken).
+POLL_S = 0.01
+
 #: How long :meth:`ConsoleServer.start` waits for the socket to be bound [s].
 START_TIMEOUT_S = 10.0
 
@@ -84,7 +89,7 @@ class ConsoleServer:
             raise ConsoleError(f"--console-host {host}: not loopback, so the console needs a token")
         self.host, self.port, self.token = host, port, token
         self.on_command = on_command
-        self.slot = LatestSlot(on_put=self._wake_threadsafe)
+        self.slot = LatestSlot()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._runner: web.AppRunner | None = None
@@ -153,26 +158,27 @@ class ConsoleServer:
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
         self.port = self._runner.addresses[0][1]
+        self._poller = asyncio.get_running_loop().create_task(self._poll())
 
     async def _shutdown(self) -> None:
+        self._poller.cancel()
         for client in list(self._clients):
             await client.ws.close()
         if self._runner is not None:
             await self._runner.cleanup()
         asyncio.get_running_loop().stop()
 
-    def _wake_threadsafe(self) -> None:
-        loop = self._loop
-        if loop is not None and not loop.is_closed():
-            try:
-                loop.call_soon_threadsafe(self._fan_out)
-            except RuntimeError:  # closing
-                pass
+    async def _poll(self) -> None:
+        while True:
+            await asyncio.sleep(POLL_S)
+            self._fan_out()
 
     def _fan_out(self) -> None:
         snap = self.slot.take()
         if snap is None:
             return
+        if hasattr(snap, "render"):  # a captured tick: formatted here, off the loop thread
+            snap = snap.render()
         self._latest_text = json.dumps(snap, separators=(",", ":"))
         for client in self._clients:
             client.wake.set()

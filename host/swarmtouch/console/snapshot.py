@@ -1,13 +1,16 @@
 """One snapshot of a run for the console: plain JSON-ready data read from the runtime's tick state.
 
-Called on the loop thread (by :class:`~swarmtouch.console.publisher.ConsolePublisher`) between
-ticks, so it reads the runtime's state without locks; it only reads, and copies what it takes.
-Measured: building one costs ~0.1 ms at 4 drones (bench/console_bench.py), 20 times a second.
+:func:`capture` runs on the loop thread (called by
+:class:`~swarmtouch.console.publisher.ConsolePublisher` between ticks, so it reads the runtime's
+state without locks) and only copies; :meth:`Capture.render` formats it on the server thread.
+Formatting on the loop thread cost it 0.3 ms a snapshot, and up to 5 ms at p99 when other threads
+took the GIL mid-way (bench/bench_console.py); a capture is a handful of array copies.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,12 +21,13 @@ from swarmtouch.links.glove_patterns import pattern_id
 
 def _vec(values) -> list[float] | None:
     """A position as a rounded list, or None if any component is not finite."""
+    # Plain floats, not numpy: numpy's per-call overhead on 3-vectors was most of a snapshot's cost.
     if values is None:
         return None
-    arr = np.asarray(values, float)
-    if not np.all(np.isfinite(arr)):
+    vals = values.tolist() if hasattr(values, "tolist") else list(values)
+    if not all(math.isfinite(v) for v in vals):
         return None
-    return [round(float(v), 4) for v in arr]
+    return [round(v, 4) for v in vals]
 
 
 def _num(value) -> float | None:
@@ -51,67 +55,118 @@ def static_layout(runtime: Any) -> dict[str, Any]:
     }
 
 
-def _drones(runtime: Any, tracked: np.ndarray) -> list[dict[str, Any]]:
+@dataclass(frozen=True)
+class Capture:
+    """The loop's state at one tick, copied on the loop thread (a few microseconds); :meth:`render`
+    turns it into the snapshot on the server thread, so formatting never runs on the loop.
+
+    It holds copies of the arrays the loop rewrites, the values of its scalars, and references
+    only to objects the loop replaces rather than changes (the hand pose) or that are safe to
+    read from any thread (the links' telemetry and state).
+    """
+
+    runtime: Any
+    t_s: float
+    phase: str
+    phase_started_s: float
+    guidance_started_s: float
+    drone_pos_m: np.ndarray
+    goals_m: np.ndarray | None
+    tracked: np.ndarray
+    active: np.ndarray
+    link_lost: np.ndarray
+    hand_pos_m: Any
+    hand_tracked: bool
+    hand_vel_mps: list | None
+    formation: tuple | None  # (deviation_pct, shape, trend)
+    obstacles_m: dict
+    last_pattern: tuple | None  # (t_s, name)
+    faults: list
+
+    def render(self) -> dict[str, Any]:
+        """The snapshot as plain data (any thread)."""
+        return _render(self)
+
+
+def capture(runtime: Any, now_s: float) -> Capture:
+    """Copy what a snapshot needs from ``runtime`` at run time ``now_s`` [s] (loop thread only)."""
+    tick = runtime._last_tick
+    pose = runtime._hand_pose
+    f = tick.formation if tick is not None else None
+    return Capture(
+        runtime=runtime, t_s=now_s, phase=runtime._phase.value, phase_started_s=runtime._phase_started_s,
+        guidance_started_s=runtime._guidance_started_s, drone_pos_m=runtime._drone_pos.copy(),
+        goals_m=None if runtime._goals is None else runtime._goals.copy(), tracked=runtime._tracked(),
+        active=runtime._active.copy(), link_lost=runtime._link_lost.copy(),
+        hand_pos_m=None if pose is None else pose.pos_m,
+        hand_tracked=now_s - runtime._hand_seen_s <= runtime.config.loop.hand_lost_hold_s,
+        hand_vel_mps=tick.hand.vel_mps.tolist() if tick is not None else None,
+        formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
+        obstacles_m=dict(runtime._obstacle_pos),
+        last_pattern=runtime._patterns_sent[-1] if runtime._patterns_sent else None,
+        faults=runtime._faults[-3:])
+
+
+def _drones(c: Capture) -> list[dict[str, Any]]:
+    runtime = c.runtime
     links = {d.index: d for d in runtime.swarm.drones} if runtime.swarm is not None else {}
-    goals = runtime._goals
     out = []
-    for i, drone in enumerate(runtime.config.drones):
+    for i in range(len(runtime.config.drones)):
         link = links.get(i)
         vbat = link.telemetry().vbat_v if link is not None else None
         out.append({
-            "pos_m": _vec(runtime._drone_pos[i]),
-            "goal_m": _vec(goals[i]) if goals is not None else None,
-            "tracked": bool(tracked[i]),
-            "link": "up" if link is not None and link.active and not runtime._link_lost[i] else "down",
+            "pos_m": _vec(c.drone_pos_m[i]),
+            "goal_m": _vec(c.goals_m[i]) if c.goals_m is not None else None,
+            "tracked": bool(c.tracked[i]),
+            "link": "up" if link is not None and link.active and not c.link_lost[i] else "down",
             "link_phase": link.phase if link is not None else "not connected",
             "vbat_v": _num(vbat),
-            "active": bool(runtime._active[i]),
+            "active": bool(c.active[i]),
         })
     return out
 
 
-def _glove(runtime: Any, now_s: float) -> dict[str, Any] | None:
+def _glove(c: Capture) -> dict[str, Any] | None:
+    runtime = c.runtime
     if runtime.config.glove is None:
         return None
     glove = runtime.glove
     state = glove.state.name.lower() if glove is not None and hasattr(glove, "state") else "not connected"
-    sent = runtime._patterns_sent
     name, levels = "", [0] * 5
-    if sent:
+    if c.last_pattern is not None:
         # From the host's send time: the glove starts it one radio hop (~10-30 ms) later.
-        t_sent, name = sent[-1]
+        t_sent, name = c.last_pattern
         try:
             pattern = pattern_id(name)
         except ValueError:
             pattern = 0
-        levels = list(levels_at(pattern_steps(pattern), (now_s - t_sent) * 1e3))
+        levels = list(levels_at(pattern_steps(pattern), (c.t_s - t_sent) * 1e3))
     return {"link": state, "pattern": name, "levels": levels}
 
 
-def build(runtime: Any, now_s: float) -> dict[str, Any]:
-    """The snapshot at run time ``now_s`` [s] (see the module doc for the thread it runs on)."""
-    tracked = runtime._tracked()
-    tick = runtime._last_tick
+def _render(c: Capture) -> dict[str, Any]:
     hand = None
-    if runtime._hand_pose is not None:
-        hand = {"pos_m": _vec(runtime._hand_pose.pos_m),
-                "vel_mps": _vec(tick.hand.vel_mps) if tick is not None else None,
-                "tracked": bool(now_s - runtime._hand_seen_s <= runtime.config.loop.hand_lost_hold_s)}
+    if c.hand_pos_m is not None:
+        hand = {"pos_m": _vec(c.hand_pos_m), "vel_mps": _vec(c.hand_vel_mps), "tracked": bool(c.hand_tracked)}
     formation = None
-    if tick is not None:
-        f = tick.formation
-        formation = {"stretch_pct": _num(f.deviation_pct), "shape": f.shape.value, "trend": f.trend.value}
+    if c.formation is not None:
+        formation = {"stretch_pct": _num(c.formation[0]), "shape": c.formation[1], "trend": c.formation[2]}
     return {
         "type": "snapshot",
-        "t_s": round(now_s, 3),
-        "phase": runtime._phase.value,
-        "phase_s": round(now_s - runtime._phase_started_s, 2),
-        "guidance_s": round(now_s - runtime._guidance_started_s, 2) if math.isfinite(runtime._guidance_started_s) else None,
-        "drones": _drones(runtime, tracked),
+        "t_s": round(c.t_s, 3),
+        "phase": c.phase,
+        "phase_s": round(c.t_s - c.phase_started_s, 2),
+        "guidance_s": round(c.t_s - c.guidance_started_s, 2) if math.isfinite(c.guidance_started_s) else None,
+        "drones": _drones(c),
         "hand": hand,
-        "hand_speed_mps": _num(np.linalg.norm(tick.hand.vel_mps)) if tick is not None else None,
+        "hand_speed_mps": _num(math.hypot(*c.hand_vel_mps)) if c.hand_vel_mps is not None else None,
         "formation": formation,
-        "obstacles_m": {name: _vec(pos) for name, pos in runtime._obstacle_pos.items()},
-        "glove": _glove(runtime, now_s),
-        "faults": runtime._faults[-3:],
+        "obstacles_m": {name: _vec(pos) for name, pos in c.obstacles_m.items()},
+        "glove": _glove(c),
+        "faults": c.faults,
     }
+
+
+def build(runtime: Any, now_s: float) -> dict[str, Any]:
+    """The snapshot at run time ``now_s`` [s], captured and rendered at once (tests, one thread)."""
+    return capture(runtime, now_s).render()
