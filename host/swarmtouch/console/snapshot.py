@@ -80,7 +80,7 @@ class Capture:
     hand_vel_mps: list | None
     formation: tuple | None  # (deviation_pct, shape, trend)
     obstacles_m: dict
-    last_pattern: tuple | None  # (t_s, name)
+    last_patterns: list  # the last two (t_s, name) sent: "none" (a stop) after a pattern names both
     faults: list
 
     def render(self) -> dict[str, Any]:
@@ -103,7 +103,7 @@ def capture(runtime: Any, now_s: float) -> Capture:
         hand_vel_mps=tick.hand.vel_mps.tolist() if tick is not None else None,
         formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
         obstacles_m=dict(runtime._obstacle_pos),
-        last_pattern=runtime._patterns_sent[-1] if runtime._patterns_sent else None,
+        last_patterns=runtime._patterns_sent[-2:],
         faults=runtime._faults[-3:])
 
 
@@ -132,16 +132,18 @@ def _glove(c: Capture) -> dict[str, Any] | None:
         return None
     glove = runtime.glove
     state = glove.state.name.lower() if glove is not None and hasattr(glove, "state") else "not connected"
-    name, levels = "", [0] * 5
-    if c.last_pattern is not None:
+    name, levels, stopped = "", [0] * 5, False
+    if c.last_patterns:
         # From the host's send time: the glove starts it one radio hop (~10-30 ms) later.
-        t_sent, name = c.last_pattern
+        t_sent, name = c.last_patterns[-1]
         try:
             pattern = pattern_id(name)
         except ValueError:
             pattern = 0
         levels = list(levels_at(pattern_steps(pattern), (c.t_s - t_sent) * 1e3))
-    return {"link": state, "pattern": name, "levels": levels}
+        if name == "none" and len(c.last_patterns) > 1:  # a stop: name what it stopped
+            name, stopped = c.last_patterns[0][1], True
+    return {"link": state, "pattern": name, "stopped": stopped, "levels": levels}
 
 
 def _render(c: Capture) -> dict[str, Any]:

@@ -139,7 +139,7 @@
 
   // ------------------------------------------------------------------ glove
   const FINGERS = [  // right hand, palm down, seen from above: thumb .. little
-    { name: "thumb", x: 30, y: 84, w: 17, h: 46, rot: -48 },
+    { name: "thumb", x: 36, y: 84, w: 17, h: 48, rot: -48 },
     { name: "index", x: 50, y: 20, w: 17, h: 62, rot: -6 },
     { name: "middle", x: 74, y: 10, w: 17, h: 70, rot: 0 },
     { name: "ring", x: 98, y: 18, w: 16, h: 64, rot: 6 },
@@ -161,7 +161,7 @@
     if (!glove) { $("glove-link").textContent = "no glove"; return; }
     $("glove-link").textContent = glove.link;
     $("glove-link").className = glove.link === "up" ? "up" : "down";
-    $("glove-pattern").textContent = glove.pattern || "–";
+    $("glove-pattern").textContent = (glove.pattern || "–") + (glove.stopped ? " (stopped)" : "");
     glove.levels.forEach((lv, i) => {
       tips[i].setAttribute("fill", LEVEL_FILL[lv] || LEVEL_FILL[0]);
       tips[i].setAttribute("data-level", lv);
@@ -175,7 +175,8 @@
     const h = state.history;
     if (!h.length) return;
     const t1 = h[h.length - 1].t, t0 = t1 - CHART_S;
-    const lo = -Math.max(40, L.contracted_below_pct * 2), hi = Math.max(40, L.extended_above_pct * 2);
+    let lo = -Math.max(40, L.contracted_below_pct * 2), hi = Math.max(40, L.extended_above_pct * 2);
+    for (const p of h) if (p.stretch !== null) { lo = Math.min(lo, 20 * Math.floor(p.stretch / 20)); hi = Math.max(hi, 20 * Math.ceil(p.stretch / 20)); }
     const X = (t) => ((t - t0) / CHART_S) * (W - 30) + 28, Y = (v) => H - 8 - ((v - lo) / (hi - lo)) * (H - 16);
     ctx.font = "10px sans-serif"; ctx.fillStyle = "#57606a"; ctx.strokeStyle = "#eaeef2";
     for (const v of [lo, 0, hi]) { ctx.beginPath(); ctx.moveTo(28, Y(v)); ctx.lineTo(W, Y(v)); ctx.stroke(); ctx.fillText(String(v), 2, Y(v) + 3); }
