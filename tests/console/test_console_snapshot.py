@@ -1,0 +1,54 @@
+"""A snapshot from a runtime's state (no flight): positions, goals, links to the hand, glove levels
+now from the last pattern, and plain JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from swarmtouch.console import snapshot
+from swarmtouch.hand_velocity import HandPose
+from swarmtouch.runtime.config import load_runtime_config
+from swarmtouch.runtime.runner import Phase, Runtime
+
+
+def _runtime(repo_root):
+    runtime = Runtime(load_runtime_config(repo_root / "host/swarmtouch/configs/paper_lab.toml"), console=None)
+    runtime._t0 = 0.0
+    return runtime
+
+
+def test_snapshot_of_a_guidance_tick(repo_root):
+    rt = _runtime(repo_root)
+    n = len(rt.config.drones)
+    rt._phase, rt._phase_started_s, rt._guidance_started_s = Phase.GUIDANCE, 10.0, 10.0
+    rt._drone_pos = np.arange(n * 3, dtype=float).reshape(n, 3) / 10
+    rt._drone_pos[2] = np.nan  # not seen
+    rt._goals = rt._drone_pos + 0.05
+    now = 12.0
+    rt._drone_seen_s[:] = 1e9  # "just seen" on any clock
+    rt._drone_seen_s[2] = -1e9
+    rt._hand_pose = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=now)
+    rt._hand_seen_s = 1e9
+    rt._patterns_sent = [(now - 0.1, "EI")]  # EI's first step: the middle finger at low for 200 ms
+    snap = snapshot.build(rt, now)
+    layout = snapshot.static_layout(rt)
+    json.dumps(snap, allow_nan=False)
+    json.dumps(layout, allow_nan=False)
+    assert snap["phase"] == "guidance" and snap["guidance_s"] == 2.0
+    assert [d["pos_m"] is None for d in snap["drones"]] == [False, False, True, False]
+    assert snap["drones"][1]["pos_m"] == [0.3, 0.4, 0.5]
+    assert snap["drones"][1]["goal_m"] == [0.35, 0.45, 0.55]
+    assert [d["tracked"] for d in snap["drones"]] == [True, True, False, True]
+    assert all(d["link"] == "down" and d["link_phase"] == "not connected" for d in snap["drones"])  # no swarm yet
+    assert snap["hand"]["pos_m"] == [0.1, 0.2, 1.0] and snap["hand"]["vel_mps"] is None
+    assert snap["glove"] == {"link": "not connected", "pattern": "EI", "stopped": False, "levels": [0, 0, 1, 0, 0]}
+    # The formation's links: every drone is a child; the paper's rhombus hangs off the hand.
+    assert {child for _, child in layout["links"]} == set(range(n)) and len(layout["links"]) == rt.config.formation.n_links
+    assert -1 in [parent for parent, _ in layout["links"]]
+    assert layout["drones"] == [d.name for d in rt.config.drones]
+
+    rt._patterns_sent.append((now + 0.5, "none"))  # a stop: the fingers go off, the panel names EI
+    glove = snapshot.build(rt, now + 0.6)["glove"]
+    assert glove["pattern"] == "EI" and glove["stopped"] and glove["levels"] == [0] * 5
