@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The README's console screenshot: the demo with ``--console``, Chromium showing it mid-sweep.
 
-    python bench/console_screenshot.py [--out docs/figures/console.png] [--at 7.0]
+    python bench/console_screenshot.py [--out docs/figures/console.png] [--at 7.0] [--obstacles FILE.csv]
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "console.png")
     parser.add_argument("--at", type=float, default=7.0, help="seconds into guidance")
+    parser.add_argument("--obstacles", type=Path, help="obstacle CSV for the demo to fly round")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        demo = DemoWithConsole(Path(tmp) / "runs", guidance_s=args.at + 5.0)
+        extra = ("--obstacles", str(args.obstacles)) if args.obstacles else ()
+        demo = DemoWithConsole(Path(tmp) / "runs", *extra, guidance_s=args.at + 5.0)
         driver = None
         try:
             driver = chromium(Path(tmp) / "profile")

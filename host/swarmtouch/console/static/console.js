@@ -124,7 +124,7 @@
       let mark = g.obstacleMarks[o.name];
       if (!mark) {
         mark = g.obstacleMarks[o.name] = el(g.axes[1] === 1 ? "circle" : "rect",
-          { fill: "#d0d7de", stroke: "#57606a", class: "obstacle", "data-name": o.name }, g.obstacles);
+          { fill: "#d0d7de", "fill-opacity": 0.6, stroke: "#57606a", class: "obstacle", "data-name": o.name }, g.obstacles);
       }
       const r = o.radius_m * m.s;
       if (g.axes[1] === 1) {
@@ -132,7 +132,8 @@
       } else {
         const top = [c[0], c[1], o.height_m || state.layout.geofence_max_m[2]];
         mark.setAttribute("x", m.x(c) - r); mark.setAttribute("width", 2 * r);
-        mark.setAttribute("y", m.y(top)); mark.setAttribute("height", Math.max(0, m.y([0, 0, 0]) - m.y(top)));
+        const floor = [0, 0, Math.max(0, state.layout.geofence_min_m[2])];
+        mark.setAttribute("y", m.y(top)); mark.setAttribute("height", Math.max(0, m.y(floor) - m.y(top)));
       }
     }
   }
