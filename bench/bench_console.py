@@ -7,7 +7,7 @@ the loop's tick latency and work p99 for each (target: within +0.3 ms of no cons
 publisher's own cost per tick, and the latency from the snapshot leaving the loop to the page
 receiving it (target p95 <= 100 ms). Not a test: the machine is shared, compare within one run.
 
-    python bench/bench_console.py [--guidance 15]
+    python bench/bench_console.py [--guidance 15] [--rounds 1]
 """
 
 from __future__ import annotations
@@ -83,8 +83,14 @@ def fly(guidance_s: float, console: str) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--guidance", type=float, default=15.0, help="seconds of guidance per flight")
+    parser.add_argument("--rounds", type=int, default=1, help="rounds of the three flights, in rotated order "
+                                                               "(the machine's load drifts: compare within a round)")
     args = parser.parse_args()
-    rows = [fly(args.guidance, mode) for mode in ("none", "server", "browser")]
+    modes = ["none", "server", "browser"]
+    rows = []
+    for r in range(args.rounds):
+        order = modes[r % 3:] + modes[:r % 3]
+        rows += sorted((fly(args.guidance, mode) for mode in order), key=lambda row: modes.index(row["console"]))
     print(f"{'console':>8} {'lat p99':>8} {'work p99':>9} {'overruns':>9} {'publish mean':>13} {'publish p99':>12} "
           f"{'snapshot p99':>13} {'completed':>10}")
     for r in rows:
@@ -93,11 +99,11 @@ def main() -> int:
         print(f"{r['console']:>8} {r['lat_p99_ms']:8.2f} {r['work_p99_ms']:9.2f} {r['overruns']:9d} "
               f"{(calls.mean() if calls.size else 0):13.4f} {(np.percentile(calls, 99) if calls.size else 0):12.3f} "
               f"{(np.percentile(built, 99) if built.size else 0):13.3f} {str(r['completed']):>10}")
-    page = rows[-1].get("page_latency_ms")
-    if page is not None and page.size:
+    page = np.concatenate([r["page_latency_ms"] for r in rows if "page_latency_ms" in r])
+    if page.size:
         print(f"snapshot -> browser (loop thread to page's onmessage, same clock): {page.size} snapshots, "
               f"p50 {np.percentile(page, 50):.1f} ms, p95 {np.percentile(page, 95):.1f} ms, max {page.max():.1f} ms; "
-              f"dropped before sending: {rows[-1]['dropped']}")
+              f"dropped before sending: {sum(r.get('dropped', 0) for r in rows)}")
     print("lat: mocap frame -> last setpoint of the tick [ms]; work: a tick's own work [ms]; publish: the "
           "console's call on the loop thread per tick [ms] (snapshot: the calls that built one)")
     return 0
