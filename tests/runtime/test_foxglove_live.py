@@ -148,7 +148,7 @@ def test_the_emergency_stop_service_cuts_the_motors(tmp_path):
     assert run.result.exit_code == ExitCode.EMERGENCY_STOP
     commands = run.run.events_of("command")
     assert [(e["command"], e["origin"]) for e in commands] == [("emergency_stop", "foxglove")]
-    assert any("motors cut by foxglove" in f for f in run.summary()["faults"])
+    assert any("motors cut by Foxglove" in f for f in run.summary()["faults"])
     assert run.summary()["guidance_s"] < 10.0
     for drone in DRONES:  # cut in the air: the world saw each fall, none flew on
         z = run.truth_z(drone)

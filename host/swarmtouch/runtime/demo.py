@@ -65,7 +65,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None, flight: dict | None = None,
-             foxglove: tuple[str, int] | None = None) -> tuple[RunResult, str]:
+             foxglove: tuple[str, int] | None = None, console_server=None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -94,6 +94,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Serve the flight live to Foxglove (``swarmtouch demo --foxglove``).
     flight : dict, optional
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
+    console_server : swarmtouch.console.server.ConsoleServer, optional
+        A running operator console to feed and take commands from.
 
     Returns
     -------
@@ -129,7 +131,11 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
             if world_actions is not None:
                 world_actions(runtime, world, phase)
 
-        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root, foxglove=foxglove)
+        from swarmtouch.console import session
+
+        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root, foxglove=foxglove,
+                          publishers=session.publishers(console_server))
+        session.attach(console_server, runtime)
         result = runtime.run()
     finally:
         stderr = world.close()

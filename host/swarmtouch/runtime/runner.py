@@ -61,6 +61,8 @@ LANDING_MARGIN_S = 0.5
 #: How long the run waits for its links to close [s] (a healthy close of the demo's links takes
 #: 0.3-1.6 s).
 CLOSE_WAIT_S = 4.0
+#: Who cut the motors, by the origin of the emergency stop (the fault line names it).
+STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove"}
 
 
 class Phase(str, enum.Enum):
@@ -151,14 +153,18 @@ class Runtime:
         ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
     foxglove : (host, port), optional
         Serve the run live to Foxglove there (:mod:`swarmtouch.foxglove`).
+    publishers : sequence, optional
+        Objects whose ``publish(runtime, t_s)`` the loop calls once per tick, after the tick's
+        log row (and once more with ``force=True`` when the loop ends); each must return at
+        once (the console's drops to <= 20 Hz and never waits).
     """
 
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
                  on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
-                 factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None) -> None:
+                 factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None,
+                 publishers: tuple = ()) -> None:
         self.config = config
         self.foxglove = FoxglovePublisher(len(config.drones), live=foxglove)
-        self._emergency_by = "a second Ctrl-C"
         self.dry_run = dry_run
         self._console = console
         self._on_phase = on_phase
@@ -167,6 +173,9 @@ class Runtime:
         self._notes: collections.deque[_Note] = collections.deque()
         self._interrupts = 0
         self._interrupt_signal = "request_stop"
+        self._stop_origin = "terminal"  # who asked to land (terminal keys, console, api)
+        self._emergency_origin = "terminal"
+        self._publishers = tuple(publishers)
         self._phase = Phase.PREFLIGHT
         self._phase_started_s = 0.0
         self._t0 = 0.0
@@ -463,7 +472,8 @@ class Runtime:
         cfg, now = self.config, self._now()
         in_phase = now - self._phase_started_s
         if self._interrupts and self._phase not in (Phase.LANDING, Phase.DONE):
-            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, phase=self._phase.value)
+            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, origin=self._stop_origin,
+                        phase=self._phase.value)
             self._end(EndedBy.INTERRUPT)
             self._land()
             return ""
@@ -592,30 +602,42 @@ class Runtime:
             self._say("\nCtrl-C again: emergency stop, motors cut")
             self.emergency_stop()
 
-    def emergency_stop(self) -> None:
-        """Cut every motor now and end the run, as a second Ctrl-C does (callable from any thread)."""
-        if self.swarm is not None:
-            self._emergency = True
-            self._end(EndedBy.EMERGENCY_STOP)
-            self.swarm.emergency_stop()
-
     def _remote_command(self, command: str, origin: str) -> str:
         """``land_all`` or ``emergency_stop`` from a remote panel, logged with its origin."""
         self._event("command", command=command, origin=origin)
         self._say(f"[{self._now():6.2f} s] {command} from {origin}")
         if self.swarm is None:
-            self.request_stop()  # the run ends before taking off
+            self.request_stop(origin)  # the run ends before taking off
             return "no drone connected yet: the run stops before take-off"
         if command == "emergency_stop":
-            self._emergency_by = origin
-            self.emergency_stop()
+            self.emergency_stop(origin)
             return "emergency stop: motors cut"
-        self.request_stop()
+        self.request_stop(origin)
         return "landing every drone"
 
-    def request_stop(self) -> None:
-        """Land and end the run, as the first Ctrl-C does (callable from any thread)."""
+    def request_stop(self, origin: str = "terminal") -> None:
+        """Land and end the run, as the first Ctrl-C does (callable from any thread).
+
+        ``origin`` (``terminal``, ``console``, ``foxglove``...) goes into the ``stop_requested`` event.
+        """
+        if not self._interrupts:
+            self._stop_origin = origin
         self._interrupts = max(self._interrupts, 1)
+
+    def emergency_stop(self, origin: str = "terminal") -> bool:
+        """Cut every drone's motors now, as the second Ctrl-C does (callable from any thread).
+
+        Returns False when there is no swarm to stop yet; the loop then ends, and the run records
+        a fault naming ``origin``.
+        """
+        if self.swarm is None:
+            return False
+        if not self._emergency:
+            self._emergency_origin = origin
+        self._emergency = True
+        self._end(EndedBy.EMERGENCY_STOP)
+        self.swarm.emergency_stop()
+        return True
 
     # ------------------------------------------------------------------ the loop
 
@@ -660,7 +682,8 @@ class Runtime:
             self._enter(Phase.PREFLIGHT)
             self._loop(timer)
             if self._emergency:
-                self._fault(f"emergency stop: motors cut by {self._emergency_by}")
+                by = STOPPED_BY.get(self._emergency_origin, self._emergency_origin)
+                self._fault(f"emergency stop: motors cut by {by}", origin=self._emergency_origin)
         except Exception as exc:
             self._end(EndedBy.REFUSED if self._phase == Phase.PREFLIGHT else EndedBy.FAULT)
             self._fault(f"run stopped: {exc}", error=type(exc).__name__)
@@ -671,6 +694,8 @@ class Runtime:
                 except Exception:
                     pass
         finally:
+            for publisher in self._publishers:  # the run's last state, e.g. the drones down
+                publisher.publish(self, self._now(), force=True)
             sys.setswitchinterval(switch_interval)
             gc.unfreeze()
             self._close()
@@ -747,6 +772,8 @@ class Runtime:
                 pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
             ), cfg.formation), self.foxglove.extra(self.swarm, self._drone_quat, self._hand_pose, self._obstacle_pos,
                                                    self._link_lost))
+            for publisher in self._publishers:
+                publisher.publish(self, start - self._t0)
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
                 next_status = start - self._t0 + cfg.loop.status_period_s
                 self._status_line()
