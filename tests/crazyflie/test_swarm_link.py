@@ -276,16 +276,21 @@ def test_second_interrupt_while_landing_cuts_the_motors(make_swarm):
     import signal
 
     swarm = make_swarm(2)
-    with CrazyflieSwarmLink(swarm.uris, FAST) as link:
-        link.takeoff(0.6, 1.0)
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "an earlier test left a SIGINT handler"
-        assert all(c.phase == "airborne" for c in link.counters()), link.counters()
-        threading.Timer(0.4, os.kill, args=(os.getpid(), signal.SIGINT)).start()
-        with pytest.raises(KeyboardInterrupt):
-            link.land(duration_s=3.0)
-        assert link.flush(1.0)
-        time.sleep(0.05)
-        assert swarm.states().locked.all() and not swarm.states().motors_on.any()
+    # Ctrl-C as Python delivers it by default, whatever handler an earlier test of the session
+    # left behind (a full CI run once had one that swallowed SIGINT here).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with CrazyflieSwarmLink(swarm.uris, FAST) as link:
+            link.takeoff(0.6, 1.0)
+            assert all(c.phase == "airborne" for c in link.counters()), link.counters()
+            threading.Timer(0.4, os.kill, args=(os.getpid(), signal.SIGINT)).start()
+            with pytest.raises(KeyboardInterrupt):
+                link.land(duration_s=3.0)
+            assert link.flush(1.0)
+            time.sleep(0.05)
+            assert swarm.states().locked.all() and not swarm.states().motors_on.any()
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_termination_signals_become_keyboard_interrupts():

@@ -694,13 +694,15 @@ class Runtime:
                 except Exception:
                     pass
         finally:
-            for publisher in self._publishers:  # the run's last state, e.g. the drones down
-                publisher.publish(self, self._now(), force=True)
-            sys.setswitchinterval(switch_interval)
-            gc.unfreeze()
-            self._close()
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+            try:
+                for publisher in self._publishers:  # the run's last state, e.g. the drones down
+                    publisher.publish(self, self._now(), force=True)
+                sys.setswitchinterval(switch_interval)
+                gc.unfreeze()
+                self._close()
+            finally:  # whatever failed above, the caller gets its own handlers back
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
             completed = self._completed()
             code = exit_code(self._ended_by, completed)
             self._event("end", ended_by=self._ended_by.value if self._ended_by else None, completed=completed,
