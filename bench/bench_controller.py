@@ -30,10 +30,10 @@ from scipy.integrate import odeint
 
 sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "host"), str(Path(__file__).resolve().parents[1] / "sim")]
 
-from swarmtouch.controller import ControllerParams, FormationController  # noqa: E402
-from swarmtouch.formation import Formation, grid, rhombus  # noqa: E402
-from swarmtouch.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams  # noqa: E402
-from swarmtouch.safety import SafetyParams  # noqa: E402
+from swarmtouch.controller.formation_controller import ControllerParams, FormationController  # noqa: E402
+from swarmtouch.controller.formation import Formation, grid, rhombus  # noqa: E402
+from swarmtouch.controller.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams  # noqa: E402
+from swarmtouch.controller.safety import SafetyParams  # noqa: E402
 from swarmtouch.obstacle_field import read_obstacles_csv  # noqa: E402
 from swarmtouch_sim.data import flight_obstacle_paths, hand_trajectory_paths  # noqa: E402
 

@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
-from swarmtouch.formation import grid, rhombus  # noqa: E402
+from swarmtouch.controller.formation import grid, rhombus  # noqa: E402
 from swarmtouch.foxglove.publisher import FoxglovePublisher  # noqa: E402
 from swarmtouch.foxglove.scene import SceneBuilder  # noqa: E402
 from swarmtouch.runlog import RunLogWriter, new_run_dir  # noqa: E402

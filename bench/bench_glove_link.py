@@ -35,9 +35,9 @@ from digi.xbee.exception import TimeoutException  # noqa: E402
 from digi.xbee.models.address import XBee64BitAddress  # noqa: E402
 
 from swarmtouch import protocol  # noqa: E402
-from swarmtouch.links.glove import GloveLink  # noqa: E402
-from swarmtouch.links.glove_config import parse_glove_config  # noqa: E402
-from swarmtouch.links.xbee_serial_iface import UrlSerialInterface  # noqa: E402
+from swarmtouch.links.glove.link import GloveLink  # noqa: E402
+from swarmtouch.links.glove.config import parse_glove_config  # noqa: E402
+from swarmtouch.links.glove.xbee_serial_iface import UrlSerialInterface  # noqa: E402
 from swarmtouch_sim.glove import GloveEmulator  # noqa: E402
 from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator  # noqa: E402
 

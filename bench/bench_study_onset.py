@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
 from swarmtouch import protocol  # noqa: E402
-from swarmtouch.links.glove_config import parse_glove_config  # noqa: E402
+from swarmtouch.links.glove.config import parse_glove_config  # noqa: E402
 from swarmtouch.study.patterns import study_patterns  # noqa: E402
 from swarmtouch.study.stimulus import GloveStimulus  # noqa: E402
 from swarmtouch_sim.glove import GloveEmulator  # noqa: E402

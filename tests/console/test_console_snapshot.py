@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from swarmtouch.console import snapshot
-from swarmtouch.hand_velocity import HandPose
+from swarmtouch.controller.hand_velocity import HandPose
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch.runtime.runner import Phase, Runtime
 

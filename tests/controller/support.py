@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from swarmtouch.hand_velocity import HandPose
+from swarmtouch.controller.hand_velocity import HandPose
 from swarmtouch_sim.data import hand_trajectory_paths
 
 if TYPE_CHECKING:
-    from swarmtouch.controller import ControllerTick, FormationController
+    from swarmtouch.controller.formation_controller import ControllerTick, FormationController
 
 TICK_S = 1.0 / 80.0
 

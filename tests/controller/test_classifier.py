@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from swarmtouch.classifier import ClassifierParams, FormationClassifier, Shape, Trend
-from swarmtouch.formation import line, rhombus
+from swarmtouch.controller.classifier import ClassifierParams, FormationClassifier, Shape, Trend
+from swarmtouch.controller.formation import line, rhombus
 from swarmtouch.protocol import BUILTIN_PATTERNS, PatternId
 
 from .support import TICK_S

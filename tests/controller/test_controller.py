@@ -12,13 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from swarmtouch.classifier import ClassifierParams, Shape
-from swarmtouch.controller import ControllerParams, FormationController
-from swarmtouch.formation import grid, line, rhombus, triangle
-from swarmtouch.hand_velocity import HandPose
-from swarmtouch.impedance import ImpedanceParams
+from swarmtouch.controller.classifier import ClassifierParams, Shape
+from swarmtouch.controller.formation_controller import ControllerParams, FormationController
+from swarmtouch.controller.formation import grid, line, rhombus, triangle
+from swarmtouch.controller.hand_velocity import HandPose
+from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.protocol import PatternId
-from swarmtouch.safety import SafetyParams
+from swarmtouch.controller.safety import SafetyParams
 
 from .support import TICK_S, constant_speed_stream, recorded_streams, run_loop, sweep_stream
 

@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from swarmtouch.formation import (
+from swarmtouch.controller.formation import (
     HAND,
     Formation,
     Link,
@@ -19,7 +19,7 @@ from swarmtouch.formation import (
     rhombus,
     triangle,
 )
-from swarmtouch.impedance import ImpedanceParams
+from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import ConfigError
 
 

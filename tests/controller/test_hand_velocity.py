@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.signal import butter, filtfilt
 
-from swarmtouch.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams, yaw_from_quaternion
+from swarmtouch.controller.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams, yaw_from_quaternion
 
 from .support import TICK_S, jittery_stamps, recorded_streams
 

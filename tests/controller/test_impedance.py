@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad_vec, solve_ivp
 
-from swarmtouch.impedance import ImpedanceBank, ImpedanceParams, discretize
+from swarmtouch.controller.impedance import ImpedanceBank, ImpedanceParams, discretize
 
 PAPER = ImpedanceParams()
 T = 1.0 / 80.0

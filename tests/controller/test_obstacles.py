@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from swarmtouch.classifier import Side
-from swarmtouch.controller import ControllerParams, FormationController, load_controller_config
-from swarmtouch.formation import triangle
-from swarmtouch.hand_velocity import HandPose
+from swarmtouch.controller.classifier import Side
+from swarmtouch.controller.formation_controller import ControllerParams, FormationController, load_controller_config
+from swarmtouch.controller.formation import triangle
+from swarmtouch.controller.hand_velocity import HandPose
 from swarmtouch.obstacle_field import ObstacleField, ObstacleSpec, read_obstacles_csv
 from swarmtouch.obstacles import AvoidanceParams, ObstacleAvoider
 from swarmtouch.paramsets import ConfigError
@@ -238,7 +238,7 @@ def test_an_obstacle_csv_row_that_is_not_numbers_names_the_line(tmp_path):
 
 
 def test_side_is_debounced_relative_to_the_heading_and_selects_the_side_pattern():
-    from swarmtouch.classifier import ClassifierParams, FormationClassifier, PatternMap
+    from swarmtouch.controller.classifier import ClassifierParams, FormationClassifier, PatternMap
 
     formation = triangle()
     contracted = formation.nominal_m * 0.8  # 20 % short: contracted

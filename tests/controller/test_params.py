@@ -7,14 +7,14 @@ import textwrap
 
 import pytest
 
-from swarmtouch.classifier import ClassifierParams, PatternMap
-from swarmtouch.controller import ControllerParams, FormationController, load_controller_config
-from swarmtouch.formation import rhombus
-from swarmtouch.hand_velocity import HandVelocityParams
-from swarmtouch.impedance import ImpedanceParams
+from swarmtouch.controller.classifier import ClassifierParams, PatternMap
+from swarmtouch.controller.formation_controller import ControllerParams, FormationController, load_controller_config
+from swarmtouch.controller.formation import rhombus
+from swarmtouch.controller.hand_velocity import HandVelocityParams
+from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import ConfigError
 from swarmtouch.protocol import CUSTOM_PATTERN_BASE, PatternId
-from swarmtouch.safety import SafetyParams
+from swarmtouch.controller.safety import SafetyParams
 
 PARAM_SETS = [ImpedanceParams, HandVelocityParams, SafetyParams, ClassifierParams, PatternMap, ControllerParams]
 
@@ -71,7 +71,7 @@ def test_bad_controller_config_names_the_key_and_the_fix(mapping, message):
 
 def test_pattern_names_map_to_protocol_ids():
     patterns = PatternMap.from_mapping({"regular_constant": "custom:1", "extended_increasing": "EC"})
-    from swarmtouch.classifier import Shape, Trend
+    from swarmtouch.controller.classifier import Shape, Trend
     assert patterns.pattern(Shape.REGULAR, Trend.CONSTANT) == CUSTOM_PATTERN_BASE + 1
     assert patterns.pattern(Shape.EXTENDED, Trend.INCREASING) == PatternId.EC
     assert patterns.pattern(Shape.CONTRACTED, Trend.DECREASING) == PatternId.CD

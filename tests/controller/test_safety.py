@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from swarmtouch.safety import BRUTE_FORCE_MAX_DRONES, GoalGuard, NeighbourIndex, SafetyFlag, SafetyParams
+from swarmtouch.controller.safety import BRUTE_FORCE_MAX_DRONES, GoalGuard, NeighbourIndex, SafetyFlag, SafetyParams
 
 PARAMS = SafetyParams()
 LO, HI = np.array(PARAMS.geofence_min_m), np.array(PARAMS.geofence_max_m)

@@ -11,8 +11,8 @@ from typing import Iterator
 
 import pytest
 
-from swarmtouch.links.glove import GloveLink
-from swarmtouch.links.glove_config import parse_glove_config
+from swarmtouch.links.glove.link import GloveLink
+from swarmtouch.links.glove.config import parse_glove_config
 from swarmtouch_sim.glove import GloveEmulator, emulator_binary
 from swarmtouch_sim.glove.line_proxy import SerialLineProxy
 from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveLink
+from swarmtouch.links.glove.link import GloveLink
 from swarmtouch_sim.glove import GloveEmulator, MotorEvent
 from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from swarmtouch import cli, protocol
-from swarmtouch.links.glove import GloveLink
-from swarmtouch.links.glove_config import parse_glove_config
-from swarmtouch.links.glove_patterns import load_custom_patterns
+from swarmtouch.links.glove.link import GloveLink
+from swarmtouch.links.glove.config import parse_glove_config
+from swarmtouch.links.glove.patterns import load_custom_patterns
 from swarmtouch_sim.glove import GloveEmulator
 
 from glove_helpers import serial_settings

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove_config import (
+from swarmtouch.links.glove.config import (
     GloveConfigError,
     GloveLinkConfig,
     SerialTransportConfig,

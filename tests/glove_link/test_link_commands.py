@@ -7,10 +7,10 @@ import time
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveLink, GloveQueryError, LinkState
-from swarmtouch.links.glove_commands import Outcome
-from swarmtouch.links.glove_config import parse_glove_config
-from swarmtouch.links.glove_patterns import custom_pattern_id
+from swarmtouch.links.glove.link import GloveLink, GloveQueryError, LinkState
+from swarmtouch.links.glove.commands import Outcome
+from swarmtouch.links.glove.config import parse_glove_config
+from swarmtouch.links.glove.patterns import custom_pattern_id
 
 from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
 

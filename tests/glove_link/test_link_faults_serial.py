@@ -9,8 +9,8 @@ import time
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveConnectError, GloveProtocolMismatch, LinkState
-from swarmtouch.links.glove_commands import Outcome
+from swarmtouch.links.glove.link import GloveConnectError, GloveProtocolMismatch, LinkState
+from swarmtouch.links.glove.commands import Outcome
 from swarmtouch_sim.glove.line_proxy import foreign_glove_rewrites
 
 from glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until
@@ -113,7 +113,7 @@ def test_other_firmware_release_of_the_same_protocol_connects_with_a_warning(ste
                                                                           caplog):
     to_glove, to_host = foreign_glove_rewrites(protocol.SCHEMA_HASH, firmware=(1, 2, 3))
     proxy = make_proxy(stepped_glove, to_glove=to_glove, to_host=to_host)
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
         link = make_link(serial_settings(proxy.port))
     assert (link.identity.fw_major, link.identity.fw_minor, link.identity.fw_patch) == (1, 2, 3)
     assert "glove firmware 1.2.3" in caplog.text and "make flash" in caplog.text

@@ -9,9 +9,9 @@ import time
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveConnectError, LinkState
-from swarmtouch.links.glove_commands import Outcome
-from swarmtouch.links.glove_patterns import custom_pattern_id
+from swarmtouch.links.glove.link import GloveConnectError, LinkState
+from swarmtouch.links.glove.commands import Outcome
+from swarmtouch.links.glove.patterns import custom_pattern_id
 from swarmtouch_sim.glove.xbee_api import NEEDS_ESCAPE
 
 from glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
@@ -161,7 +161,7 @@ def test_api_mode_differing_from_the_config_warns_and_uses_the_modules(stepped_g
     xbee = make_xbee(stepped_glove, api_mode=1)
     settings = xbee_settings(xbee)
     settings["api_mode"] = 2
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove_xbee"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.xbee"):
         link = make_link(settings)
     assert "AP=1" in caplog.text and "api_mode = 2" in caplog.text
     assert link.play("EI").wait(5.0).ok

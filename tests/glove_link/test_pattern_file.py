@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove_patterns import (
+from swarmtouch.links.glove.patterns import (
     PatternFileError,
     load_custom_patterns,
     parse_custom_patterns,

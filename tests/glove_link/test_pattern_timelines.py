@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove_commands import Outcome
+from swarmtouch.links.glove.commands import Outcome
 
 from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
 

@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from swarmtouch.foxglove.scene import SceneBuilder, TickExtra
-from swarmtouch.formation import rhombus
+from swarmtouch.controller.formation import rhombus
 from swarmtouch.runlog import RunLogWriter, mcap_messages, new_run_dir
 from swarmtouch.runtime import record
 

@@ -15,18 +15,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmtouch.classifier import ClassifierParams
-from swarmtouch.controller import ControllerParams
-from swarmtouch.hand_velocity import HandVelocityParams
-from swarmtouch.impedance import ImpedanceParams
+from swarmtouch.controller.classifier import ClassifierParams
+from swarmtouch.controller.formation_controller import ControllerParams
+from swarmtouch.controller.hand_velocity import HandVelocityParams
+from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
-from swarmtouch.links.glove_config import GloveConfigError, GloveLinkConfig, SerialTransportConfig
+from swarmtouch.links.glove.config import GloveConfigError, GloveLinkConfig, SerialTransportConfig
 from swarmtouch.mocap.motioncapture_source import MotionCaptureConfig
 from swarmtouch.mocap.natnet_source import NatNetConfig
 from swarmtouch.mocap.replay_source import ReplayConfig, SyntheticConfig
 from swarmtouch.paramsets import ConfigError, from_mapping
 from swarmtouch.runtime.config import FlightParams, LoopParams, load_runtime_config
-from swarmtouch.safety import SafetyParams
+from swarmtouch.controller.safety import SafetyParams
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "host" / "swarmtouch" / "configs" / "paper_lab.toml"
 DOCUMENT = tomllib.loads(EXAMPLE.read_text())
@@ -195,7 +195,7 @@ README_SECTIONS = [("loop", LoopParams), ("flight", FlightParams), ("controller"
 
 
 def test_the_readme_lists_every_declared_range():
-    from swarmtouch.links.glove_config import XBeeTransportConfig
+    from swarmtouch.links.glove.config import XBeeTransportConfig
     from swarmtouch.paramsets import range_summary
 
     readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
@@ -203,7 +203,7 @@ def test_the_readme_lists_every_declared_range():
     expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
     expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)};"
                     f" natnet {range_summary(NatNetConfig)}; motioncapture {range_summary(MotionCaptureConfig)}")
-    from swarmtouch.formation import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
+    from swarmtouch.controller.formation import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
 
     lengths, counts, offsets = BUILTIN_LENGTH_RANGE.interval(), BUILTIN_COUNT_RANGE.interval(), OFFSET_RANGE.interval()
     expected.append(f"- `[formation]`: builtin `side_m`, `hand_distance_m`, `spacing_m` {lengths}; `n`, "

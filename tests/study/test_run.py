@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from swarmtouch import cli
-from swarmtouch.links.glove_patterns import load_custom_patterns
+from swarmtouch.links.glove.patterns import load_custom_patterns
 from swarmtouch.study.design import trial_order
 from swarmtouch.study.patterns import study_patterns
 from swarmtouch_sim.glove import GloveEmulator

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from swarmtouch import protocol
-from swarmtouch.links.glove_patterns import parse_custom_patterns
+from swarmtouch.links.glove.patterns import parse_custom_patterns
 from swarmtouch.study.patterns import StudyPattern, StudyPatternError, study_patterns
 
 CUSTOM = parse_custom_patterns({"patterns": [

@@ -6,9 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarmtouch.classifier import FormationClassifier
-from swarmtouch.controller import ControllerParams, load_controller_config
-from swarmtouch.formation import BUILTINS, Formation, grid, line
+from swarmtouch.controller.classifier import FormationClassifier
+from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
+from swarmtouch.controller.formation import BUILTINS, Formation, grid, line
 from swarmtouch.paramsets import ConfigError
 
 SPEC_HELP = ("a built-in (rhombus, triangle, line:N, grid:ROWSxCOLS) or a TOML config with a [formation] "

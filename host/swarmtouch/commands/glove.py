@@ -13,8 +13,8 @@ from typing import Callable
 
 from swarmtouch import protocol
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, connect
-from swarmtouch.links.glove import GloveLink, GloveQueryError
-from swarmtouch.links.glove_patterns import (
+from swarmtouch.links.glove.link import GloveLink, GloveQueryError
+from swarmtouch.links.glove.patterns import (
     PatternFileError,
     describe_step,
     load_custom_patterns,

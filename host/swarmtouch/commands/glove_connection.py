@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Callable
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveConnectError, GloveLink
-from swarmtouch.links.glove_config import GloveConfigError, GloveLinkConfig, parse_glove_config
+from swarmtouch.links.glove.link import GloveConnectError, GloveLink
+from swarmtouch.links.glove.config import GloveConfigError, GloveLinkConfig, parse_glove_config
 
 
 class CommandError(Exception):

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, link_config
 from swarmtouch.figures import add_figure_options
-from swarmtouch.links.glove import GloveConnectError
-from swarmtouch.links.glove_config import GloveConfigError, parse_glove_config
-from swarmtouch.links.glove_patterns import PatternFileError, load_custom_patterns
+from swarmtouch.links.glove.link import GloveConnectError
+from swarmtouch.links.glove.config import GloveConfigError, parse_glove_config
+from swarmtouch.links.glove.patterns import PatternFileError, load_custom_patterns
 
 GROUP = "study"
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarmtouch.console.glove_levels import levels_at, pattern_steps
-from swarmtouch.links.glove_patterns import pattern_id
+from swarmtouch.links.glove.patterns import pattern_id
 
 
 def _vec(values) -> list[float] | None:

@@ -9,7 +9,7 @@ Sections (see ``swarmtouch/configs/paper_lab.toml`` for a complete example):
 - ``[[drones]]``: ``name`` (as in the formation), ``uri``, ``body`` (mocap rigid body);
 - ``[formation]``, ``[controller]``: the impedance formation controller;
 - ``[swarm_link]``: how the Crazyflie links connect and watch (``SwarmLinkConfig``);
-- ``[glove]``: the glove link (``swarmtouch.links.glove_config``), ``required``, ``priority``;
+- ``[glove]``: the glove link (``swarmtouch.links.glove.config``), ``required``, ``priority``;
   leave it out to fly without a glove.
 
 Every error names the dotted key and says how to fix it.
@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
-from swarmtouch.controller import ControllerParams, load_controller_config
+from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
-from swarmtouch.formation import Formation
+from swarmtouch.controller.formation import Formation
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
 from swarmtouch.mocap import parse_source_config
 from swarmtouch.paramsets import (ConfigError, ParamSet, check_ranges, from_mapping,
@@ -126,7 +126,7 @@ class DroneConfig:
 class GloveSettings:
     """The glove as the runtime uses it: the link config, whether flight needs it, its priority."""
 
-    link: Any  # swarmtouch.links.glove_config.GloveLinkConfig
+    link: Any  # swarmtouch.links.glove.config.GloveLinkConfig
     required: bool = True
     priority: int = 1
 
@@ -197,7 +197,7 @@ def _drones(raw: Any, formation: Formation) -> tuple[DroneConfig, ...]:
 def _glove(raw: Any) -> GloveSettings | None:
     if raw is None:
         return None
-    from swarmtouch.links.glove_config import parse_glove_config
+    from swarmtouch.links.glove.config import parse_glove_config
 
     table = dict(require_mapping(raw, "glove"))
     required = table.pop("required", True)

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmtouch.controller import ControllerTick
-from swarmtouch.formation import Formation
+from swarmtouch.controller.formation_controller import ControllerTick
+from swarmtouch.controller.formation import Formation
 
 AXES = ("x", "y", "z")
 NAN3 = (math.nan, math.nan, math.nan)

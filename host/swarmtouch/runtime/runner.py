@@ -39,9 +39,9 @@ from typing import Any, Callable
 import numpy as np
 
 from swarmtouch import provenance
-from swarmtouch.controller import ControllerTick, FormationController
-from swarmtouch.hand_velocity import HandPose
-from swarmtouch.links.glove_patterns import pattern_name
+from swarmtouch.controller.formation_controller import ControllerTick, FormationController
+from swarmtouch.controller.hand_velocity import HandPose
+from swarmtouch.links.glove.patterns import pattern_name
 from swarmtouch.foxglove.publisher import FoxglovePublisher, resolved_config, scene_for
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
@@ -122,7 +122,7 @@ def _glove_counters(glove: Any) -> dict:
 
 
 def _glove_link(*args, **kwargs):
-    from swarmtouch.links.glove import GloveLink
+    from swarmtouch.links.glove.link import GloveLink
 
     return GloveLink(*args, **kwargs)
 

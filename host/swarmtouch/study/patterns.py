@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from swarmtouch.links.glove_patterns import CustomPattern, describe_step
+from swarmtouch.links.glove.patterns import CustomPattern, describe_step
 from swarmtouch.protocol import BUILTIN_PATTERNS, Step
 
 DEFAULT_KEYS = "123456789"

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from swarmtouch import protocol
-from swarmtouch.links.glove import GloveConnectError, GloveLink
-from swarmtouch.links.glove_commands import CommandResult, Outcome
-from swarmtouch.links.glove_config import GloveLinkConfig
-from swarmtouch.links.glove_patterns import CustomPattern
+from swarmtouch.links.glove.link import GloveConnectError, GloveLink
+from swarmtouch.links.glove.commands import CommandResult, Outcome
+from swarmtouch.links.glove.config import GloveLinkConfig
+from swarmtouch.links.glove.patterns import CustomPattern
 from swarmtouch.protocol import EventKind, Identity
 from swarmtouch.study.patterns import StudyPattern
 

@@ -17,7 +17,7 @@ from typing import Callable
 
 import serial
 
-from swarmtouch.links.glove_config import SerialTransportConfig, TransportConfig, XBeeTransportConfig
+from swarmtouch.links.glove.config import SerialTransportConfig, TransportConfig, XBeeTransportConfig
 
 log = logging.getLogger(__name__)
 
@@ -223,7 +223,7 @@ def create_transport(config: TransportConfig, post: Post) -> GloveTransport:
     if isinstance(config, SerialTransportConfig):
         return SerialTransport(config, post)
     if isinstance(config, XBeeTransportConfig):
-        from swarmtouch.links.glove_xbee import XBeeTransport  # digi-xbee is imported only when used
+        from swarmtouch.links.glove.xbee import XBeeTransport  # digi-xbee is imported only when used
 
         return XBeeTransport(config, post)
     raise TypeError(f"no glove transport for {type(config).__name__}")

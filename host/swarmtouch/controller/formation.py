@@ -2,7 +2,7 @@
 
 A :class:`Formation` is a set of named drones and a set of :class:`Link` s. Each link joins a
 drone (the child) to one parent, the operator's hand (:data:`HAND`) or another drone, with a base
-offset [m; world] from parent to child and its own :class:`~swarmtouch.impedance.ImpedanceParams`.
+offset [m; world] from parent to child and its own :class:`~swarmtouch.controller.impedance.ImpedanceParams`.
 A drone with several parents (the rhombus's drone 4) gets the mean over its links, as in eq. (5)
 of the paper. Every drone must reach the hand through its parents without loops.
 
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmtouch.impedance import ImpedanceParams
+from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import (
     ConfigError,
     Range,
@@ -510,5 +510,5 @@ def load_formation(source: str | Path, table: str = "formation") -> Formation:
     """
     document = read_toml(source)
     if table not in document:
-        raise ConfigError(f"{source}: no [{table}] table; add one (see swarmtouch.formation for the format)")
+        raise ConfigError(f"{source}: no [{table}] table; add one (see swarmtouch.controller.formation for the format)")
     return formation_from_mapping(document[table], table)

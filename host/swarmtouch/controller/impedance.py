@@ -3,7 +3,7 @@
 Each link and each world axis carries one model ``M x'' + D x' + K x = F`` with state
 ``[x, x']`` (``x`` = the link's impedance correction ``x_imp`` in metres). The force comes from the
 hand: ``F = Kv * v_hand`` (eq. 3). With the paper's ``Kv < 0``, ``x_imp`` points against the hand's
-velocity; :mod:`swarmtouch.goals` defines how it enters the goals (the sign convention).
+velocity; :mod:`swarmtouch.controller.goals` defines how it enters the goals (the sign convention).
 
 :func:`discretize` gives the exact zero-order-hold model for one sample time; an
 :class:`ImpedanceBank` steps many links on three axes at once with the limit of eq. (4) applied

@@ -8,7 +8,7 @@ its nominal value: ``deviation_pct = 100 (metric / nominal - 1)``. Two metrics:
 - ``"span"``: distance between two chosen drones, optionally along one world axis (the paper's
   Fig. 6 shows drone 1 to drone 4 along y).
 
-A 1-axis constant-velocity Kalman filter (:mod:`swarmtouch.kinematic_filter`) smooths the
+A 1-axis constant-velocity Kalman filter (:mod:`swarmtouch.controller.kinematic_filter`) smooths the
 deviation and estimates its rate (% per second). Then:
 
 - *shape*: ``extended`` above ``extended_above_pct``, ``contracted`` below
@@ -38,8 +38,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarmtouch.formation import Formation
-from swarmtouch.kinematic_filter import ConstantVelocityFilter
+from swarmtouch.controller.formation import Formation
+from swarmtouch.controller.kinematic_filter import ConstantVelocityFilter
 from swarmtouch.linear_map import differences, row_norms_sq
 from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_ranges, ranged
 from swarmtouch.protocol import BUILTIN_PATTERNS, CUSTOM_PATTERN_BASE, MAX_CUSTOM_PATTERNS, PatternId

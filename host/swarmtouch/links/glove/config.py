@@ -24,7 +24,7 @@ import difflib
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Union
 
-from swarmtouch.links.glove_patterns import CustomPattern, PatternFileError, load_custom_patterns
+from swarmtouch.links.glove.patterns import CustomPattern, PatternFileError, load_custom_patterns
 from swarmtouch.paramsets import check_ranges, ranged
 from swarmtouch.protocol import HEARTBEAT_PERIOD_MS, UART_BAUD, WATCHDOG_TIMEOUT_MS
 

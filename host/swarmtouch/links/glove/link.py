@@ -33,12 +33,12 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from swarmtouch import protocol
-from swarmtouch.links.glove_commands import CommandHandle, CommandResult, Outcome
-from swarmtouch.links.glove_config import GloveLinkConfig
-from swarmtouch.links.glove_counters import LinkCounters, Stats
-from swarmtouch.links.glove_patterns import custom_pattern_id, pattern_id
-from swarmtouch.links.glove_supply import SupplyMonitor
-from swarmtouch.links.glove_transports import (
+from swarmtouch.links.glove.commands import CommandHandle, CommandResult, Outcome
+from swarmtouch.links.glove.config import GloveLinkConfig
+from swarmtouch.links.glove.counters import LinkCounters, Stats
+from swarmtouch.links.glove.patterns import custom_pattern_id, pattern_id
+from swarmtouch.links.glove.supply import SupplyMonitor
+from swarmtouch.links.glove.transports import (
     DeliveryReport,
     GloveConnectError,
     GloveLinkError,
@@ -205,7 +205,7 @@ class GloveLink:
         a caller can tell a restart from a link coming back.
     on_supply_low : callable, optional
         ``on_supply_low(supply_mv: int)`` when the glove's measured supply falls below
-        ``config.supply_warning_mv`` (once per dip, see :mod:`swarmtouch.links.glove_supply`).
+        ``config.supply_warning_mv`` (once per dip, see :mod:`swarmtouch.links.glove.supply`).
     transport_factory : callable, optional
         ``factory(transport_config, post) -> GloveTransport``; :func:`create_transport` by default.
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmtouch.formation import Formation
+from swarmtouch.controller.formation import Formation
 from swarmtouch.linear_map import LinearMap
 
 

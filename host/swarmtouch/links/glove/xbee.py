@@ -36,8 +36,8 @@ from digi.xbee.models.options import TransmitOptions
 from digi.xbee.models.status import TransmitStatus
 from digi.xbee.packets.common import TransmitPacket, TransmitStatusPacket
 
-from swarmtouch.links.glove_config import XBeeTransportConfig
-from swarmtouch.links.glove_transports import (
+from swarmtouch.links.glove.config import XBeeTransportConfig
+from swarmtouch.links.glove.transports import (
     DeliveryReport,
     GloveConnectError,
     GloveTransport,
@@ -47,7 +47,7 @@ from swarmtouch.links.glove_transports import (
     TransportFailed,
     Wake,
 )
-from swarmtouch.links.xbee_serial_iface import UrlSerialInterface
+from swarmtouch.links.glove.xbee_serial_iface import UrlSerialInterface
 
 log = logging.getLogger(__name__)
 

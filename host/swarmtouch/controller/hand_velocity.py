@@ -2,7 +2,7 @@
 
 The filter
 ----------
-A constant-velocity Kalman filter (:class:`~swarmtouch.kinematic_filter.ConstantVelocityFilter`)
+A constant-velocity Kalman filter (:class:`~swarmtouch.controller.kinematic_filter.ConstantVelocityFilter`)
 fed with each new frame at the frame's own time stamp. Its velocity estimate is a second-order
 Butterworth low-pass of the true hand velocity with corner ``bandwidth_hz`` (default 5 Hz): no
 error for a constant velocity, a delay of ``sqrt(2) / (2 pi bandwidth_hz)`` for slow changes
@@ -37,7 +37,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarmtouch.kinematic_filter import ConstantVelocityFilter, butterworth_delay_s
+from swarmtouch.controller.kinematic_filter import ConstantVelocityFilter, butterworth_delay_s
 from swarmtouch.paramsets import ParamSet, check_ranges, ranged
 
 

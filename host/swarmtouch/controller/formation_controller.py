@@ -2,7 +2,7 @@
 
 The sign convention of the impedance corrections (``Kv < 0``: every drone lags its parent along
 the hand's velocity, the formation stretches along the motion when pulled, displacement grows with
-the distance from the hand) is defined in :mod:`swarmtouch.goals`.
+the distance from the hand) is defined in :mod:`swarmtouch.controller.goals`.
 
 Per tick (:meth:`FormationController.step`): hand velocity estimate -> impedance links (exact
 discretisation, limit without wind-up) -> goals -> obstacles (:mod:`swarmtouch.obstacles`: round
@@ -24,15 +24,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from swarmtouch.classifier import ClassifierParams, FormationClassifier, FormationState
-from swarmtouch.formation import Formation, formation_from_mapping
-from swarmtouch.goals import GoalComposer
-from swarmtouch.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
-from swarmtouch.impedance import ImpedanceBank
+from swarmtouch.controller.classifier import ClassifierParams, FormationClassifier, FormationState
+from swarmtouch.controller.formation import Formation, formation_from_mapping
+from swarmtouch.controller.goals import GoalComposer
+from swarmtouch.controller.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
+from swarmtouch.controller.impedance import ImpedanceBank
 from swarmtouch.obstacles import AvoidanceParams, ObstacleAvoider, ObstacleField, ObstaclePush, ObstacleSpec
 from swarmtouch.obstacle_field import obstacles_from_config
 from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_ranges, ranged, read_toml, require_mapping
-from swarmtouch.safety import GoalGuard, SafetyFlags, SafetyParams
+from swarmtouch.controller.safety import GoalGuard, SafetyFlags, SafetyParams
 
 PARENT_POSITIONS = ("measured", "goals")
 HAND_POSITIONS = ("extrapolated", "raw")

@@ -1,0 +1,12 @@
+"""The glove link: the host's side of the glove protocol (protocol/swarmtouch.toml).
+
+- :mod:`~swarmtouch.links.glove.link`: :class:`GloveLink`, the non-blocking link the runtime holds;
+- :mod:`~swarmtouch.links.glove.commands`: command handles, results and outcomes;
+- :mod:`~swarmtouch.links.glove.config`: the ``[glove]`` table;
+- :mod:`~swarmtouch.links.glove.transports`: the transport interface and the serial transport;
+- :mod:`~swarmtouch.links.glove.xbee` and :mod:`~swarmtouch.links.glove.xbee_serial_iface`: the
+  XBee transport on digi-xbee;
+- :mod:`~swarmtouch.links.glove.patterns`: pattern names and custom pattern files;
+- :mod:`~swarmtouch.links.glove.supply`: the glove's supply-voltage warnings;
+- :mod:`~swarmtouch.links.glove.counters`: the link's counters.
+"""
