@@ -26,7 +26,7 @@ sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT / "tests" / "con
 from swarmtouch.console import publisher as publisher_module  # noqa: E402
 from swarmtouch.console.session import open_console  # noqa: E402
 from swarmtouch.runlog import load_run  # noqa: E402
-from swarmtouch.runtime.demo import run_demo  # noqa: E402
+from swarmtouch_sim.demo import run_demo  # noqa: E402
 
 
 class TimedPublisher(publisher_module.ConsolePublisher):

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
 from swarmtouch.runlog import load_run  # noqa: E402
-from swarmtouch.runtime.demo import run_demo  # noqa: E402
+from swarmtouch_sim.demo import run_demo  # noqa: E402
 
 FORMATIONS = {4: "rhombus", 16: "grid:4x4", 50: "grid:5x10"}
 

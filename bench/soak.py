@@ -29,7 +29,7 @@ sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
 from swarmtouch.runlog import load_run, mcap_messages  # noqa: E402
 from swarmtouch.runlog.writer import TICK_TOPIC  # noqa: E402
-from swarmtouch.runtime.demo import run_demo  # noqa: E402
+from swarmtouch_sim.demo import run_demo  # noqa: E402
 from swarmtouch.runtime.runner import Phase  # noqa: E402
 
 

@@ -18,7 +18,7 @@ from swarmtouch import protocol
 from swarmtouch.runlog import RunData, load_run, mcap_messages
 from swarmtouch.runlog.writer import TICK_TOPIC
 from swarmtouch.runtime.runner import Phase
-from swarmtouch.runtime.demo import run_demo
+from swarmtouch_sim.demo import run_demo
 
 DRONES = ("cf1", "cf2", "cf3", "cf4")
 #: Guidance of the shared nominal demo flight (conftest.nominal_demo) [s].

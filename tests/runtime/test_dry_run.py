@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from swarmtouch.runlog import load_run
-from swarmtouch.runtime.demo import demo_config_text
+from swarmtouch_sim.demo import demo_config_text
 from swarmtouch_sim.world_process import WorldProcess
 
 

@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from swarmtouch.paramsets import ConfigError
-from swarmtouch.runtime.demo import demo_config_text, run_demo
+from swarmtouch_sim.demo import demo_config_text, run_demo
 from swarmtouch.runtime.outcome import ExitCode
 from swarmtouch_sim.world_process import WorldError, WorldProcess
 

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     check_inputs(args)  # a ConfigError becomes one line and exit 1 (swarmtouch.cli)
 
     from swarmtouch.foxglove.cli_options import live_address
-    from swarmtouch.runtime.demo import run_demo
+    from swarmtouch_sim.demo import run_demo
     from swarmtouch.runtime.plots import plot_run
     from swarmtouch.runtime.summary import describe
 

@@ -238,7 +238,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         settings = None
         if args.sim:
-            from swarmtouch.study.sim import SimulatedGlove
+            from swarmtouch_sim.study_glove import SimulatedGlove
 
             simulated = SimulatedGlove(xbee=args.xbee, api_mode=args.api_mode or 2, motor_log=args.sim_motor_log)
             try:

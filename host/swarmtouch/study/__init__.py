@@ -5,7 +5,7 @@
 - :mod:`~swarmtouch.study.session`: the session's plan and CSV, written so nothing is lost.
 - :mod:`~swarmtouch.study.stimulus`, :mod:`~swarmtouch.study.runner`, :mod:`~swarmtouch.study.keys`:
   the glove and the participant's keyboard during training and trials.
-- :mod:`~swarmtouch.study.sim`: the glove emulator for dry runs.
+- :mod:`~swarmtouch_sim.study_glove`: the glove emulator for dry runs.
 - :mod:`~swarmtouch.study.trials`, :mod:`~swarmtouch.study.analysis`, :mod:`~swarmtouch.study.report`:
   reading session CSVs, the statistics, the Markdown report and plots.
 """
