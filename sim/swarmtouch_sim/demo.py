@@ -7,58 +7,45 @@ natnet and digi-xbee, exactly as it would fly a lab's hardware.
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 from typing import Callable
+
+import tomli_w
 
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch.runtime.runner import Phase, RunResult, Runtime
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return json.dumps(str(value))
-
-
-def _table(name: str, values: dict) -> str:
-    return f"[{name}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items() if v is not None)
+def _present(values: dict) -> dict:
+    """``values`` without the keys set to None (TOML has no null: an absent key keeps its default)."""
+    return {key: value for key, value in values.items() if value is not None}
 
 
 def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None) -> str:
     """The runtime config (TOML) that reaches the simulated world described by ``info``;
     ``flight`` overrides keys of its ``[flight]`` table."""
-    parts = [
-        "# Written by `swarmtouch demo` for the simulated world it started.\n",
-        _table("run", {"name": name}),
-        _table("loop", {"rate_hz": 80.0, "guidance_s": float(guidance_s)}),
-        _table("flight", {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5, **(flight or {})}),
-        _table("mocap", {**info["mocap"], "hand_body": "hand"}),
-    ]
-    for drone, uri in zip(info["drones"], info["uris"]):
-        parts.append(f"[[drones]]\nname = \"{drone}\"\nuri = \"{uri}\"\nbody = \"{drone}\"\n")
     from swarmtouch_sim.world import formation_table
 
-    parts.append(_table("formation", formation_table(info.get("formation", "rhombus"))))
-    parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}))
+    document = {
+        "run": {"name": name},
+        "loop": {"rate_hz": 80.0, "guidance_s": float(guidance_s)},
+        "flight": {"takeoff_height_m": 0.5, "takeoff_s": 2.0, "approach_s": 2.5, **(flight or {})},
+        "mocap": {**info["mocap"], "hand_body": "hand"},
+        "drones": [{"name": drone, "uri": uri, "body": drone} for drone, uri in zip(info["drones"], info["uris"])],
+        "formation": formation_table(info.get("formation", "rhombus")),
+        "swarm_link": _present({"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}),
+    }
     if info.get("glove"):
-        parts.append(_table("glove", info["glove"]))
+        document["glove"] = _present(info["glove"])
     if info.get("obstacles"):
         # The simulated Crazyflie lags its setpoint by ~0.2 s and cuts inside an arc: at the
         # sweep's 1.5 m/s it came 10 cm inside a goal held 0.1 m off a 0.15 m post (measured).
-        parts.append(_table("controller.obstacles", {"margin_m": 0.25}))
-    for obstacle in info.get("obstacles", ()):
+        document["controller"] = {"obstacles": {"margin_m": 0.25}}
         # Tracked by the fake Motive, as a lab's obstacles would be: the controller reads every frame.
-        parts.append("[[obstacles]]\n" + "".join(
-            f"{k} = {_toml_value(v)}\n" for k, v in (("name", obstacle["name"]), ("body", obstacle["name"]),
-                                                     ("radius_m", obstacle["radius_m"]),
-                                                     ("height_m", obstacle.get("height_m"))) if v is not None))
-    return "\n".join(parts)
+        document["obstacles"] = [_present({"name": o["name"], "body": o["name"], "radius_m": o["radius_m"],
+                                           "height_m": o.get("height_m")}) for o in info["obstacles"]]
+    return "# Written by `swarmtouch demo` for the simulated world it started.\n" + tomli_w.dumps(document)
 
 
 def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: float = 1.5, glove: bool = True,

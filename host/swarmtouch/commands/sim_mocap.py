@@ -10,6 +10,8 @@ import argparse
 import signal
 import threading
 
+import tomli_w
+
 from swarmtouch.mocap.trajectory import HAND_PROFILES, hand_trajectory
 
 GROUP = "sim"
@@ -43,18 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    return str(value)
-
-
 def _settings_toml(settings: dict, y_up: bool) -> str:
     if y_up:
         settings = {**settings, "up_axis": "y"}
-    return "\n".join(["[mocap]", *(f"{key} = {_toml_value(value)}" for key, value in settings.items())])
+    return tomli_w.dumps({"mocap": settings}).rstrip("\n")
 
 
 def _obstacle_bodies(path: str):
