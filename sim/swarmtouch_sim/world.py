@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmtouch.controller.formation import formation_from_mapping
+from swarmtouch.controller.formation import builtin_table, formation_from_mapping
 from swarmtouch.mocap.trajectory import Looped, Pose, SweepTrajectory, hand_trajectory
 from swarmtouch.obstacle_field import ObstacleField, read_obstacles_csv
 from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig
@@ -58,15 +58,7 @@ HAND_START_M = (1.0, 0.6, 1.0)
 def formation_table(spec: str) -> dict:
     """A ``[formation]`` table from a short name: ``rhombus``, ``triangle``, ``line:N`` or
     ``grid:RxC`` (lines and grids 0.3 m apart, so large swarms fit a lab)."""
-    kind, _, size = spec.partition(":")
-    if kind == "line" and size.isdigit():
-        return {"builtin": "line", "n": int(size), "spacing_m": 0.3}
-    if kind == "grid" and "x" in size:
-        rows, cols = (int(v) for v in size.split("x"))
-        return {"builtin": "grid", "rows": rows, "cols": cols, "spacing_m": 0.3}
-    if size:
-        raise ValueError(f"formation {spec!r}: use rhombus, triangle, line:N or grid:RxC")
-    return {"builtin": kind}
+    return builtin_table(spec, spacing_m=0.3)
 
 
 def _obstacle_marker_z(spec) -> float:

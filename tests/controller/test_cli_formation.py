@@ -45,7 +45,9 @@ def test_a_config_file_is_checked_with_its_controller_section(tmp_path, capsys):
     ("star", "neither a built-in formation"),
     ("grid:3", "give the size as line:N or grid:ROWSxCOLS"),
     ("rhombus:4", "rhombus takes no size"),
-    ("line:0", "n: must be a whole number >= 1"),
+    ("line:0", "line:0: n: must be >= 1"),
+    ("grid:2x3x4", "give the size as line:N or grid:ROWSxCOLS"),
+    ("line:", "give the size as line:N"),
 ])
 def test_a_bad_spec_exits_1_saying_what_to_do(spec, message, capsys):
     assert main(["formation", spec]) == 1

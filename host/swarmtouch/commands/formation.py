@@ -8,10 +8,10 @@ from pathlib import Path
 
 from swarmtouch.controller.classifier import FormationClassifier
 from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
-from swarmtouch.controller.formation import BUILTINS, Formation, grid, line
+from swarmtouch.controller.formation import BUILTIN_SPEC_HELP, BUILTINS, Formation, builtin_table, formation_from_mapping
 from swarmtouch.paramsets import ConfigError
 
-SPEC_HELP = ("a built-in (rhombus, triangle, line:N, grid:ROWSxCOLS) or a TOML config with a [formation] "
+SPEC_HELP = (f"a built-in ({BUILTIN_SPEC_HELP}) or a TOML config with a [formation] "
              "table (and optionally [controller])")
 
 
@@ -26,22 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def resolve(spec: str) -> tuple[Formation, ControllerParams]:
     """Formation and controller parameters named by ``spec`` (see :data:`SPEC_HELP`)."""
-    name, _, size = spec.partition(":")
-    if name in BUILTINS and not Path(spec).suffix:
-        if name in ("line", "grid"):
-            rows, _, cols = size.partition("x")
-            numbers = (rows,) if name == "line" else (rows, cols)
-            if not all(v.isdigit() for v in numbers):
-                raise ConfigError(f"{spec}: give the size as line:N or grid:ROWSxCOLS, e.g. grid:3x4")
-        elif size:
-            raise ConfigError(f"{spec}: {name} takes no size; use plain {name!r}")
+    if spec.partition(":")[0] in BUILTINS and not Path(spec).suffix:
+        table = builtin_table(spec)
         try:
-            if name == "line":
-                return line(int(rows)), ControllerParams()
-            if name == "grid":
-                return grid(int(rows), int(cols)), ControllerParams()
-            return BUILTINS[name](), ControllerParams()
-        except ValueError as exc:
+            return formation_from_mapping(table, ""), ControllerParams()
+        except ConfigError as exc:
             raise ConfigError(f"{spec}: {exc}") from None
     if not Path(spec).exists():
         raise ConfigError(f"{spec}: neither a built-in formation ({', '.join(BUILTINS)}) nor an existing file")

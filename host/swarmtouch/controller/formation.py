@@ -407,6 +407,47 @@ _BUILTIN_RANGES = {**dict.fromkeys(("side_m", "hand_distance_m", "spacing_m"), B
 OFFSET_RANGE = Range(ge=-100, le=100, note="metres from parent to child")
 
 
+BUILTIN_SPEC_HELP = "rhombus, triangle, line:N or grid:ROWSxCOLS"
+"""The short names :func:`builtin_table` reads (``swarmtouch formation``, ``demo --formation``)."""
+
+
+def builtin_table(spec: str, spacing_m: float | None = None) -> dict[str, Any]:
+    """The ``[formation]`` table a short name stands for: the one parser of ``line:N`` and
+    ``grid:ROWSxCOLS``.
+
+    Parameters
+    ----------
+    spec : str
+        ``rhombus``, ``triangle``, ``line:N`` or ``grid:ROWSxCOLS`` (e.g. ``grid:3x4``).
+    spacing_m : float, optional
+        Drone spacing of a line or grid [m]; None keeps the builtin's default.
+
+    Returns
+    -------
+    dict
+        A table for :func:`formation_from_mapping` (which checks the sizes' ranges).
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, or a size that is missing, malformed or given to a formation without one.
+    """
+    name, colon, size = spec.partition(":")
+    if name not in BUILTINS:
+        raise ConfigError(f"{spec}: unknown formation {name!r}; use {BUILTIN_SPEC_HELP}")
+    if name not in _BUILTIN_REQUIRED:
+        if colon:
+            raise ConfigError(f"{spec}: {name} takes no size; use plain {name!r}")
+        return {"builtin": name}
+    numbers = size.split("x")
+    if len(numbers) != len(_BUILTIN_REQUIRED[name]) or not all(v.isdigit() for v in numbers):
+        raise ConfigError(f"{spec}: give the size as line:N or grid:ROWSxCOLS, e.g. grid:3x4")
+    table: dict[str, Any] = {"builtin": name, **{key: int(v) for key, v in zip(_BUILTIN_REQUIRED[name], numbers)}}
+    if spacing_m is not None:
+        table["spacing_m"] = spacing_m
+    return table
+
+
 def formation_from_mapping(mapping: Mapping[str, Any], path: str = "formation") -> Formation:
     """Build a formation from its config table (see the module docs for the format).
 
