@@ -1,17 +1,27 @@
-"""Settings and errors of the Crazyflie swarm link."""
+"""Settings and errors of the Crazyflie swarm link.
+
+The settings are a :class:`~swarmtouch.paramsets.ParamSet`: the ``[swarm_link]`` table is read
+with :func:`swarmtouch.paramsets.from_mapping`, so a bad value is one :class:`ConfigError` in the
+one format (``swarm_link.on_missing: must be one of 'abort', 'continue', got 'stop'``); the same
+checks run when the settings are built in code.
+"""
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
+from typing import ClassVar, Literal
 
-from swarmtouch.paramsets import check_ranges, ranged
+from swarmtouch.paramsets import ParamSet, check_choice, check_ranges, ranged
 
-ON_MISSING_CHOICES = ("abort", "continue")
-ON_LOST_CHOICES = ("land_all", "continue")
+OnMissing = Literal["abort", "continue"]
+OnLinkLost = Literal["land_all", "continue"]
+ON_MISSING_CHOICES: tuple[str, ...] = typing.get_args(OnMissing)
+ON_LOST_CHOICES: tuple[str, ...] = typing.get_args(OnLinkLost)
 
 
 @dataclass(frozen=True)
-class SwarmLinkConfig:
+class SwarmLinkConfig(ParamSet):
     """How the swarm link connects, watches and lands the drones.
 
     Attributes
@@ -55,10 +65,12 @@ class SwarmLinkConfig:
     """
 
     connect_timeout_s: float = ranged(10.0, gt=0, le=300)
-    on_missing: str = "abort"
+    config_path: ClassVar[str] = "swarm_link"
+
+    on_missing: OnMissing = "abort"
     toc_cache_dir: str | None = None
     lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="it must exceed cflib's 0.1 s ping period")
-    on_link_lost: str = "land_all"
+    on_link_lost: OnLinkLost = "land_all"
     telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
     estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)
     estimator_variance_threshold: float = ranged(0.001, gt=0, le=1)
@@ -73,11 +85,10 @@ class SwarmLinkConfig:
     watchdog_period_s: float = ranged(0.05, gt=0, le=1)
 
     def __post_init__(self) -> None:
+        # ValueError naming the field: from_mapping turns it into the ConfigError with the table's path.
         check_ranges(self)
-        if self.on_missing not in ON_MISSING_CHOICES:
-            raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
-        if self.on_link_lost not in ON_LOST_CHOICES:
-            raise ValueError(f"on_link_lost must be one of {ON_LOST_CHOICES}, got {self.on_link_lost!r}")
+        check_choice("on_missing", self.on_missing, ON_MISSING_CHOICES)
+        check_choice("on_link_lost", self.on_link_lost, ON_LOST_CHOICES)
         if self.telemetry_period_ms % 10:
             raise ValueError(f"telemetry_period_ms: must be 0 or a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.telemetry_period_ms}")
