@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 from swarmtouch import protocol
+from swarmtouch.enum_values import name_or_number
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, connect
 from swarmtouch.links.glove.link import GloveLink, GloveQueryError
 from swarmtouch.links.glove.patterns import (
@@ -92,7 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _print_event(event: protocol.Event) -> None:
-    kind = protocol.EventKind(event.kind).name if event.kind in protocol.EventKind._value2member_map_ else event.kind
+    kind = name_or_number(protocol.EventKind, event.kind)
     print(f"  glove {event.uptime_ms / 1000:9.3f} s  {kind:<9} {pattern_name(event.pattern)}", flush=True)
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from swarmtouch import protocol
+from swarmtouch.enum_values import member_or_none, name_or_number
 from swarmtouch.links.glove.commands import CommandHandle, CommandResult, Outcome
 from swarmtouch.links.glove.config import GloveLinkConfig
 from swarmtouch.links.glove.counters import LinkCounters, Stats
@@ -676,7 +677,7 @@ class GloveLink:
         if isinstance(message, Status):
             self._check_supply(message)
         if isinstance(message, Event):
-            kind = EventKind(message.kind).name if message.kind in EventKind._value2member_map_ else str(message.kind)
+            kind = name_or_number(EventKind, message.kind)
             self._stats.add("events", kind)
             if message.kind == EventKind.WATCHDOG:
                 log.warning("the glove's watchdog stopped its motors: no frame reached it for %d ms",
@@ -689,7 +690,7 @@ class GloveLink:
                 self._stats.add("drops", "unmatched_reply")
             return
         if isinstance(message, Nack):
-            reason = NackReason(message.reason) if message.reason in NackReason._value2member_map_ else None
+            reason = member_or_none(NackReason, message.reason)
             name = reason.name if reason is not None else str(message.reason)
             self._stats.add("nacks", name)
             self._finish_exchange(Outcome.NACKED, reply=message, nack_reason=reason,
