@@ -58,27 +58,6 @@ def encode(port: int, channel: int, data: bytes) -> bytes:
     return bytes([((port & 0x0F) << 4) | 0x0C | (channel & 0x03)]) + bytes(data[:MAX_PAYLOAD])
 
 
-def decompress_quaternion(comp: int) -> tuple[float, float, float, float]:
-    """Unpack the firmware's 32-bit "smallest three" quaternion into ``(x, y, z, w)``.
-
-    The top two bits name the largest component (left out, it is recomputed from the unit
-    norm); the other three are 9-bit magnitudes scaled to ``1/sqrt(2)`` with a sign bit each,
-    the first component in the most significant position.
-    """
-    largest = (comp >> 30) & 0x3
-    q = [0.0, 0.0, 0.0, 0.0]
-    squares = 0.0
-    for idx in range(3, -1, -1):
-        if idx == largest:
-            continue
-        magnitude = (comp & 0x1FF) / 511.0 / math.sqrt(2.0)
-        q[idx] = -magnitude if (comp >> 9) & 0x1 else magnitude
-        squares += q[idx] ** 2
-        comp >>= 10
-    q[largest] = math.sqrt(max(1.0 - squares, 0.0))
-    return q[0], q[1], q[2], q[3]
-
-
 def yaw_deg_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """Yaw (about world z, degrees) of a quaternion."""
     return math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))

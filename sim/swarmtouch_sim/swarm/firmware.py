@@ -14,6 +14,7 @@ from collections import Counter
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+from cflib.utils.encoding import decompress_quaternion  # the one the firmware mirrors (quatcompress.h)
 
 from swarmtouch_sim.swarm import crtp
 from swarmtouch_sim.swarm.commander import (MODE_ABS, MODE_DISABLE, MODE_VELOCITY, NULL_SETPOINT,
@@ -56,7 +57,7 @@ def _hover(data: bytes, legacy: bool) -> Setpoint:
 def _full_state(data: bytes, _legacy: bool) -> Setpoint:
     values = crtp.unpack("<hhhhhhhhhIhhh", data[1:])
     mm = [v / 1000.0 for v in values[:9]]
-    yaw = crtp.yaw_deg_from_quaternion(*crtp.decompress_quaternion(values[9]))
+    yaw = crtp.yaw_deg_from_quaternion(*decompress_quaternion(values[9]))
     rates = tuple(math.degrees(v / 1000.0) for v in values[10:13])
     return Setpoint(modes=(_A, _A, _A, _D, _D, _A), pos_m=tuple(mm[0:3]), vel_mps=tuple(mm[3:6]),
                     acc_mps2=tuple(mm[6:9]), attitude_deg=(0.0, 0.0, yaw), rate_dps=rates)
