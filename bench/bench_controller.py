@@ -13,7 +13,7 @@ obstacles add (4 drones, a shared flight's 26 obstacles, its own hand; drones la
 by 0.18 s so they meet the obstacles): a field the formation never touches (the vectorised clear
 test only) and the flight through the field (goals walked round the posts).
 
-Run: ``/work/venv/bin/python bench/bench_controller.py`` (about a minute; ``--quick`` for fewer
+Run: ``.venv/bin/python bench/bench_controller.py`` (about a minute; ``--quick`` for fewer
 ticks).
 """
 

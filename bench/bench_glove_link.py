@@ -4,9 +4,9 @@ how long play() ever blocks its caller.
 Runs the real host stack (GloveLink, pyserial, digi-xbee) against the glove emulator (the
 firmware's core, real-time clock) and the XBee module emulator, all on this machine:
 
-    /work/venv/bin/python bench/bench_glove_link.py            # full run (a couple of minutes)
-    /work/venv/bin/python bench/bench_glove_link.py --quick    # fewer samples
-    /work/venv/bin/python bench/bench_glove_link.py --contention 2   # XBee section with 2 busy CPUs
+    .venv/bin/python bench/bench_glove_link.py            # full run (a couple of minutes)
+    .venv/bin/python bench/bench_glove_link.py --quick    # fewer samples
+    .venv/bin/python bench/bench_glove_link.py --contention 2   # XBee section with 2 busy CPUs
 
 digi-xbee's synchronous calls lose their wake-up when the sender thread is descheduled between
 sending and waiting, so its stalls show on a loaded machine: ``--contention N`` runs N busy-loop

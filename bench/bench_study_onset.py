@@ -8,8 +8,8 @@ at the UNO's 57600 baud and through the XBee emulators (API mode 2, with a radio
 stand for the air). Also: how much later the STARTED event reaches the study, and how long a
 whole presentation takes against its nominal duration.
 
-    /work/venv/bin/python bench/bench_study_onset.py            # 60 presentations per link
-    /work/venv/bin/python bench/bench_study_onset.py --quick    # 15
+    .venv/bin/python bench/bench_study_onset.py            # 60 presentations per link
+    .venv/bin/python bench/bench_study_onset.py --quick    # 15
 
 The machine is shared: compare the rows of one run.
 """

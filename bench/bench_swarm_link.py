@@ -7,7 +7,7 @@ Prints, for 4/16/50 drones:
 and, in one process, the latency from a setpoint leaving the host to the simulated drone
 reacting (thrust/attitude command) and moving 1 cm.
 
-Run: /work/venv/bin/python bench/bench_swarm_link.py [--drones 4 16 50] [--seconds 5]
+Run: .venv/bin/python bench/bench_swarm_link.py [--drones 4 16 50] [--seconds 5]
 The machine is shared: compare figures within one run.
 """
 

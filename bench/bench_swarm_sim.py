@@ -10,7 +10,7 @@ calibrated against the real flights (Mellinger, tracking at 60 Hz, 10 ms setpoin
 the cost of the latency model shows as a ratio within one run. Each cost is the best of
 ``--repeats`` runs (the machine is shared; the minimum is the least disturbed).
 
-Run: /work/venv/bin/python bench/bench_swarm_sim.py [--sim-seconds 5]
+Run: .venv/bin/python bench/bench_swarm_sim.py [--sim-seconds 5]
 """
 
 from __future__ import annotations
