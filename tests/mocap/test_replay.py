@@ -100,7 +100,7 @@ def test_malformed_recordings_are_refused_with_file_and_line(tmp_path):
     garbage.write_text("t_s,x_m,y_m,z_m,qx,qy,qz,qw\n0.0,0,0,1,0,0,0,1\n0.1,0,zero,1,0,0,0,1\n")
     with pytest.raises(RecordingError, match=r"garbage.csv:3: not a number"):
         load_recording(garbage)
-    with pytest.raises(MocapConfigError, match=r"mocap.path = '.*missing.csv': no such file"):
+    with pytest.raises(MocapConfigError, match=r"mocap.path: no such file '.*missing.csv'; give the recording's path"):
         parse_source_config({"type": "replay", "path": str(tmp_path / "missing.csv")})
 
 

@@ -79,7 +79,7 @@ def test_recorded_trajectory_at_double_speed_takes_half_the_time_and_doubles_han
 
 def test_hold_and_bad_parameters():
     assert HoldTrajectory((1.0, 2.0, 3.0)).pose(123.0).pos_m == (1.0, 2.0, 3.0)
-    with pytest.raises(ValueError, match="peak_speed_mps = 9.0"):
+    with pytest.raises(ValueError, match=r"^peak_speed_mps: must be > 0 and <= 5, got 9\.0"):
         SweepTrajectory(peak_speed_mps=9.0)
     with pytest.raises(ValueError, match="use HoldTrajectory"):
         SweepTrajectory(start_m=(0, 0, 1), end_m=(0, 0, 1))

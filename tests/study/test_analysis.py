@@ -306,3 +306,12 @@ def test_analyze_reports_bad_data_and_exits_1(tmp_path, capsys):
     path = write_rows(tmp_path / "s.csv", [["S1", "1", "1", "CD", "CD", "1", "fast"]])
     assert cli.main(["study", "analyze", str(path)]) == 1
     assert "s.csv:2: rt_ms = 'fast': expected milliseconds" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"alpha": 1.5}, r"^alpha: must be > 0 and < 1, got 1\.5 \(a significance level, e\.g\. 0\.05\)$"),
+    ({"correction": "sidak"}, r"^correction: must be one of holm, bonferroni, none, got 'sidak'$"),
+])
+def test_bad_analysis_options_name_the_option_and_the_fix(paper_trials, options, message):
+    with pytest.raises(ValueError, match=message):
+        analyze(paper_trials, **options)

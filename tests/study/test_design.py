@@ -76,11 +76,23 @@ def test_can_follow_agrees_with_trying_every_arrangement(counts, previous):
 
 
 @pytest.mark.parametrize("names, repeats, mode, message", [
-    ([], 10, "shuffled", "at least one"),
-    (["CD", "CD"], 10, "shuffled", "each named once"),
-    (["CD", "EI"], 0, "shuffled", "at least 1"),
-    (["CD", "EI"], 2, "williams", "expected one of shuffled, blocked, latin"),
+    ([], 10, "shuffled", r"^patterns: must name at least one pattern, each once, got \[\]$"),
+    (["CD", "CD"], 10, "shuffled", "each once, got \\['CD', 'CD'\\]"),
+    (["CD", "EI"], 0, "shuffled", r"^repeats: must be a whole number >= 1, got 0$"),
+    (["CD", "EI"], 2, "williams", r"^order: must be one of shuffled, blocked, latin, got 'williams'$"),
 ])
 def test_bad_design_arguments_say_what_is_wrong(names, repeats, mode, message):
     with pytest.raises(ValueError, match=message):
         trial_order(names, repeats, 1, mode)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"iti_ms": -1}, r"^iti_ms: must be >= 0, got -1$"),
+    ({"end_margin_s": 0.0}, r"^end_margin_s: must be > 0, got 0\.0$"),
+    ({"poll_s": -0.1}, r"^poll_s: must be > 0, got -0\.1$"),
+])
+def test_bad_run_options_name_the_option(options, message):
+    from swarmtouch.study.runner import RunOptions
+
+    with pytest.raises(ValueError, match=message):
+        RunOptions(**options)

@@ -40,7 +40,7 @@ def from_mapping(cls: type[T], mapping: Mapping[str, Any], *, section: str, igno
 def require(condition: bool, message: str) -> None:
     """Raise ``ValueError(message)`` unless ``condition``; for ``__post_init__`` range checks.
 
-    ``message`` starts with the field name (``"rate_hz = 0: must be > 0"``) so that
+    ``message`` is the one format, the field name first (``"rate_hz: must be > 0, got 0"``), so that
     :func:`from_mapping` can prefix the section.
     """
     if not condition:

@@ -74,8 +74,8 @@ class MotionCaptureConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self)
-        require(self.backend in BACKENDS, f"backend = {self.backend!r}: choose one of {', '.join(BACKENDS)}")
-        require(self.connect_timeout_s > 0, f"connect_timeout_s = {self.connect_timeout_s}: must be > 0")
+        require(self.backend in BACKENDS, f"backend: must be one of {', '.join(map(repr, BACKENDS))}, got {self.backend!r}")
+        require(self.connect_timeout_s > 0, f"connect_timeout_s: must be > 0, got {self.connect_timeout_s!r}")
         require("hostname" not in self.options, "options.hostname: set hostname directly, not in options")
 
 

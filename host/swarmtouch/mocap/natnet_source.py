@@ -103,15 +103,15 @@ class NatNetConfig:
     def __post_init__(self) -> None:
         for name in ("server_ip", "local_ip", "multicast_address"):
             value = getattr(self, name)
-            require(_valid_ipv4(value), f"{name} = {value!r}: must be an IPv4 address like 192.168.1.10")
+            require(_valid_ipv4(value), f"{name}: must be an IPv4 address like 192.168.1.10, got {value!r}")
         first_octet = int(self.multicast_address.split(".")[0])
         require(
             224 <= first_octet <= 239,
-            f"multicast_address = {self.multicast_address!r}: must be a multicast group (224.0.0.0-239.255.255.255)",
+            f"multicast_address: must be a multicast group (224.0.0.0-239.255.255.255), got {self.multicast_address!r}",
         )
         for name in ("command_port", "data_port"):
             value = getattr(self, name)
-            require(0 < value < 65536, f"{name} = {value}: must be a UDP port, 1-65535")
+            require(0 < value < 65536, f"{name}: must be a UDP port, 1-65535, got {value!r}")
         check_ranges(self)
 
 

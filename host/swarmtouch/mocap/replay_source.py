@@ -162,10 +162,10 @@ class ReplayConfig(PlaybackSettings):
 
     def __post_init__(self) -> None:
         check_ranges(self)
-        require(Path(self.path).is_file(), f"path = {self.path!r}: no such file; give the recording's path")
+        require(Path(self.path).is_file(), f"path: no such file {self.path!r}; give the recording's path")
         require(
             self.format == "auto" or self.format in RECORDING_FORMATS,
-            f"format = {self.format!r}: choose auto or one of {', '.join(RECORDING_FORMATS)}",
+            f"format: must be 'auto' or one of {', '.join(map(repr, RECORDING_FORMATS))}, got {self.format!r}",
         )
 
 
@@ -272,7 +272,7 @@ class SyntheticConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self)
-        require(self.hand in HAND_PROFILES, f"hand = {self.hand!r}: choose one of {', '.join(HAND_PROFILES)}")
+        require(self.hand in HAND_PROFILES, f"hand: must be one of {', '.join(map(repr, HAND_PROFILES))}, got {self.hand!r}")
 
 
 class TrajectorySource(PlaybackSource):

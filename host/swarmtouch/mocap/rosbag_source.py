@@ -43,9 +43,9 @@ class RosbagConfig(PlaybackSettings):
 
     def __post_init__(self) -> None:
         require(Path(self.path).exists() and is_bag(self.path),
-                f"path = {self.path!r}: not a ROS bag; give a .bag file or a ROS 2 bag directory")
+                f"path: {self.path!r} is not a ROS bag; give a .bag file or a ROS 2 bag directory")
         require(bool(self.topics) and all(isinstance(t, str) and t.startswith("/") for t in self.topics.values()),
-                f"topics = {dict(self.topics)!r}: give a topic per body, e.g. {{ hand = \"/vicon/glove/glove\" }}")
+                f"topics: give a topic per body, e.g. {{ hand = \"/vicon/glove/glove\" }}, got {dict(self.topics)!r}")
         super().__post_init__()
 
 

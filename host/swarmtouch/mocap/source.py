@@ -380,7 +380,7 @@ def source_class(kind: str, *, section: str = "mocap") -> type[MocapSource]:
     target = SOURCE_TYPES.get(kind)
     if target is None:
         raise MocapConfigError(
-            f"{section}.type = {kind!r}: unknown mocap source; choose one of {', '.join(sorted(SOURCE_TYPES))}"
+            f"{section}.type: unknown mocap source {kind!r}; choose one of {', '.join(sorted(SOURCE_TYPES))}"
         )
     module_name, class_name = target.split(":")
     return getattr(importlib.import_module(module_name), class_name)
@@ -412,7 +412,7 @@ def parse_source_config(table: Mapping[str, Any], *, section: str = "mocap") -> 
     """
     if not isinstance(table, Mapping) or "type" not in table:
         raise MocapConfigError(
-            f"{section}.type is required: set it to one of {', '.join(sorted(SOURCE_TYPES))}"
+            f"{section}.type: missing; add `type = ...`, one of {', '.join(sorted(SOURCE_TYPES))}"
         )
     kind = table["type"]
     cls = source_class(kind, section=section)

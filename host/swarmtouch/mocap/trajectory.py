@@ -25,6 +25,7 @@ import numpy as np
 from swarmtouch.mocap.frame import IDENTITY_QUAT, Quat, Vec3
 from swarmtouch.mocap.quat import slerp
 from swarmtouch.mocap.recording import Recording, load_recording
+from swarmtouch.paramsets import check_non_negative
 
 # The paper: "normal human hand velocity does not go over 1.5 m/sec while manipulating the
 # formation". Faster synthetic hands are allowed up to this bound, beyond which no hand goes.
@@ -104,9 +105,9 @@ class SweepTrajectory:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.peak_speed_mps <= MAX_HAND_SPEED_MPS:
-            raise ValueError(f"peak_speed_mps = {self.peak_speed_mps}: must be in (0, {MAX_HAND_SPEED_MPS}] m/s")
-        if self.hold_start_s < 0.0 or self.hold_end_s < 0.0:
-            raise ValueError("hold_start_s and hold_end_s must not be negative")
+            raise ValueError(f"peak_speed_mps: must be > 0 and <= {MAX_HAND_SPEED_MPS:g}, got {self.peak_speed_mps!r} (m/s; no hand is faster)")
+        for name in ("hold_start_s", "hold_end_s"):
+            check_non_negative(name, getattr(self, name))
         distance = math.dist(self.start_m, self.end_m)
         if distance == 0.0:
             raise ValueError("start_m and end_m are the same point: a sweep must move; use HoldTrajectory")
@@ -149,7 +150,7 @@ class FigureEightTrajectory:
 
     def __post_init__(self) -> None:
         if self.period_s <= 0.0:
-            raise ValueError(f"period_s = {self.period_s}: must be > 0")
+            raise ValueError(f"period_s: must be > 0, got {self.period_s!r}")
         if self.peak_speed_mps > MAX_HAND_SPEED_MPS:
             raise ValueError(
                 f"this figure eight peaks at {self.peak_speed_mps:.2f} m/s, faster than any hand "
@@ -199,7 +200,7 @@ class RecordedTrajectory:
         if body not in recording.bodies:
             raise ValueError(f"recording {recording.source} has no body {body!r}; it has {sorted(recording.bodies)}")
         if not speed > 0.0:
-            raise ValueError(f"speed = {speed}: must be > 0")
+            raise ValueError(f"speed: must be > 0, got {speed!r} (1 = as recorded)")
         self.recording = recording
         self.body = body
         self.speed = speed

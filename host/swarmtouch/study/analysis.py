@@ -438,7 +438,7 @@ def paired_t_tests(subjects: Sequence[SubjectRates], patterns: Sequence[str], co
     from statsmodels.stats.multitest import multipletests
 
     if correction not in CORRECTIONS:
-        raise ValueError(f"correction {correction!r}: expected one of {', '.join(CORRECTIONS)}")
+        raise ValueError(f"correction: must be one of {', '.join(CORRECTIONS)}, got {correction!r}")
     raw = []
     for a, b in itertools.combinations(patterns, 2):
         both = [s for s in subjects if a in s.by_pattern and b in s.by_pattern]
@@ -521,7 +521,7 @@ def analyze(trials: Sequence[Trial], *, correction: str = "holm", alpha: float =
     if not trials:
         raise ValueError("no trials to analyse")
     if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha = {alpha}: expected a level between 0 and 1, e.g. 0.05")
+        raise ValueError(f"alpha: must be > 0 and < 1, got {alpha!r} (a significance level, e.g. 0.05)")
     patterns = pattern_order(trials)
     confusion = confusion_matrix(trials, patterns)
     subjects = subject_rates(trials, patterns)

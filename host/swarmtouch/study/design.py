@@ -147,9 +147,9 @@ def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuf
         For no patterns, a repeated name, ``repeats < 1`` or an unknown mode.
     """
     if not names or len(set(names)) != len(names):
-        raise ValueError(f"patterns {list(names)!r}: expected at least one, each named once")
+        raise ValueError(f"patterns: must name at least one pattern, each once, got {list(names)!r}")
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
-        raise ValueError(f"repeats = {repeats!r}: expected a whole number of at least 1")
+        raise ValueError(f"repeats: must be a whole number >= 1, got {repeats!r}")
     rng = random.Random(seed)
     if mode == "shuffled":
         return tuple(_shuffled(names, repeats, rng))
@@ -157,4 +157,4 @@ def trial_order(names: Sequence[str], repeats: int, seed: int, mode: str = "shuf
         return tuple(_blocked(names, repeats, rng))
     if mode == "latin":
         return tuple(_latin(names, repeats, row))
-    raise ValueError(f"order {mode!r}: expected one of {', '.join(ORDER_MODES)}")
+    raise ValueError(f"order: must be one of {', '.join(ORDER_MODES)}, got {mode!r}")

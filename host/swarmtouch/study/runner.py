@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from datetime import datetime
 from typing import Callable, TextIO
 
+from swarmtouch.paramsets import check_ranges, ranged
 from swarmtouch.study.keys import EndOfInput, KeyInput, KeyPress
 from swarmtouch.study.patterns import StudyPattern
 from swarmtouch.study.session import SessionLog, TrialRecord
@@ -48,14 +49,13 @@ class RunOptions:
         How often the loop looks at the glove and the stop request while waiting for a key [s].
     """
 
-    iti_ms: int = 1500
+    iti_ms: int = ranged(1500, ge=0)
     feedback: bool = False
-    end_margin_s: float = 2.0
-    poll_s: float = 0.05
+    end_margin_s: float = ranged(2.0, gt=0)
+    poll_s: float = ranged(0.05, gt=0)
 
     def __post_init__(self) -> None:
-        if self.iti_ms < 0 or self.end_margin_s <= 0 or self.poll_s <= 0:
-            raise ValueError("iti_ms must be at least 0, end_margin_s and poll_s positive")
+        check_ranges(self)  # "iti_ms: must be >= 0, got -1", the one format
 
 
 def progress_bar(done: int, total: int, width: int = 24) -> str:
