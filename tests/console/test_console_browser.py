@@ -15,7 +15,7 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.support import expected_conditions
 from selenium.webdriver.support.ui import WebDriverWait
 
-from console_browser_kit import DemoWithConsole, chromium, drone_marks, wait_for
+from tests.console.console_browser_kit import DemoWithConsole, chromium, drone_marks, wait_for
 
 
 def _phase(driver) -> str:

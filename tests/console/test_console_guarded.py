@@ -7,7 +7,7 @@ import time
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 
-from console_browser_kit import DemoWithConsole, chromium, drone_marks, wait_for
+from tests.console.console_browser_kit import DemoWithConsole, chromium, drone_marks, wait_for
 
 
 def test_token_off_loopback_and_emergency_stop_held_for_one_second(tmp_path):

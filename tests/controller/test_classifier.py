@@ -11,7 +11,7 @@ from swarmtouch.controller.classifier import ClassifierParams, FormationClassifi
 from swarmtouch.controller.formation import line, rhombus
 from swarmtouch.protocol import BUILTIN_PATTERNS, PatternId
 
-from .support import TICK_S
+from tests.controller.support import TICK_S
 
 HAND = np.array([1.0, 0.0, 1.2])
 NOMINAL = rhombus().nominal_m

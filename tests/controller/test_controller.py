@@ -20,7 +20,7 @@ from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.protocol import PatternId
 from swarmtouch.controller.safety import SafetyParams
 
-from .support import TICK_S, constant_speed_stream, recorded_streams, run_loop, sweep_stream
+from tests.controller.support import TICK_S, constant_speed_stream, recorded_streams, run_loop, sweep_stream
 
 PAPER = ImpedanceParams()
 

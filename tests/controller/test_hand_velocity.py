@@ -10,7 +10,7 @@ from scipy.signal import butter, filtfilt
 
 from swarmtouch.controller.hand_velocity import HandPose, HandVelocityEstimator, HandVelocityParams, yaw_from_quaternion
 
-from .support import TICK_S, jittery_stamps, recorded_streams
+from tests.controller.support import TICK_S, jittery_stamps, recorded_streams
 
 
 def estimate(stamps, positions, params=HandVelocityParams(), with_stamps=True):

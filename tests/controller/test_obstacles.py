@@ -17,7 +17,7 @@ from swarmtouch.paramsets import ConfigError
 from swarmtouch.protocol import BUILTIN_PATTERNS
 from swarmtouch_sim.data import flight_obstacle_paths
 
-from .support import MocapStream, jittery_stamps, recorded_streams, run_loop
+from tests.controller.support import MocapStream, jittery_stamps, recorded_streams, run_loop
 
 SIDE_PATTERN_IDS = {p.id for p in BUILTIN_PATTERNS.values() if p.side != "none"}
 STEP_M = ControllerParams().safety.max_goal_step_m

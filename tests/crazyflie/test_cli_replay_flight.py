@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from flights_data import BAG_FLIGHT, flights_dir
+from tests.crazyflie.flights_data import BAG_FLIGHT, flights_dir
 
 from swarmtouch.cli import main
 

@@ -17,7 +17,7 @@ from swarmtouch_sim.swarm.flight_replay import (crazyflie_ros_vicon_config, fit_
                                                 load_flight, replay_flight)
 from swarmtouch_sim.swarm.model import SwarmModel
 
-from flights_data import BAG_FLIGHT, FLIGHT_NAMES, flights_dir
+from tests.crazyflie.flights_data import BAG_FLIGHT, FLIGHT_NAMES, flights_dir
 
 
 @pytest.mark.parametrize("name", FLIGHT_NAMES)

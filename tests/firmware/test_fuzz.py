@@ -7,7 +7,7 @@ import json
 import os
 import subprocess
 
-from native import BUILD, ROOT, make
+from tests.firmware.native import BUILD, ROOT, make
 from swarmtouch import protocol
 
 FUZZ_SECONDS = int(os.environ.get("SWARMTOUCH_FUZZ_SECONDS", "60"))

@@ -15,7 +15,7 @@ import sys
 
 import pytest
 
-from native import GLOVE, ROOT
+from tests.firmware.native import GLOVE, ROOT
 
 HARDWARE = GLOVE / "hardware"
 GENERATE = HARDWARE / "generate.py"

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from native import DoctestCase, NativeBuildError, list_cases, run_case
+from tests.firmware.native import DoctestCase, NativeBuildError, list_cases, run_case
 
 # A build failure must fail one test, not abort the whole session at collection.
 try:

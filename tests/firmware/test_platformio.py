@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from native import GLOVE, ROOT, list_cases, make
-from stk500_fake import FakeBootloader, intel_hex_image
+from tests.firmware.native import GLOVE, ROOT, list_cases, make
+from tests.firmware.stk500_fake import FakeBootloader, intel_hex_image
 
 PIO_OFFLINE = GLOVE / "pio-offline" / "pio_offline.py"
 TIMEOUT_S = 900  # cold, the CI step takes ~45 s of CPU; far more on a loaded 2-core machine

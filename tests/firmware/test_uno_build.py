@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from native import BUILD, GLOVE, make
+from tests.firmware.native import BUILD, GLOVE, make
 
 ELF = BUILD / "uno" / "glove.elf"
 CHECK_SIZE = GLOVE / "tools" / "check_size.py"

@@ -18,7 +18,7 @@ from swarmtouch.links.glove.config import parse_glove_config
 from swarmtouch.links.glove.patterns import load_custom_patterns
 from swarmtouch_sim.glove import GloveEmulator
 
-from glove_helpers import serial_settings
+from tests.glove_link.glove_helpers import serial_settings
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -15,7 +15,7 @@ from swarmtouch import protocol
 from swarmtouch_sim.glove import GloveEmulator, GloveEmulatorError
 from swarmtouch_sim.glove.line_proxy import with_schema_hash
 
-from glove_helpers import expected_timeline, timeline
+from tests.glove_link.glove_helpers import expected_timeline, timeline
 
 
 def read_frames(port: serial.Serial, decoder: protocol.FrameDecoder, count: int, timeout_s: float = 5.0) -> list:

@@ -12,7 +12,7 @@ from swarmtouch.links.glove.commands import Outcome
 from swarmtouch.links.glove.config import parse_glove_config
 from swarmtouch.links.glove.patterns import custom_pattern_id
 
-from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
+from tests.glove_link.glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
 
 
 @pytest.fixture

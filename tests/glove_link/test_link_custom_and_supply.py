@@ -12,7 +12,7 @@ from swarmtouch import cli
 from swarmtouch.links.glove.config import GloveConfigError, parse_glove_config
 from swarmtouch.links.glove.patterns import load_custom_patterns
 
-from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
+from tests.glove_link.glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
 
 PATTERNS = """
 [[patterns]]

@@ -13,7 +13,7 @@ from swarmtouch.links.glove.link import GloveConnectError, GloveProtocolMismatch
 from swarmtouch.links.glove.commands import Outcome
 from swarmtouch_sim.glove.line_proxy import foreign_glove_rewrites
 
-from glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until
+from tests.glove_link.glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until
 
 def test_garbage_on_the_line_is_counted_by_the_glove_and_the_next_frame_plays(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)

@@ -12,7 +12,7 @@ import random
 
 from swarmtouch_sim.glove.line_noise import foreign_frame
 
-from glove_helpers import run_fed, serial_settings, wait_until
+from tests.glove_link.glove_helpers import run_fed, serial_settings, wait_until
 
 RESTART_WARNING = "the glove restarted"
 

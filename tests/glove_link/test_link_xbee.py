@@ -14,7 +14,7 @@ from swarmtouch.links.glove.commands import Outcome
 from swarmtouch.links.glove.patterns import custom_pattern_id
 from swarmtouch_sim.glove.xbee_api import NEEDS_ESCAPE
 
-from glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
+from tests.glove_link.glove_helpers import FAST_LINK, GARBAGE, expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
 
 SPECIAL = sorted(NEEDS_ESCAPE)  # 0x11 0x13 0x7D 0x7E
 

@@ -8,7 +8,7 @@ import pytest
 from swarmtouch import protocol
 from swarmtouch.links.glove.commands import Outcome
 
-from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
+from tests.glove_link.glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until, xbee_settings
 
 PATTERNS = sorted(protocol.BUILTIN_PATTERNS)
 TRANSPORTS = ["serial", "xbee-api1", "xbee-api2"]

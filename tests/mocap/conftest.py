@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Callable, Iterator
 
 import pytest
-from mocap_testkit import RATE_HZ
+from tests.mocap.mocap_testkit import RATE_HZ
 
 from swarmtouch.mocap import MocapSource, create_source, parse_source_config
 from swarmtouch.mocap.trajectory import SweepTrajectory

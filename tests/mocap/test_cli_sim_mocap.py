@@ -13,7 +13,7 @@ import pytest
 from swarmtouch.mocap import open_source
 from swarmtouch_sim.mocap.server import free_udp_port
 
-from mocap_testkit import wait_until
+from tests.mocap.mocap_testkit import wait_until
 
 
 def _start_server(port: int, *options: str) -> subprocess.Popen:

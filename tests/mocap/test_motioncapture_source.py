@@ -14,7 +14,7 @@ import subprocess
 import sys
 
 import pytest
-from mocap_testkit import free_udp_ports, wait_until
+from tests.mocap.mocap_testkit import free_udp_ports, wait_until
 
 from swarmtouch.mocap import MocapConnectError, MocapUnavailableError, create_source, parse_source_config
 from swarmtouch.mocap import motioncapture_source

@@ -18,7 +18,7 @@ from swarmtouch.mocap.trajectory import HoldTrajectory
 from swarmtouch_sim.mocap import SUPPORTED_VERSIONS, Dropout, MocapScene, SceneConfig
 from swarmtouch_sim.mocap import natnet_wire as wire
 
-from mocap_testkit import DRONES, RATE_HZ, step_and_receive, wait_until
+from tests.mocap.mocap_testkit import DRONES, RATE_HZ, step_and_receive, wait_until
 
 VERSIONS = [pytest.param(v, id=f"natnet{v[0]}.{v[1]}") for v in SUPPORTED_VERSIONS]
 MODES = [pytest.param(False, id="unicast"), pytest.param(True, id="multicast")]

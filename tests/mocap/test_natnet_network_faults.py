@@ -22,7 +22,7 @@ from swarmtouch.mocap.trajectory import HoldTrajectory
 from swarmtouch_sim.mocap import MocapScene
 from swarmtouch_sim.mocap import natnet_wire as wire
 
-from mocap_testkit import DRONES, step_and_receive, wait_until
+from tests.mocap.mocap_testkit import DRONES, step_and_receive, wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 OTHER_HOST = "127.0.0.2"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from mocap_testkit import wait_until
+from tests.mocap.mocap_testkit import wait_until
 
 from swarmtouch.mocap import MocapConfigError, create_source, parse_source_config
 from swarmtouch.mocap.recording import RecordingError, load_recording

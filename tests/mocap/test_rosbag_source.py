@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +16,7 @@ from swarmtouch.mocap.recording import RecordingError
 from swarmtouch.mocap.rosbag_reader import read_bag
 from swarmtouch.mocap.source import create_source, parse_source_config
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "crazyflie"))
-from flights_data import BAG_FLIGHT, flights_dir  # noqa: E402
+from tests.crazyflie.flights_data import BAG_FLIGHT, flights_dir
 
 STAMPS_S = (100.0, 100.01, 100.02, 100.035)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from spec_model import PROTOCOL_DIR, SPEC, model
+from tests.protocol.spec_model import PROTOCOL_DIR, SPEC, model
 
 ROOT = PROTOCOL_DIR.parent
 GENERATED = [

@@ -7,7 +7,7 @@ import struct
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from spec_model import SPEC, model
+from tests.protocol.spec_model import SPEC, model
 from swarmtouch import protocol
 
 

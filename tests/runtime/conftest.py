@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from runtime_testkit import NOMINAL_GUIDANCE_S, demo
+from tests.runtime.runtime_testkit import NOMINAL_GUIDANCE_S, demo
 
 
 @pytest.fixture(scope="session")

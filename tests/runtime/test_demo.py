@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from runtime_testkit import DRONES, NOMINAL_GUIDANCE_S, duties_just_after, first_step_duties
+from tests.runtime.runtime_testkit import DRONES, NOMINAL_GUIDANCE_S, duties_just_after, first_step_duties
 
 GUIDANCE_S = NOMINAL_GUIDANCE_S
 

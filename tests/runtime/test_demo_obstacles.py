@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime_testkit import DRONES, demo
+from tests.runtime.runtime_testkit import DRONES, demo
 
 # In the sweep's lanes (drone 1 runs along x = 0.5, drone 4 along x = -0.21, from y = 0.6 to
 # -0.6) and clear of the takeoff spots and the approach.

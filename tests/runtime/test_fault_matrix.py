@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from runtime_testkit import (DRONES, check_run_files, demo, demo_process, fastest_descent_mps, only_run_dir,
+from tests.runtime.runtime_testkit import (DRONES, check_run_files, demo, demo_process, fastest_descent_mps, only_run_dir,
                              read_truth, wait_for_line)
 from swarmtouch.runlog import mcap_messages
 from swarmtouch.runlog.writer import TICK_TOPIC

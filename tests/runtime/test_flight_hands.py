@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,7 @@ import pytest
 from swarmtouch.mocap.trajectory import hand_trajectory
 from swarmtouch.runlog.reader import load_run
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "crazyflie"))
-from flights_data import BAG_FLIGHT, flights_dir  # noqa: E402
+from tests.crazyflie.flights_data import BAG_FLIGHT, flights_dir
 
 
 def _hand_csv() -> np.ndarray:

@@ -17,7 +17,7 @@ import time
 import numpy as np
 from websockets.sync.client import connect
 
-from runtime_testkit import DRONES, read_truth, only_run_dir
+from tests.runtime.runtime_testkit import DRONES, read_truth, only_run_dir
 
 TICK_HZ = 80.0
 #: foxglove-sdk 0.30 speaks this subprotocol (it refuses the older foxglove.websocket.v1 alone).
@@ -125,7 +125,7 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
 
 
 def test_the_emergency_stop_service_cuts_the_motors(tmp_path):
-    from runtime_testkit import demo
+    from tests.runtime.runtime_testkit import demo
     from swarmtouch.runtime.outcome import ExitCode
     from swarmtouch.runtime.runner import Phase
 

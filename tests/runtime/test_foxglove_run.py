@@ -8,7 +8,7 @@ import json
 
 from mcap.reader import make_reader
 
-from runtime_testkit import DRONES, check_run_files
+from tests.runtime.runtime_testkit import DRONES, check_run_files
 
 SCHEMAS = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate", "/goals": "foxglove.PosesInFrame",
            "/drones/measured": "foxglove.PosesInFrame", "/log": "foxglove.Log",
@@ -35,7 +35,7 @@ def test_the_demo_run_mcap_has_foxglove_channels_metadata_and_the_config(nominal
 
 
 def test_the_scene_follows_the_flight_and_the_log_holds_every_event(nominal_demo):
-    from runtime_testkit import foxglove_messages
+    from tests.runtime.runtime_testkit import foxglove_messages
 
     messages = foxglove_messages(nominal_demo.result.run_dir / "run.mcap")
     frames = {t.child_frame_id for tf in messages["/tf"] for t in tf.transforms}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from runtime_testkit import after_guidance_starts, demo
+from tests.runtime.runtime_testkit import after_guidance_starts, demo
 
 
 def test_a_low_glove_supply_is_logged_in_the_events_and_the_flight_goes_on(tmp_path):

@@ -9,7 +9,7 @@ import sys
 import matplotlib.image
 import pytest
 
-from runtime_testkit import demo
+from tests.runtime.runtime_testkit import demo
 from swarmtouch.runtime.plots import PlotError, main_axis, plot_run
 from swarmtouch.runlog import RunLogWriter, load_run, new_run_dir
 
@@ -58,7 +58,7 @@ def test_a_run_without_guidance_cannot_be_plotted_and_says_why(tmp_path):
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from figure_files import pdf_vector_facts  # noqa: E402
+from tests.figure_files import pdf_vector_facts  # noqa: E402
 from swarmtouch.figures import FigureOptionError, FigureOptions  # noqa: E402
 from swarmtouch.runtime import compare_plots, plots  # noqa: E402
 

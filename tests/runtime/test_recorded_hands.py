@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime_testkit import DRONES, demo
+from tests.runtime.runtime_testkit import DRONES, demo
 from swarmtouch_sim.data import hand_trajectory_paths
 
 RECORDINGS = hand_trajectory_paths()

@@ -12,7 +12,7 @@ from swarmtouch_sim.glove_scenarios import BOOT_MS, PlayedPattern, pattern_edge_
 from swarmtouch_sim.pattern_timeline import (
     DutyChange, default_duties, duties_from_calibration, expected_timeline, pair_edges, pattern_duration_ms,
 )
-from timing import assert_edges_within_tolerance
+from tests.simavr.timing import assert_edges_within_tolerance
 
 CD = protocol.BUILTIN_PATTERNS["CD"]
 ED = protocol.BUILTIN_PATTERNS["ED"]

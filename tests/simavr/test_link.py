@@ -8,11 +8,11 @@ import pytest
 
 from swarmtouch import protocol
 
-from frames import raw_frame
+from tests.simavr.frames import raw_frame
 from swarmtouch_sim import simavr_glove
 from swarmtouch_sim.glove_scenarios import BOOT_MS, PlayedPattern, pattern_edge_errors
 from swarmtouch_sim.pattern_timeline import pattern_duration_ms
-from timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
+from tests.simavr.timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
 
 REPLY_WITHIN_MS = 5.0
 

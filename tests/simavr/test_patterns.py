@@ -13,7 +13,7 @@ from swarmtouch import protocol
 from swarmtouch_sim import simavr_glove
 from swarmtouch_sim.glove_scenarios import first_steps_at_random_phases, pattern_edge_errors
 from swarmtouch_sim.pattern_timeline import pattern_duration_ms
-from timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
+from tests.simavr.timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
 
 
 def _played(pattern_session, name):

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from timing import EDGE_TOLERANCE_MS
+from tests.simavr.timing import EDGE_TOLERANCE_MS
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -9,7 +9,7 @@ from swarmtouch import protocol
 from swarmtouch_sim import simavr_glove
 from swarmtouch_sim.glove_scenarios import BOOT_MS
 from swarmtouch_sim.pattern_timeline import DutyChange, expected_timeline, pair_edges, pattern_duration_ms
-from timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
+from tests.simavr.timing import EDGE_TOLERANCE_MS, assert_edges_within_tolerance
 
 PATTERN = protocol.BUILTIN_PATTERNS["CC"]
 PLAY_BYTES_MS = 2.5  # a Play frame is 14 bytes: 2.4 ms at 57600 baud

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pty_driver import PtyCommand
+from tests.study.pty_driver import PtyCommand
 from swarmtouch_sim.glove import emulator_binary
 
 

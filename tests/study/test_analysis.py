@@ -20,8 +20,8 @@ from swarmtouch.study.analysis import analyze
 from swarmtouch.study.report import markdown_report
 from swarmtouch.study.trials import StudyDataError, Trial, load_trials
 
-import paper_data
-from paper_data import PATTERNS
+from tests.study import paper_data
+from tests.study.paper_data import PATTERNS
 
 
 @pytest.fixture

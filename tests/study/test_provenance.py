@@ -17,7 +17,7 @@ from swarmtouch.study.design import trial_order, williams_square
 from swarmtouch.study.patterns import StudyPatternError, resolve_keys
 from swarmtouch.study.sitting import counterbalance_number, practice_order
 
-from pty_driver import PtyCommand
+from tests.study.pty_driver import PtyCommand
 
 
 SHORT = """

@@ -22,8 +22,8 @@ from swarmtouch.study.patterns import study_patterns
 from swarmtouch_sim.glove import GloveEmulator
 from swarmtouch_sim.glove.line_proxy import SerialLineProxy
 
-from glove_record import presentations, read_motor_log
-from pty_driver import PtyCommand
+from tests.study.glove_record import presentations, read_motor_log
+from tests.study.pty_driver import PtyCommand
 
 SHORT_PATTERNS = """
 [[patterns]]

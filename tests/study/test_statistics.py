@@ -17,7 +17,7 @@ from scipy import stats
 from statsmodels.stats.anova import AnovaRM
 from statsmodels.stats.proportion import proportion_confint
 
-from figure_files import pdf_vector_facts
+from tests.figure_files import pdf_vector_facts
 from swarmtouch import cli
 from swarmtouch.study.analysis import analyze
 from swarmtouch.study.apa import p_value, results_paragraph, unit
@@ -25,8 +25,8 @@ from swarmtouch.study.report import latex_confusion, latex_escape, markdown_repo
 from swarmtouch.study.statistics import partial_eta_sq_ci, study_statistics
 from swarmtouch.study.trials import Trial, load_trials
 
-import paper_data
-from paper_data import PATTERNS
+from tests.study import paper_data
+from tests.study.paper_data import PATTERNS
 
 
 @pytest.fixture(scope="module")
