@@ -101,3 +101,19 @@ def test_mellinger_hovers_and_tracks_a_step_without_overshooting_much():
     assert 0.3 < t50 < 1.0  # kd/kp = 0.5 s behind the setpoint, as the real drones
     # The firmware's xy integral (ki_xy 0.05) overshoots by about 10 % and pulls back slowly.
     assert xs.max() < 0.56 and abs(xs[-1] - 0.5) < 0.03
+
+
+def test_the_lag_model_is_the_first_order_recurrence_from_the_first_setpoint():
+    from swarmtouch_sim.swarm.flight_replay import Track, lag_model
+
+    rng = np.random.default_rng(3)
+    sp = Track(np.cumsum(rng.uniform(0.005, 0.05, 200)), rng.normal(size=(200, 2)))
+    t_s = np.linspace(sp.t_s[0], sp.t_s[-1], 500)
+    dt_s, dead_s, lag_s = 0.005, 0.12, 0.08
+    grid = np.arange(sp.t_s[0], t_s[-1] + dt_s, dt_s)
+    u = sp.pos_m[np.clip(np.searchsorted(sp.t_s, grid - dead_s, side="right") - 1, 0, None)]
+    a, y = 1.0 - np.exp(-dt_s / lag_s), [u[0]]
+    for k in range(1, len(u)):
+        y.append(y[-1] + a * (u[k] - y[-1]))
+    expected = np.column_stack([np.interp(t_s, grid, np.array(y)[:, j]) for j in range(2)])
+    np.testing.assert_allclose(lag_model(sp, t_s, dead_s, lag_s, dt_s), expected, rtol=0, atol=1e-12)

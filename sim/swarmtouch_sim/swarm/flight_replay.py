@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import lfilter
 
 from swarmtouch_sim.swarm import crtp
 from swarmtouch_sim.swarm.config import (AirframeParams, CommanderTiming, ControllerParams,
@@ -212,10 +213,9 @@ def lag_model(sp: Track, t_s: np.ndarray, dead_time_s: float, lag_s: float, dt_s
     idx = np.clip(np.searchsorted(sp.t_s, grid - dead_time_s, side="right") - 1, 0, None)
     u = sp.pos_m[idx]
     a = 1.0 - np.exp(-dt_s / lag_s)
-    y = np.empty_like(u)
-    y[0] = u[0]
-    for k in range(1, len(u)):
-        y[k] = y[k - 1] + a * (u[k] - y[k - 1])
+    # y[k] = y[k-1] + a (u[k] - y[k-1]) from y[0] = u[0], as one IIR filter in C: the fit calls
+    # this ~700 times per drone, and the Python loop took 48 s of the calibration tests' 50 s.
+    y = lfilter([a], [1.0, a - 1.0], u, axis=0, zi=((1.0 - a) * u[:1]))[0]
     return np.column_stack([np.interp(t_s, grid, y[:, j]) for j in range(u.shape[1])])
 
 
