@@ -38,7 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmtouch.controller.formation import builtin_table, formation_from_mapping
+from swarmtouch.controller.builtin_spec import builtin_table
+from swarmtouch.controller.formation import formation_from_mapping
 from swarmtouch.mocap.trajectory import Looped, Pose, SweepTrajectory, hand_trajectory
 from swarmtouch.obstacle_field import ObstacleField, read_obstacles_csv
 from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig

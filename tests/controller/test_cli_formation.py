@@ -62,3 +62,16 @@ def test_a_broken_config_is_refused_by_the_real_command(tmp_path):
                             capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 1
     assert "controller.safety.max_goal_stp_m: unknown key; did you mean 'max_goal_step_m'?" in result.stderr
+
+
+def test_the_short_names_are_the_builtins_and_the_cli_starts_without_the_controller():
+    from swarmtouch.controller.builtin_spec import BUILTIN_ARGS
+    from swarmtouch.controller.formation import BUILTINS
+
+    assert list(BUILTIN_ARGS) == list(BUILTINS)
+    # `swarmtouch --help` registers every command: the controller (numpy, scipy) must load later.
+    probe = "import sys, swarmtouch.cli as c; c.build_parser(); print(sorted(m for m in sys.modules if m.startswith(('scipy', 'swarmtouch.controller.'))))"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "host"), str(ROOT / "sim")])}
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "['swarmtouch.controller.builtin_spec']"

@@ -6,10 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from swarmtouch.controller.classifier import FormationClassifier
-from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
-from swarmtouch.controller.formation import BUILTIN_SPEC_HELP, BUILTINS, Formation, builtin_table, formation_from_mapping
+from typing import TYPE_CHECKING
+
+from swarmtouch.controller.builtin_spec import BUILTIN_ARGS, BUILTIN_SPEC_HELP, builtin_table
 from swarmtouch.paramsets import ConfigError
+
+if TYPE_CHECKING:
+    from swarmtouch.controller.formation import Formation
+    from swarmtouch.controller.formation_controller import ControllerParams
 
 SPEC_HELP = (f"a built-in ({BUILTIN_SPEC_HELP}) or a TOML config with a [formation] "
              "table (and optionally [controller])")
@@ -26,19 +30,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def resolve(spec: str) -> tuple[Formation, ControllerParams]:
     """Formation and controller parameters named by ``spec`` (see :data:`SPEC_HELP`)."""
-    if spec.partition(":")[0] in BUILTINS and not Path(spec).suffix:
+    # The controller (numpy, scipy) is imported here, not when the CLI starts: every
+    # `swarmtouch` process registers this command, and the imports cost ~1 s of each start.
+    from swarmtouch.controller.formation import formation_from_mapping
+    from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
+
+    if spec.partition(":")[0] in BUILTIN_ARGS and not Path(spec).suffix:
         table = builtin_table(spec)
         try:
             return formation_from_mapping(table, ""), ControllerParams()
         except ConfigError as exc:
             raise ConfigError(f"{spec}: {exc}") from None
     if not Path(spec).exists():
-        raise ConfigError(f"{spec}: neither a built-in formation ({', '.join(BUILTINS)}) nor an existing file")
+        raise ConfigError(f"{spec}: neither a built-in formation ({', '.join(BUILTIN_ARGS)}) nor an existing file")
     return load_controller_config(spec)
 
 
 def describe(formation: Formation, params: ControllerParams) -> list[str]:
     """Human-readable lines about a formation and how it will respond."""
+    from swarmtouch.controller.classifier import FormationClassifier
+
     classifier = FormationClassifier(formation, params.classifier, params.tick_s)
     lines = [f"formation {formation.name!r}: {formation.n_drones} drones, {formation.n_links} impedance links, "
              f"chain depth {int(formation.depth.max())}"]

@@ -9,7 +9,6 @@ from pathlib import Path
 from swarmtouch.foxglove.cli_options import add_options as add_foxglove_options
 from swarmtouch.foxglove.cli_options import live_address
 from swarmtouch.paramsets import ConfigError, check_output_dir
-from swarmtouch.runtime.outcome import ExitCode
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,6 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Fly; returns an :class:`~swarmtouch.runtime.outcome.ExitCode` (README: "Exit codes")."""
+    # Imported here, not at the CLI's start: the runtime package pulls in cflib and the
+    # controller (numpy, scipy), about 1 s of every `swarmtouch` process's start.
+    from swarmtouch.runtime.outcome import ExitCode
     from swarmtouch.runtime.config import load_runtime_config
     from swarmtouch.runtime.runner import Runtime
     from swarmtouch.runtime.summary import describe

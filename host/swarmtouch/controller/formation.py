@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmtouch.controller.builtin_spec import BUILTIN_ARGS, BUILTIN_REQUIRED
 from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import (
     ConfigError,
@@ -393,59 +394,11 @@ def grid(rows: int, cols: int, spacing_m: float = 0.5,
 BUILTINS = {"rhombus": rhombus, "triangle": triangle, "line": line, "grid": grid}
 """Built-in formations by config name."""
 
-_BUILTIN_ARGS = {
-    "rhombus": ("side_m", "hand_distance_m"),
-    "triangle": ("side_m", "hand_distance_m"),
-    "line": ("n", "spacing_m"),
-    "grid": ("rows", "cols", "spacing_m"),
-}
-_BUILTIN_REQUIRED = {"line": ("n",), "grid": ("rows", "cols")}
 BUILTIN_LENGTH_RANGE = Range(gt=0, le=20, note="metres")
 BUILTIN_COUNT_RANGE = Range(ge=1, le=256, note="drones; a Crazyradio serves a few dozen")
 _BUILTIN_RANGES = {**dict.fromkeys(("side_m", "hand_distance_m", "spacing_m"), BUILTIN_LENGTH_RANGE),
                    **dict.fromkeys(("n", "rows", "cols"), BUILTIN_COUNT_RANGE)}
 OFFSET_RANGE = Range(ge=-100, le=100, note="metres from parent to child")
-
-
-BUILTIN_SPEC_HELP = "rhombus, triangle, line:N or grid:ROWSxCOLS"
-"""The short names :func:`builtin_table` reads (``swarmtouch formation``, ``demo --formation``)."""
-
-
-def builtin_table(spec: str, spacing_m: float | None = None) -> dict[str, Any]:
-    """The ``[formation]`` table a short name stands for: the one parser of ``line:N`` and
-    ``grid:ROWSxCOLS``.
-
-    Parameters
-    ----------
-    spec : str
-        ``rhombus``, ``triangle``, ``line:N`` or ``grid:ROWSxCOLS`` (e.g. ``grid:3x4``).
-    spacing_m : float, optional
-        Drone spacing of a line or grid [m]; None keeps the builtin's default.
-
-    Returns
-    -------
-    dict
-        A table for :func:`formation_from_mapping` (which checks the sizes' ranges).
-
-    Raises
-    ------
-    ConfigError
-        An unknown name, or a size that is missing, malformed or given to a formation without one.
-    """
-    name, colon, size = spec.partition(":")
-    if name not in BUILTINS:
-        raise ConfigError(f"{spec}: unknown formation {name!r}; use {BUILTIN_SPEC_HELP}")
-    if name not in _BUILTIN_REQUIRED:
-        if colon:
-            raise ConfigError(f"{spec}: {name} takes no size; use plain {name!r}")
-        return {"builtin": name}
-    numbers = size.split("x")
-    if len(numbers) != len(_BUILTIN_REQUIRED[name]) or not all(v.isdigit() for v in numbers):
-        raise ConfigError(f"{spec}: give the size as line:N or grid:ROWSxCOLS, e.g. grid:3x4")
-    table: dict[str, Any] = {"builtin": name, **{key: int(v) for key, v in zip(_BUILTIN_REQUIRED[name], numbers)}}
-    if spacing_m is not None:
-        table["spacing_m"] = spacing_m
-    return table
 
 
 def formation_from_mapping(mapping: Mapping[str, Any], path: str = "formation") -> Formation:
@@ -524,9 +477,9 @@ def _builtin_from_mapping(mapping: Mapping[str, Any], impedance: ImpedanceParams
     if builtin not in BUILTINS:
         raise ConfigError(f"{key_path(path, 'builtin')}: unknown formation {builtin!r}; use one of "
                           f"{', '.join(BUILTINS)}, or give drones and links")
-    args = _BUILTIN_ARGS[builtin]
+    args = BUILTIN_ARGS[builtin]
     reject_unknown_keys(mapping, ("builtin", "impedance", *args), path)
-    for key in _BUILTIN_REQUIRED.get(builtin, ()):
+    for key in BUILTIN_REQUIRED.get(builtin, ()):
         if key not in mapping:
             raise ConfigError(f"{key_path(path, key)}: missing; the {builtin} formation needs {key}")
     kwargs = {key: mapping[key] for key in args if key in mapping}

@@ -24,13 +24,21 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
-from scipy import stats
 
 from swarmtouch.protocol import BUILTIN_PATTERNS
 from swarmtouch.study.trials import Trial
 
 CORRECTIONS = ("holm", "bonferroni", "none")
 _TINY = 1e-9
+
+
+def _scipy_stats():
+    """scipy.stats, imported when a test is computed: every ``swarmtouch`` process imports this
+    module for :data:`CORRECTIONS` (the CLI's choices), and scipy.stats alone took 1.5 s of
+    the CLI's start (``python -X importtime``), paid by every demo, study and glove command."""
+    from scipy import stats
+
+    return stats
 
 
 @dataclass(frozen=True)
@@ -408,7 +416,7 @@ def between_subjects_anova(subjects: Sequence[SubjectRates], patterns: Sequence[
         return None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = stats.f_oneway(*rates.T)
+        result = _scipy_stats().f_oneway(*rates.T)
     df_num, df_den = len(patterns) - 1, rates.size - len(patterns)
     f = float(result.statistic)
     return AnovaResult("between-subjects", f, df_num, df_den, float(result.pvalue), _partial_eta_sq(f, df_num, df_den),
@@ -425,7 +433,7 @@ def friedman_test(subjects: Sequence[SubjectRates], patterns: Sequence[str]) -> 
         return None, "not computed: every subject recognised every pattern equally often"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = stats.friedmanchisquare(*rates.T)
+        result = _scipy_stats().friedmanchisquare(*rates.T)
     return FriedmanResult(float(result.statistic), len(patterns) - 1, float(result.pvalue),
                           tuple(s.subject for s in complete)), ""
 
@@ -455,7 +463,7 @@ def paired_t_tests(subjects: Sequence[SubjectRates], patterns: Sequence[str], co
         else:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                result = stats.ttest_rel(x, y)
+                result = _scipy_stats().ttest_rel(x, y)
             raw.append((a, b, len(both), mean, float(result.statistic), float(result.pvalue), ""))
     defined = [i for i, r in enumerate(raw) if r[5] is not None]
     adjusted: dict[int, float] = {}
