@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
+.PHONY: all demo test fuzz setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
 
 all: test
 
@@ -31,6 +31,10 @@ demo: setup
 
 test: setup
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+# The glove firmware's libFuzzer target for 10 minutes (make test gives it 20 s).
+fuzz: setup
+	SWARMTOUCH_FUZZ_SECONDS=600 $(VPY) -m pytest tests/firmware/test_fuzz.py
 
 # Regenerate the protocol code from protocol/swarmtouch.toml (commit the result).
 generate:

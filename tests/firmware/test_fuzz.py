@@ -1,5 +1,6 @@
 """A bounded libFuzzer run of the glove (frame reader + dispatch + scheduler), seeded from the
-protocol's test vectors. Its duration is SWARMTOUCH_FUZZ_SECONDS (default 60, as in CI)."""
+protocol's test vectors. Its duration is SWARMTOUCH_FUZZ_SECONDS: 20 s by default, so `make test`
+keeps within its 5-minute budget (it was 60 s), and 600 s in `make fuzz` for a longer search."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import subprocess
 from tests.firmware.native import BUILD, ROOT, make
 from swarmtouch import protocol
 
-FUZZ_SECONDS = int(os.environ.get("SWARMTOUCH_FUZZ_SECONDS", "60"))
+FUZZ_SECONDS = int(os.environ.get("SWARMTOUCH_FUZZ_SECONDS", "20"))
 TIME_ESCAPE = b"\xf5"
 
 
