@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-import scipy.linalg
 
 from swarmtouch import paramsets
 from swarmtouch.paramsets import ParamSet, check_choice, check_positive, check_ranges, ranged
@@ -130,6 +129,10 @@ def discretize(mass, damping, stiffness, dt) -> tuple[np.ndarray, np.ndarray]:
     aug[..., 1, 0] = -k / m * t
     aug[..., 1, 1] = -d / m * t
     aug[..., 1, 2] = t / m
+    # Imported here: processes that only describe formations (the simulated world, the CLI)
+    # never discretize, and scipy.linalg was 0.5 s of their start (python -X importtime).
+    import scipy.linalg
+
     phi = scipy.linalg.expm(aug)
     return phi[..., :2, :2].copy(), phi[..., :2, 2].copy()
 
