@@ -29,6 +29,9 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/swarmtouch demo
 
+# The 25 slowest tests close every run, so the suite's 5-minute budget (issue 19) stays visible.
+PYTEST_ARGS ?= --durations=25
+
 test: setup
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
