@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
-from typing import Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 from swarmtouch.console.publisher import ConsolePublisher
-from swarmtouch.console.server import ConsoleServer, is_loopback, new_token
+
+if TYPE_CHECKING:
+    from swarmtouch.console.server import ConsoleServer
 
 #: ``--console`` without a port.
 DEFAULT_PORT = 8080
@@ -43,6 +45,9 @@ def open_console(port: int | None, host: str = "127.0.0.1",
     if port is None:
         yield None
         return
+    # aiohttp only when a console is asked for: every `run` and `demo` imports this module.
+    from swarmtouch.console.server import ConsoleServer, is_loopback, new_token
+
     token = None if is_loopback(host) else new_token()
     server = ConsoleServer(host, port, token=token).start()
     if say is not None:
