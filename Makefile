@@ -8,7 +8,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo test setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
+.PHONY: all demo test fuzz setup sysdeps venv generate check-generated firmware flash pio-test pio-flash hardware clean
 
 all: test
 
@@ -29,8 +29,15 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/swarmtouch demo
 
+# The 25 slowest tests close every run, so the suite's 5-minute budget (issue 19) stays visible.
+PYTEST_ARGS ?= --durations=25
+
 test: setup
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+# The glove firmware's libFuzzer target for 10 minutes (make test gives it 20 s).
+fuzz: setup
+	SWARMTOUCH_FUZZ_SECONDS=600 $(VPY) -m pytest tests/firmware/test_fuzz.py
 
 # Regenerate the protocol code from protocol/swarmtouch.toml (commit the result).
 generate:

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmtouch.controller.builtin_spec import BUILTIN_ARGS, BUILTIN_REQUIRED
 from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import (
     ConfigError,
@@ -393,13 +394,6 @@ def grid(rows: int, cols: int, spacing_m: float = 0.5,
 BUILTINS = {"rhombus": rhombus, "triangle": triangle, "line": line, "grid": grid}
 """Built-in formations by config name."""
 
-_BUILTIN_ARGS = {
-    "rhombus": ("side_m", "hand_distance_m"),
-    "triangle": ("side_m", "hand_distance_m"),
-    "line": ("n", "spacing_m"),
-    "grid": ("rows", "cols", "spacing_m"),
-}
-_BUILTIN_REQUIRED = {"line": ("n",), "grid": ("rows", "cols")}
 BUILTIN_LENGTH_RANGE = Range(gt=0, le=20, note="metres")
 BUILTIN_COUNT_RANGE = Range(ge=1, le=256, note="drones; a Crazyradio serves a few dozen")
 _BUILTIN_RANGES = {**dict.fromkeys(("side_m", "hand_distance_m", "spacing_m"), BUILTIN_LENGTH_RANGE),
@@ -483,9 +477,9 @@ def _builtin_from_mapping(mapping: Mapping[str, Any], impedance: ImpedanceParams
     if builtin not in BUILTINS:
         raise ConfigError(f"{key_path(path, 'builtin')}: unknown formation {builtin!r}; use one of "
                           f"{', '.join(BUILTINS)}, or give drones and links")
-    args = _BUILTIN_ARGS[builtin]
+    args = BUILTIN_ARGS[builtin]
     reject_unknown_keys(mapping, ("builtin", "impedance", *args), path)
-    for key in _BUILTIN_REQUIRED.get(builtin, ()):
+    for key in BUILTIN_REQUIRED.get(builtin, ()):
         if key not in mapping:
             raise ConfigError(f"{key_path(path, key)}: missing; the {builtin} formation needs {key}")
     kwargs = {key: mapping[key] for key in args if key in mapping}
