@@ -21,7 +21,10 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 With ``--obstacles FILE.csv`` (``name,x_m,y_m[,z_m,radius_m,height_m]``, e.g. a shared flight's
 ``obstacles.csv``) the fake Motive also streams every obstacle as a rigid body of its name, and
 ``truth.csv`` flags, per drone and sample, a *collision*: the drone's true position inside an
-obstacle's cylinder (``<drone>_collision``, the obstacle's index + 1, 0 for none).
+obstacle's cylinder (``<drone>_collision``, the obstacle's index + 1, 0 for none). Its last
+column, ``monotonic_s``, is CLOCK_MONOTONIC when the sample was made: the simulator's own clock
+starts before the run's and slips behind under load, so a run's times (its ``start`` event's
+``monotonic_s`` + ``t_s``) line up with the world's through this column, not through ``t_s``.
 """
 
 from __future__ import annotations
@@ -279,7 +282,7 @@ class SimWorld:
         with self._truth_lock:
             self.collisions += int(np.count_nonzero(collision))
             self._truth.append([state.t_s, *pos.ravel().tolist(), *np.asarray(state.crashed, float).tolist(),
-                                *np.asarray(collision, float).tolist()])
+                                *np.asarray(collision, float).tolist(), time.monotonic()])
 
     def command(self, line: str) -> str:
         """Carry out one stdin command; returns a reply line."""
@@ -318,7 +321,7 @@ class SimWorld:
             out.mkdir(parents=True, exist_ok=True)
             names = self.formation.drones
             header = (["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
-                      + [f"{n}_collision" for n in names])
+                      + [f"{n}_collision" for n in names] + ["monotonic_s"])
             with self._truth_lock:
                 rows = list(self._truth)
             with open(out / "truth.csv", "w") as f:

@@ -1,8 +1,8 @@
 """The operator console in a real browser (Debian's Chromium) during a real demo flight.
 
 One flight (a demo costs ~40 s of CPU): the page shows four drones that move, a second tab works
-at the same time, Emergency stop does nothing without its guard, and Land all lands the
-simulated swarm through the runtime's stop path, recorded with origin = console.
+at the same time, Emergency stop does nothing without its guard, Land all lands the simulated
+swarm through the runtime's stop path (recorded with origin = console) within 5 s of the click.
 """
 
 from __future__ import annotations
@@ -81,6 +81,7 @@ def test_console_shows_the_flight_and_land_all_lands_it(tmp_path):
         time.sleep(0.5)
         assert _phase(driver) == "guidance"
 
+        clicked_s = time.monotonic()  # CLOCK_MONOTONIC is the machine's: the run and the world stamp it too
         driver.find_element(By.ID, "land").click()
         wait_for(lambda: _phase(driver) in ("landing", "done"), 5, "landing on the page")
         code = demo.wait(60)
@@ -95,11 +96,17 @@ def test_console_shows_the_flight_and_land_all_lands_it(tmp_path):
     assert stops and stops[0]["origin"] == "console", stops
     assert not [e for e in events if e["kind"] == "fault" and "emergency" in e.get("text", "")]
     truth = np.genfromtxt(demo.run_dir() / "world_truth.csv", delimiter=",", names=True)
-    t_stop = stops[0]["t_s"]
+    start_s = next(e for e in events if e["kind"] == "start")["monotonic_s"]
+    seen_s = start_s + stops[0]["t_s"]  # the loop took the stop and sent the land commands
     z = np.column_stack([truth[f"cf{i}_z_m"] for i in range(1, 5)])
-    down = np.flatnonzero((truth["t_s"] > t_stop) & np.all(z < 0.05, axis=1))
+    down = np.flatnonzero((truth["monotonic_s"] > clicked_s) & np.all(z < 0.05, axis=1))
     assert down.size, "the swarm never came below 5 cm"
-    # Issue 13 asks for 5 s; a quiet clean-clone run measured 5.06 s and a loaded one 6.38 s
-    # (the link's landing takes its duration from the height, plus the stop's own latency), so
-    # the bound here is 8 s until the landing is made faster (issue 13 stays open for it).
-    assert truth["t_s"][down[0]] - t_stop <= 8.0, f"landed {truth['t_s'][down[0]] - t_stop:.2f} s after Land all"
+    landed_s = truth["monotonic_s"][down[0]] - clicked_s
+    print(f"Land all: the loop took it {seen_s - clicked_s:.3f} s after the click, every drone below 5 cm "
+          f"{landed_s:.2f} s after it")
+    # Issue 13: every drone below 5 cm within 5 s of the click (the world's samples on the
+    # machine's clock; the simulator's own clock starts before the run's and slips under load,
+    # which is how 5.06-6.38 s were once read here). Measured 2.4-2.7 s at load average 5-12,
+    # counted from before Selenium's click (its round trip is 0.1-0.3 s of that).
+    assert landed_s <= 5.0, (f"landed {landed_s:.2f} s after the click on Land all (the loop took the stop "
+                             f"{seen_s - clicked_s:.2f} s after it)")

@@ -44,7 +44,12 @@ class SwarmLinkConfig:
     param_timeout_s
         How long a confirmed parameter write may take.
     landing_speed_mps, min_landing_duration_s
-        Landing durations are ``height / landing_speed`` but at least the minimum.
+        Landing durations are ``height / landing_speed`` but at least the minimum. The speed is
+        the landing's average: the firmware's plan (a 7th-order polynomial, at rest at both ends)
+        peaks at 35/16 of it: 0.875 m/s for the default 0.4 m/s, which lies in the 0.38-0.5 m/s
+        of Crazyswarm2's and cflib's examples from 1 m (``land(0.04, 2.5)``, ``1 + Z`` s;
+        ``land(0.0, 2.0)``) and brings a drone from 1 m to below 5 cm in ~2.4 s
+        (``bench/bench_console.py --land``); the motors stop 0.3 s after the plan ends.
     notify_stop_remain_valid_ms
         After the last streamed setpoint, how long the firmware keeps it before the high-level
         commander takes over (``send_notify_setpoint_stop``).
