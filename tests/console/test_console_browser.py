@@ -2,7 +2,8 @@
 
 One flight (a demo costs ~40 s of CPU): the page shows four drones that move, a second tab works
 at the same time, Emergency stop does nothing without its guard, Land all lands the simulated
-swarm through the runtime's stop path (recorded with origin = console) within 5 s of the click.
+swarm through the runtime's stop path (recorded with origin = console) within 5 s of the click,
+and once the run is over the page shows how it ended.
 """
 
 from __future__ import annotations
@@ -85,6 +86,13 @@ def test_console_shows_the_flight_and_land_all_lands_it(tmp_path):
         driver.find_element(By.ID, "land").click()
         wait_for(lambda: _phase(driver) in ("landing", "done"), 5, "landing on the page")
         code = demo.wait(60)
+        # The run is over and its server gone: the page shows how it ended rather than freezing mid-landing.
+        wait_for(lambda: driver.find_element(By.ID, "outcome").is_displayed(), 10, "the run's outcome on the page")
+        outcome = driver.find_element(By.ID, "outcome")
+        assert outcome.get_attribute("data-ended-by") == "interrupt" and outcome.get_attribute("data-exit-code") == "130"
+        assert "every drone landed" in outcome.text, outcome.text
+        assert _phase(driver) == "done"
+        assert "run over" in driver.find_element(By.ID, "conn").text
     finally:
         if driver is not None:
             driver.quit()

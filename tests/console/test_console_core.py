@@ -6,6 +6,8 @@ from __future__ import annotations
 import asyncio
 import json
 import socket
+import threading
+import time
 
 import aiohttp
 import pytest
@@ -53,7 +55,7 @@ class _FakeSnapshots(ConsolePublisher):
         import swarmtouch.console.snapshot as snapshot
 
         real = snapshot.capture
-        snapshot.capture = lambda rt, t: type("C", (), {"t_s": t, "render": lambda self: {"t_s": t}})()
+        snapshot.capture = lambda rt, t, final=False: type("C", (), {"t_s": t, "render": lambda self: {"t_s": t}})()
         try:
             super().publish(runtime, now_s, force=force)
         finally:
@@ -159,3 +161,49 @@ def test_a_taken_port_is_one_clear_error():
         s.listen()
         with pytest.raises(ConsoleError, match="--console PORT"):
             ConsoleServer("127.0.0.1", s.getsockname()[1]).start()
+
+
+class _Counted:
+    """A captured tick that counts how often it is formatted."""
+
+    def __init__(self, n):
+        self.n, self.renders = n, 0
+
+    def render(self):
+        self.renders += 1
+        return {"type": "snapshot", "n": self.n}
+
+
+def test_snapshots_are_formatted_only_for_a_browser_and_the_last_one_is_sent_on_close():
+    server = ConsoleServer("127.0.0.1", 0).start()
+    try:
+        unseen = _Counted(1)
+        server.slot.put(unseen)
+        deadline = time.monotonic() + 10.0
+        while server._latest_item is not unseen and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert server._latest_item is unseen  # the fan-out thread took it ...
+        time.sleep(0.1)
+        assert unseen.renders == 0  # ... and left it unformatted: nobody is watching
+        last = _Counted(3)
+
+        async def go(session, url):
+            async with session.ws_connect(url + "/ws") as ws:
+                first = json.loads((await ws.receive(timeout=5)).data)  # the newest, formatted for this tab
+                second = _Counted(2)
+                server.slot.put(second)
+                got = json.loads((await ws.receive(timeout=5)).data)
+                server.slot.put(last)  # the run's last state: the close sends it, then says why
+                threading.Thread(target=server.stop).start()
+                messages = []
+                while (msg := await ws.receive(timeout=10)).type == aiohttp.WSMsgType.TEXT:
+                    messages.append(json.loads(msg.data)["n"])
+                return first, got, second.renders, messages, msg.extra
+
+        first, got, second_renders, messages, reason = asyncio.run(_session(f"http://127.0.0.1:{server.port}", go))
+    finally:
+        server.stop()
+    assert first["n"] == 1 and unseen.renders == 1
+    assert got["n"] == 2 and second_renders == 1
+    assert messages and messages[-1] == 3 and last.renders == 1
+    assert reason == "run over"

@@ -38,6 +38,9 @@ def test_token_off_loopback_and_emergency_stop_held_for_one_second(tmp_path):
         assert driver.find_element(By.ID, "phase").get_attribute("data-phase") == "guidance"
         ActionChains(driver).click_and_hold(button).pause(1.6).release().perform()
         code = demo.wait(60)
+        wait_for(lambda: driver.find_element(By.ID, "outcome").is_displayed(), 10, "the run's outcome on the page")
+        outcome = driver.find_element(By.ID, "outcome")
+        assert outcome.get_attribute("data-ended-by") == "emergency_stop" and "motors cut" in outcome.text
     finally:
         if driver is not None:
             driver.quit()

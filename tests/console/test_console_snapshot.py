@@ -1,15 +1,20 @@
-"""A snapshot from a runtime's state (no flight): positions, goals, links to the hand, glove levels
-now from the last pattern, and plain JSON."""
+"""A snapshot from a runtime's public live state (no flight): positions, goals, links to the hand,
+glove levels now from the last pattern, the outcome in the last one, and plain JSON."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 
 from swarmtouch.console import snapshot
 from swarmtouch.controller.hand_velocity import HandPose
+from swarmtouch.links.glove.patterns import parse_custom_patterns
 from swarmtouch.runtime.config import load_runtime_config
+from swarmtouch.runtime.outcome import EndedBy
 from swarmtouch.runtime.runner import Phase, Runtime
 
 
@@ -52,3 +57,37 @@ def test_snapshot_of_a_guidance_tick(repo_root):
     rt._patterns_sent.append((now + 0.5, "none"))  # a stop: the fingers go off, the panel names EI
     glove = snapshot.build(rt, now + 0.6)["glove"]
     assert glove["pattern"] == "EI" and glove["stopped"] and glove["levels"] == [0] * 5
+
+
+def test_the_last_snapshot_says_how_the_run_ended(repo_root):
+    rt = _runtime(repo_root)
+    rt._phase, rt._ended_by = Phase.DONE, EndedBy.INTERRUPT
+    assert snapshot.build(rt, 20.0)["outcome"] is None  # landing or down, but the loop still runs
+    final = snapshot.build(rt, 20.0, final=True)
+    assert final["phase"] == "done"
+    assert final["outcome"] == {"ended_by": "interrupt", "completed": False, "exit_code": 130,
+                                "text": "stopped on request: every drone landed on command"}
+    rt._ended_by = EndedBy.PLAN
+    assert snapshot.build(rt, 20.0, final=True)["outcome"]["exit_code"] == 0
+    rt._ended_by = EndedBy.EMERGENCY_STOP
+    assert snapshot.build(rt, 20.0, final=True)["outcome"]["text"] == "emergency stop: motors cut"
+
+
+def test_the_console_reads_only_the_runtimes_public_state():
+    # live_state() is the runtime's promise to viewers; its private fields may change any day.
+    for module in Path(snapshot.__file__).parent.glob("*.py"):
+        text = module.read_text()
+        assert not re.search(r"\b(runtime|rt)\._[a-z]", text), f"{module.name} reads a private field of the runtime"
+
+
+def test_a_custom_pattern_lights_the_fingers_its_file_gives(repo_root):
+    rt = _runtime(repo_root)
+    (blip,) = parse_custom_patterns({"patterns": [{"slot": 1, "name": "blip", "steps": [
+        {"fingers": [1, 5], "level": "high", "duration_ms": 300}]}]})
+    glove = dataclasses.replace(rt.config.glove, link=dataclasses.replace(rt.config.glove.link, custom_patterns=(blip,)))
+    rt.config = dataclasses.replace(rt.config, glove=glove)
+    rt._patterns_sent = [(10.0, "custom1")]
+    assert snapshot.build(rt, 10.1)["glove"]["levels"] == [3, 0, 0, 0, 3]
+    assert snapshot.build(rt, 10.4)["glove"]["levels"] == [0] * 5
+    rt._patterns_sent = [(10.0, "custom2")]  # an empty slot plays nothing
+    assert snapshot.build(rt, 10.1)["glove"]["levels"] == [0] * 5

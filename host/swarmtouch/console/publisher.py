@@ -32,6 +32,11 @@ class LatestSlot:
         self.on_put = on_put
         self.put_count = 0
         self.dropped = 0
+        #: Set by every put: the server's fan-out thread waits on it. Setting a threading.Event is
+        #: a futex wake that keeps the GIL (unlike an asyncio wake-up's self-pipe write, which
+        #: gave it up and cost the loop 1-4 ms to win back), and a woken thread only gets the
+        #: GIL once the loop sleeps between ticks.
+        self.ready = threading.Event()
 
     def put(self, item: Any) -> None:
         with self._lock:
@@ -39,6 +44,7 @@ class LatestSlot:
                 self.dropped += 1
             self._item = item
             self.put_count += 1
+        self.ready.set()
         if self.on_put is not None:
             self.on_put()
 
@@ -100,7 +106,8 @@ class ConsolePublisher:
         try:
             if self.layout is None:
                 self.layout = snapshot.static_layout(runtime)
-            item = Outgoing(snapshot.capture(runtime, now_s), self.layout, self._clock())
+            # force: the runtime's last call, once its loop has ended (the page shows the outcome).
+            item = Outgoing(snapshot.capture(runtime, now_s, final=force), self.layout, self._clock())
         except Exception as exc:  # the console must never stop a flight: it shows the error instead
             self.errors += 1
             item = {"type": "error", "t_s": round(now_s, 3), "text": f"console snapshot failed: {exc!r}"}

@@ -1,5 +1,8 @@
 """The console's web server: aiohttp on its own thread and event loop, never touching the loop thread.
 
+A fan-out thread waits for each snapshot the loop puts in the slot, formats it (only while a
+browser is connected) and wakes each browser's sender on the event loop; nothing polls.
+
 ``GET /`` is the page (``static/``, shipped in the package), ``GET /ws`` a WebSocket that
 streams the newest snapshot to each browser (each client has its own one-slot mailbox, so a
 slow tab drops snapshots instead of delaying the others) and takes commands::
@@ -20,11 +23,12 @@ import ipaddress
 import json
 import secrets
 import threading
+import time
 from importlib import resources
 from typing import Any, Callable
 from urllib.parse import urlsplit
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from swarmtouch.console.publisher import LatestSlot
 from swarmtouch.paramsets import ConfigError
@@ -32,10 +36,14 @@ from swarmtouch.paramsets import ConfigError
 #: Command names the page sends, and what the runtime calls them.
 COMMANDS = ("land", "estop")
 
-#: How often the server thread looks in the snapshot slot [s]. Polled rather than woken: a wake-up
-#: from the loop thread is a syscall there (the self-pipe), which gives up the GIL and cost the
-#: loop 1-4 ms per snapshot to win it back (bench/bench_console.py: publish p99 3.0 ms woken).
-POLL_S = 0.01
+#: How long the fan-out thread waits for a snapshot before it looks whether the server is closing [s].
+#: It is woken by each snapshot (:attr:`LatestSlot.ready`), not polling: polling the slot every
+#: 10 ms had cost the server thread 12 ms of CPU a second with nothing to send, all of it
+#: competing with the loop for the GIL (bench/bench_console.py).
+FAN_OUT_WAIT_S = 0.5
+
+#: How long closing waits to hand each browser the run's last snapshot [s].
+CLOSE_SEND_S = 1.0
 
 #: How long :meth:`ConsoleServer.start` waits for the socket to be bound [s].
 START_TIMEOUT_S = 10.0
@@ -94,7 +102,12 @@ class ConsoleServer:
         self._thread: threading.Thread | None = None
         self._runner: web.AppRunner | None = None
         self._clients: set[_Client] = set()
-        self._latest_text: str | None = None
+        self._latest_item: Any = None  # the newest snapshot taken from the slot ...
+        self._latest_text: str | None = None  # ... and its JSON, once someone needed it
+        self._render_lock = threading.Lock()
+        self._closing = threading.Event()
+        self._stop_lock = threading.Lock()
+        self._fan_out_thread: threading.Thread | None = None
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self.commands_seen: list[dict[str, Any]] = []
@@ -119,10 +132,18 @@ class ConsoleServer:
         return self
 
     def stop(self) -> None:
-        """Close every WebSocket and the socket, and end the thread."""
+        """Send each browser the newest snapshot, close every WebSocket and the socket, end the threads
+        (idempotent, from any thread)."""
+        with self._stop_lock:
+            first = not self._closing.is_set()
+            self._closing.set()
+        self.slot.ready.set()
+        if self._fan_out_thread is not None:
+            self._fan_out_thread.join(5.0)
         loop = self._loop
-        if loop is not None and self._thread is not None and self._thread.is_alive():
+        if first and loop is not None and self._thread is not None and self._thread.is_alive():
             asyncio.run_coroutine_threadsafe(self._shutdown(), loop)
+        if self._thread is not None:
             self._thread.join(5.0)
 
     def __enter__(self) -> "ConsoleServer":
@@ -142,6 +163,8 @@ class ConsoleServer:
             loop.close()
             return
         self._loop = loop
+        self._fan_out_thread = threading.Thread(target=self._fan_out_main, name="console-fan-out", daemon=True)
+        self._fan_out_thread.start()
         self._ready.set()
         try:
             loop.run_forever()
@@ -158,28 +181,47 @@ class ConsoleServer:
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
         self.port = self._runner.addresses[0][1]
-        self._poller = asyncio.get_running_loop().create_task(self._poll())
 
     async def _shutdown(self) -> None:
-        self._poller.cancel()
+        text = self._newest_text()  # the run's last snapshot (its outcome)
         for client in list(self._clients):
-            await client.ws.close()
+            try:  # the last state, then a normal close: the page keeps showing how the run ended
+                if text is not None:
+                    await asyncio.wait_for(client.ws.send_str(text), CLOSE_SEND_S)
+                await client.ws.close(code=WSCloseCode.GOING_AWAY, message=b"run over")
+            except (ConnectionError, RuntimeError, asyncio.TimeoutError):
+                pass
         if self._runner is not None:
             await self._runner.cleanup()
         asyncio.get_running_loop().stop()
 
-    async def _poll(self) -> None:
-        while True:
-            await asyncio.sleep(POLL_S)
-            self._fan_out()
+    def _fan_out_main(self) -> None:
+        """Each snapshot the loop puts: format it (only if a browser is there) and wake the senders."""
+        while not self._closing.is_set():
+            if not self.slot.ready.wait(FAN_OUT_WAIT_S):
+                continue
+            self.slot.ready.clear()  # before taking: a put after this sets it again
+            if not self._clients:  # nobody watching: keep it unformatted for whoever comes
+                self._newest_text(formatted=False)
+                continue
+            if self._newest_text() is not None and self._loop is not None:
+                self._loop.call_soon_threadsafe(self._wake_clients)  # from this thread, never the loop's
 
-    def _fan_out(self) -> None:
-        snap = self.slot.take()
-        if snap is None:
-            return
-        if hasattr(snap, "render"):  # a captured tick: formatted here, off the loop thread
-            snap = snap.render()
-        self._latest_text = json.dumps(snap, separators=(",", ":"))
+    def _newest_text(self, *, formatted: bool = True) -> str | None:
+        """The newest snapshot as JSON, formatted at most once (any thread); ``formatted=False``
+        only takes it from the slot."""
+        with self._render_lock:
+            item = self.slot.take()
+            if item is not None:
+                self._latest_item, self._latest_text = item, None
+            if formatted and self._latest_text is None and self._latest_item is not None:
+                snap = self._latest_item
+                if hasattr(snap, "render"):  # a captured tick: formatted here, off the loop thread
+                    snap = snap.render()
+                self._latest_text = json.dumps(snap, separators=(",", ":"))
+            return self._latest_text
+
+    def _wake_clients(self) -> None:
         for client in self._clients:
             client.wake.set()
 
@@ -209,7 +251,7 @@ class ConsoleServer:
         await ws.prepare(request)
         client = _Client(ws)
         self._clients.add(client)
-        if self._latest_text is not None:
+        if self._newest_text() is not None:  # a new tab gets the newest snapshot at once
             client.wake.set()
         sender = asyncio.create_task(self._send_loop(client))
         try:
@@ -233,13 +275,18 @@ class ConsoleServer:
                 client.sent += 1
 
     def _command(self, text: str, remote: str) -> dict[str, Any]:
-        """Check and run one command; the reply says what happened (``ok`` false with the reason if refused)."""
+        """Check and run one command; the reply says what happened (``ok`` false with the reason if refused).
+
+        The reply carries ``received_unix_s``, when the server took the command (the bench times
+        the stages of Land all with it: click, server, loop, land sent, drones down).
+        """
+        received_unix_s = time.time()
         try:
             message = json.loads(text)
             name = message["cmd"]
         except (ValueError, TypeError, KeyError):
             return {"type": "reply", "ok": False, "text": "not a command: send {\"cmd\": \"land\"} or {\"cmd\": \"estop\", ...}"}
-        reply = {"type": "reply", "cmd": name, "id": message.get("id")}
+        reply = {"type": "reply", "cmd": name, "id": message.get("id"), "received_unix_s": received_unix_s}
         if not self._token_ok(message.get("token")):
             return {**reply, "ok": False, "text": "wrong or missing token: command refused"}
         if name not in COMMANDS:

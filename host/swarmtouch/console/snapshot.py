@@ -1,8 +1,9 @@
-"""One snapshot of a run for the console: plain JSON-ready data read from the runtime's tick state.
+"""One snapshot of a run for the console: plain JSON-ready data from the runtime's public live state.
 
 :func:`capture` runs on the loop thread (called by
-:class:`~swarmtouch.console.publisher.ConsolePublisher` between ticks, so it reads the runtime's
-state without locks) and only copies; :meth:`Capture.render` formats it on the server thread.
+:class:`~swarmtouch.console.publisher.ConsolePublisher` between ticks) and only takes
+:meth:`Runtime.live_state <swarmtouch.runtime.runner.Runtime.live_state>`, a copy; no private
+field of the runtime is read. :meth:`Capture.render` formats it on the server thread.
 Formatting on the loop thread cost it 0.3 ms a snapshot, and up to 5 ms at p99 when other threads
 took the GIL mid-way (bench/bench_console.py); a capture is a handful of array copies.
 """
@@ -17,6 +18,8 @@ import numpy as np
 
 from swarmtouch.console.glove_levels import levels_at, pattern_steps
 from swarmtouch.links.glove.patterns import pattern_id
+from swarmtouch.runtime.live_state import LiveState
+from swarmtouch.runtime.outcome import EndedBy, exit_code
 
 
 def _vec(values) -> list[float] | None:
@@ -57,118 +60,131 @@ def static_layout(runtime: Any) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Capture:
-    """The loop's state at one tick, copied on the loop thread (a few microseconds); :meth:`render`
-    turns it into the snapshot on the server thread, so formatting never runs on the loop.
+    """The run at one tick, as the runtime's public :meth:`~swarmtouch.runtime.runner.Runtime.live_state`
+    copied it on the loop thread (a few microseconds); :meth:`render` turns it into the snapshot
+    on the server thread, so formatting never runs on the loop.
 
-    It holds copies of the arrays the loop rewrites, the values of its scalars, and references
-    only to objects the loop replaces rather than changes (the hand pose) or that are safe to
-    read from any thread (the links' telemetry and state).
+    Besides the copy it keeps the runtime for what is safe to read from any thread: its config,
+    and the links' telemetry and state (``runtime.swarm``, ``runtime.glove``).
     """
 
     runtime: Any
-    t_s: float
-    phase: str
-    phase_started_s: float
-    guidance_started_s: float
-    drone_pos_m: np.ndarray
-    goals_m: np.ndarray | None
-    tracked: np.ndarray
-    active: np.ndarray
-    link_lost: np.ndarray
-    hand_pos_m: Any
-    hand_tracked: bool
-    hand_vel_mps: list | None
-    formation: tuple | None  # (deviation_pct, shape, trend)
-    obstacles_m: dict
-    last_patterns: list  # the last two (t_s, name) sent: "none" (a stop) after a pattern names both
-    faults: list
+    state: LiveState
+    final: bool = False  # the run's last state (the loop has ended)
+
+    @property
+    def t_s(self) -> float:
+        return self.state.t_s
 
     def render(self) -> dict[str, Any]:
         """The snapshot as plain data (any thread)."""
         return _render(self)
 
 
-def capture(runtime: Any, now_s: float) -> Capture:
+def capture(runtime: Any, now_s: float, *, final: bool = False) -> Capture:
     """Copy what a snapshot needs from ``runtime`` at run time ``now_s`` [s] (loop thread only)."""
-    tick = runtime._last_tick
-    pose = runtime._hand_pose
-    f = tick.formation if tick is not None else None
-    return Capture(
-        runtime=runtime, t_s=now_s, phase=runtime._phase.value, phase_started_s=runtime._phase_started_s,
-        guidance_started_s=runtime._guidance_started_s, drone_pos_m=runtime._drone_pos.copy(),
-        goals_m=None if runtime._goals is None else runtime._goals.copy(), tracked=runtime._tracked(),
-        active=runtime._active.copy(), link_lost=runtime._link_lost.copy(),
-        hand_pos_m=None if pose is None else pose.pos_m,
-        hand_tracked=now_s - runtime._hand_seen_s <= runtime.config.loop.hand_lost_hold_s,
-        hand_vel_mps=tick.hand.vel_mps.tolist() if tick is not None else None,
-        formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
-        obstacles_m=dict(runtime._obstacle_pos),
-        last_patterns=runtime._patterns_sent[-2:],
-        faults=runtime._faults[-3:])
+    return Capture(runtime, runtime.live_state(now_s), final)
+
+
+#: What the page says when the run is over, by ``ended_by`` (None: it never got to end).
+OUTCOME_TEXT = {
+    None: "run over",
+    EndedBy.PLAN.value: "flew the plan; every drone landed on command",
+    EndedBy.INTERRUPT.value: "stopped on request: every drone landed on command",
+    EndedBy.FAULT.value: "a fault ended the flight (see the faults)",
+    EndedBy.EMERGENCY_STOP.value: "emergency stop: motors cut",
+    EndedBy.REFUSED.value: "refused: nothing flew (see the faults)",
+}
+
+
+def _rows(values: np.ndarray | None, n: int) -> list[list[float] | None]:
+    """Each row of an (n, 3) array as a rounded list, None where not finite (one numpy call for all
+    rows: per-row conversion was most of a snapshot's formatting time)."""
+    if values is None:
+        return [None] * n
+    finite = np.isfinite(values).all(axis=1).tolist()
+    return [row if ok else None for row, ok in zip(np.round(values, 4).tolist(), finite)]
 
 
 def _drones(c: Capture) -> list[dict[str, Any]]:
-    runtime = c.runtime
+    runtime, s = c.runtime, c.state
     links = {d.index: d for d in runtime.swarm.drones} if runtime.swarm is not None else {}
+    n = len(runtime.config.drones)
+    positions, goals = _rows(s.drone_pos_m, n), _rows(s.goals_m, n)
     out = []
-    for i in range(len(runtime.config.drones)):
+    for i in range(n):
         link = links.get(i)
         vbat = link.telemetry().vbat_v if link is not None else None
         out.append({
-            "pos_m": _vec(c.drone_pos_m[i]),
-            "goal_m": _vec(c.goals_m[i]) if c.goals_m is not None else None,
-            "tracked": bool(c.tracked[i]),
-            "link": "up" if link is not None and link.active and not c.link_lost[i] else "down",
+            "pos_m": positions[i],
+            "goal_m": goals[i],
+            "tracked": bool(s.tracked[i]),
+            "link": "up" if link is not None and link.active and not s.link_lost[i] else "down",
             "link_phase": link.phase if link is not None else "not connected",
             "vbat_v": _num(vbat),
-            "active": bool(c.active[i]),
+            "active": bool(s.active[i]),
         })
     return out
 
 
 def _glove(c: Capture) -> dict[str, Any] | None:
-    runtime = c.runtime
+    runtime, s = c.runtime, c.state
     if runtime.config.glove is None:
         return None
     glove = runtime.glove
     state = glove.state.name.lower() if glove is not None and hasattr(glove, "state") else "not connected"
     name, levels, stopped = "", [0] * 5, False
-    if c.last_patterns:
+    recent = s.recent_patterns[-2:]
+    if recent:
         # From the host's send time: the glove starts it one radio hop (~10-30 ms) later.
-        t_sent, name = c.last_patterns[-1]
+        t_sent, name = recent[-1]
         try:
             pattern = pattern_id(name)
         except ValueError:
             pattern = 0
-        levels = list(levels_at(pattern_steps(pattern), (c.t_s - t_sent) * 1e3))
-        if name == "none" and len(c.last_patterns) > 1:  # a stop: name what it stopped
-            name, stopped = c.last_patterns[0][1], True
+        # Custom slots (id >= 32) play the steps the glove config's pattern file gave them.
+        custom = {p.pattern_id: p.steps for p in getattr(runtime.config.glove.link, "custom_patterns", ())}
+        levels = list(levels_at(pattern_steps(pattern, custom), (s.t_s - t_sent) * 1e3))
+        if name == "none" and len(recent) > 1:  # a stop: name what it stopped
+            name, stopped = recent[0][1], True
     return {"link": state, "pattern": name, "stopped": stopped, "levels": levels}
 
 
+def _outcome(c: Capture) -> dict[str, Any] | None:
+    """How the run ended, in the run's last snapshot (None before)."""
+    s = c.state
+    if not c.final:
+        return None
+    code = exit_code(EndedBy(s.ended_by) if s.ended_by else None, s.completed)
+    return {"ended_by": s.ended_by, "completed": s.completed, "exit_code": int(code),
+            "text": OUTCOME_TEXT.get(s.ended_by, "run over")}
+
+
 def _render(c: Capture) -> dict[str, Any]:
+    s = c.state
     hand = None
-    if c.hand_pos_m is not None:
-        hand = {"pos_m": _vec(c.hand_pos_m), "vel_mps": _vec(c.hand_vel_mps), "tracked": bool(c.hand_tracked)}
+    if s.hand_pos_m is not None:
+        hand = {"pos_m": _vec(s.hand_pos_m), "vel_mps": _vec(s.hand_vel_mps), "tracked": bool(s.hand_tracked)}
     formation = None
-    if c.formation is not None:
-        formation = {"stretch_pct": _num(c.formation[0]), "shape": c.formation[1], "trend": c.formation[2]}
+    if s.formation is not None:
+        formation = {"stretch_pct": _num(s.formation[0]), "shape": s.formation[1], "trend": s.formation[2]}
     return {
         "type": "snapshot",
-        "t_s": round(c.t_s, 3),
-        "phase": c.phase,
-        "phase_s": round(c.t_s - c.phase_started_s, 2),
-        "guidance_s": round(c.t_s - c.guidance_started_s, 2) if math.isfinite(c.guidance_started_s) else None,
+        "t_s": round(s.t_s, 3),
+        "phase": s.phase,
+        "phase_s": round(s.t_s - s.phase_started_s, 2),
+        "guidance_s": round(s.t_s - s.guidance_started_s, 2) if math.isfinite(s.guidance_started_s) else None,
         "drones": _drones(c),
         "hand": hand,
-        "hand_speed_mps": _num(math.hypot(*c.hand_vel_mps)) if c.hand_vel_mps is not None else None,
+        "hand_speed_mps": _num(math.hypot(*s.hand_vel_mps)) if s.hand_vel_mps is not None else None,
         "formation": formation,
-        "obstacles_m": {name: _vec(pos) for name, pos in c.obstacles_m.items()},
+        "obstacles_m": {name: _vec(pos) for name, pos in s.obstacles_m.items()},
         "glove": _glove(c),
-        "faults": c.faults,
+        "faults": list(s.recent_faults[-3:]),
+        "outcome": _outcome(c),
     }
 
 
-def build(runtime: Any, now_s: float) -> dict[str, Any]:
+def build(runtime: Any, now_s: float, *, final: bool = False) -> dict[str, Any]:
     """The snapshot at run time ``now_s`` [s], captured and rendered at once (tests, one thread)."""
-    return capture(runtime, now_s).render()
+    return capture(runtime, now_s, final=final).render()

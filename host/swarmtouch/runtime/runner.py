@@ -46,6 +46,7 @@ from swarmtouch.foxglove.publisher import FoxglovePublisher, resolved_config, sc
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
 from swarmtouch.runtime.config import RuntimeConfig
+from swarmtouch.runtime.live_state import RECENT, LiveState
 from swarmtouch.runtime.outcome import EndedBy, ExitCode, exit_code
 from swarmtouch.runtime.summary import summarize
 from swarmtouch.runtime.timing import MOCAP_SILENCE_S, TickTimer
@@ -638,6 +639,25 @@ class Runtime:
         self._end(EndedBy.EMERGENCY_STOP)
         self.swarm.emergency_stop()
         return True
+
+    def live_state(self, t_s: float | None = None) -> LiveState:
+        """The run now, copied for a live view (call on the loop thread, e.g. from a publisher);
+        ``t_s`` stamps it with a tick's run time [s] instead of now."""
+        tick, pose = self._last_tick, self._hand_pose
+        f = tick.formation if tick is not None else None
+        now = self._now() if t_s is None else t_s
+        return LiveState(
+            t_s=now, phase=self._phase.value, phase_started_s=self._phase_started_s,
+            guidance_started_s=self._guidance_started_s, drone_pos_m=self._drone_pos.copy(),
+            goals_m=None if self._goals is None else self._goals.copy(), tracked=self._tracked(),
+            active=self._active.copy(), link_lost=self._link_lost.copy(),
+            hand_pos_m=None if pose is None else tuple(float(v) for v in pose.pos_m),
+            hand_tracked=now - self._hand_seen_s <= self.config.loop.hand_lost_hold_s,
+            hand_vel_mps=tuple(tick.hand.vel_mps.tolist()) if tick is not None else None,
+            formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
+            obstacles_m=dict(self._obstacle_pos), recent_patterns=tuple(self._patterns_sent[-RECENT:]),
+            recent_faults=tuple(self._faults[-RECENT:]),
+            ended_by=self._ended_by.value if self._ended_by is not None else None, completed=self._completed())
 
     # ------------------------------------------------------------------ the loop
 

@@ -8,7 +8,7 @@
   const LEVEL_FILL = ["#d0d7de", "#fbca04", "#fb8500", "#cf222e"];
   const HOLD_MS = 1000;
   const CHART_S = 20;
-  const state = { layout: null, ws: null, history: [], stats: { received: 0, latency_ms: [] }, cmdId: 0 };
+  const state = { layout: null, ws: null, history: [], stats: { received: 0, latency_ms: [], replies: [], land_unix_ms: null }, cmdId: 0 };
   window.swarmtouchConsole = state;  // for tests and the bench
 
   const $ = (id) => document.getElementById(id);
@@ -206,6 +206,7 @@
     state.stats.received += 1;
     if (snap.sent_unix_s) state.stats.latency_ms.push(Date.now() - snap.sent_unix_s * 1000);
     if (snap.type === "error") { say(snap.text, true); return; }
+    if (state.outcome && !snap.outcome) { location.reload(); return; }  // a new run serves here: start afresh
     if (!state.layout && snap.layout) {
       state.layout = snap.layout;
       $("run-name").textContent = "— " + snap.layout.name;
@@ -231,6 +232,7 @@
       row.cells[2].className = d.tracked ? "up" : "down";
     });
     drawGlove(snap.glove);
+    if (snap.outcome) showOutcome(snap);
     const f = snap.formation;
     $("formation-state").textContent = f ? `${f.shape}/${f.trend} ${f.stretch_pct.toFixed(1)} %` : "–";
     state.history.push({ t: snap.t_s, stretch: f ? f.stretch_pct : null, speed: snap.hand_speed_mps });
@@ -241,18 +243,35 @@
     for (const text of snap.faults || []) { const li = document.createElement("li"); li.textContent = text; faults.appendChild(li); }
   }
 
+  // The run's last snapshot says how it ended: the page keeps that state, and says so.
+  function showOutcome(snap) {
+    state.outcome = snap.outcome;
+    const o = $("outcome");
+    o.hidden = false;
+    o.textContent = `Run over at ${snap.t_s.toFixed(1)} s: ${snap.outcome.text} (exit code ${snap.outcome.exit_code})`;
+    o.setAttribute("data-ended-by", snap.outcome.ended_by || "");
+    o.setAttribute("data-completed", snap.outcome.completed);
+    o.setAttribute("data-exit-code", snap.outcome.exit_code);
+  }
+
   // ------------------------------------------------------------------ connection and commands
   function connect() {
     const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}`);
     state.ws = ws;
     ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "up"; };
-    ws.onclose = () => {
+    ws.onclose = (ev) => {
+      if (state.outcome || ev.reason === "run over") {  // the run ended: keep its last state on screen
+        $("conn").textContent = "run over (the page reconnects when a run serves here again)"; $("conn").className = "over";
+        state.outcome = state.outcome || { text: "run over" };
+        setTimeout(connect, 3000);
+        return;
+      }
       $("conn").textContent = "not connected (retrying)"; $("conn").className = "down";
       setTimeout(connect, 1000);
     };
     ws.onmessage = (ev) => {
       const msg = JSON.parse(ev.data);
-      if (msg.type === "reply") say((msg.ok ? "" : "refused: ") + msg.text, !msg.ok);
+      if (msg.type === "reply") { state.stats.replies.push(msg); say((msg.ok ? "" : "refused: ") + msg.text, !msg.ok); }
       else onSnapshot(msg);
     };
   }
@@ -260,7 +279,7 @@
     if (!state.ws || state.ws.readyState !== WebSocket.OPEN) { say("not connected: use the terminal (Ctrl-C)", true); return; }
     state.ws.send(JSON.stringify(Object.assign({ cmd: cmd, token: token, id: ++state.cmdId }, extra || {})));
   }
-  function land() { say("Land all sent…"); send("land"); }
+  function land() { state.stats.land_unix_ms = Date.now(); say("Land all sent…"); send("land"); }
   function confirmEstop() {
     if (window.confirm("EMERGENCY STOP: cut every motor now? The drones fall. (Land all lands them.)")) send("estop", { guard: "confirmed" });
     else say("emergency stop cancelled");
