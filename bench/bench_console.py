@@ -1,20 +1,44 @@
 #!/usr/bin/env python3
-"""The operator console's cost: snapshot-to-browser latency and the 80 Hz loop with and without it.
+"""The operator console's cost on the 80 Hz loop, its snapshot latency, and Land all's stages.
 
-Three demo flights of 4 drones (rhombus, glove on): no console; the console serving with no
-browser; the console with Debian's Chromium (headless, via Selenium) showing the page. Prints
-the loop's tick latency and work p99 for each (target: within +0.3 ms of no console), the
-publisher's own cost per tick, and the latency from the snapshot leaving the loop to the page
-receiving it (target p95 <= 100 ms). Not a test: the machine is shared, compare within one run.
+Demo flights of 4 drones (rhombus, glove on), in rounds; each round flies every mode once, in
+rotated order (the shared machine's load drifts, so modes are compared within a round):
 
-    python bench/bench_console.py [--guidance 15] [--rounds 1]
+- ``none``: no console;  ``server``: the console serving, nobody connected;
+- ``client``: a headless WebSocket client in its own process that reads and parses every
+  snapshot as the page does (the server's whole cost, without a browser's CPU);
+- ``browser``: Debian's Chromium (headless, Selenium) showing the page;
+- ``browser-free``: the same, not pinned (the browser on the flying machine as it comes).
+
+On a 2-core machine the browser's own CPU is what a loop shares a core with, so by default the
+runtime's loop thread is pinned to core 0 and the client or browser to core 1; the simulated world
+is free (``--pin-world`` puts it on core 1 too, which starves it on a loaded machine: a drone
+was lost at load 14); ``browser-free`` pins nothing. Printed: per mode the median over rounds of the loop's tick-work p99 and
+latency p99 (guidance), with min..max, and the median paired difference to ``none`` in the same
+round (target: within +0.3 ms); the publisher's own cost per tick; snapshot -> page latency
+(target p95 <= 100 ms).
+
+``--ab N`` instead flies N flights with the last of ``--modes`` connected throughout, the console
+publishing only in alternate 1 s blocks: the loop's p99 in publishing blocks against silent ones
+of the same flight, so the machine's drifting load cancels (the most sensitive measure here).
+
+``--land N`` instead flies N flights with the browser and clicks Land all in guidance, timing
+each stage on the machine's clock: click (page) -> server -> the loop takes the stop -> the
+last land command leaves for a drone (cflib) -> every drone below 5 cm (the world's record).
+
+    python bench/bench_console.py [--guidance 12] [--rounds 5] [--modes none,server,client,browser]
+    python bench/bench_console.py --ab 4 --guidance 30 --modes browser
+    python bench/bench_console.py --land 5
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -24,9 +48,27 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT / "tests" / "console")]
 
 from swarmtouch.console import publisher as publisher_module  # noqa: E402
+from swarmtouch.console import session  # noqa: E402
 from swarmtouch.console.session import open_console  # noqa: E402
 from swarmtouch.runlog import load_run  # noqa: E402
 from swarmtouch_sim.demo import run_demo  # noqa: E402
+
+MODES = ("none", "server", "client", "browser", "browser-free")
+LOOP_CORE, VIEWER_CORE = {0}, {1}
+PIN_WORLD = False  # --pin-world
+
+#: The headless client: reads every snapshot and parses it, as the page's onmessage does.
+CLIENT = """
+import asyncio, json, sys
+import aiohttp
+async def main(url):
+    async with aiohttp.ClientSession() as s:
+        async with s.ws_connect(url) as ws:
+            print("connected", flush=True)
+            async for msg in ws:
+                json.loads(msg.data)
+asyncio.run(main(sys.argv[1]))
+"""
 
 
 class TimedPublisher(publisher_module.ConsolePublisher):
@@ -40,72 +82,369 @@ class TimedPublisher(publisher_module.ConsolePublisher):
         TimedPublisher.calls_ms.append((time.perf_counter() - start) * 1e3)
 
 
-def fly(guidance_s: float, console: str) -> dict:
-    """One flight; ``console`` is none, server or browser."""
-    TimedPublisher.calls_ms = []
-    publisher_module.ConsolePublisher, original = TimedPublisher, publisher_module.ConsolePublisher
-    import swarmtouch.console.session as session
+class BlockPublisher(TimedPublisher):
+    """Publishes only in every other block of ``BLOCK_S`` of run time (A/B within one flight)."""
 
-    session.ConsolePublisher = TimedPublisher
-    driver = None
-    out: dict = {"console": console}
+    BLOCK_S = 1.0
+    enabled = False
+
+    def publish(self, runtime, now_s, *, force=False):
+        if force or not BlockPublisher.enabled or on_block(now_s):
+            super().publish(runtime, now_s, force=force)
+
+
+def on_block(t_s) -> np.ndarray:
+    """Whether run time ``t_s`` falls in a block with the console publishing."""
+    return (np.floor_divide(t_s, BlockPublisher.BLOCK_S) % 2) == 0
+
+
+def time_ticks() -> list[tuple[float, float, float]]:
+    """Wrap the runtime's tick timer so every tick's (start [s], work [ms], latency [ms]) is kept."""
+    from swarmtouch.runtime import timing
+
+    ticks: list[tuple[float, float, float]] = []
+    original = timing.TickTimer.record
+
+    def record(self, start_s, sent_s, end_s, mocap_arrival_s):
+        out = original(self, start_s, sent_s, end_s, mocap_arrival_s)
+        ticks.append((start_s, (end_s - start_s) * 1e3, out[0]))
+        return out
+
+    timing.TickTimer.record = record
+    return ticks
+
+
+def server_cpu_s(server) -> float:
+    """CPU time the console's server thread has used [s] (0 without a server)."""
+    if server is None:
+        return 0.0
+    return time.clock_gettime(time.pthread_getcpuclockid(server._thread.ident))
+
+
+def pin_this_thread(cores: set[int]) -> None:
+    """The calling thread (the loop's) onto ``cores``; the process's other threads (the console
+    server's, cflib's) stay free, as they are in a flight (threads it starts later inherit it)."""
+    os.sched_setaffinity(0, cores)
+
+
+def pin_children(cores: set[int]) -> None:
+    """Every thread of this process's child processes (the simulated world) onto ``cores``."""
+    for child in open(f"/proc/self/task/{os.getpid()}/children").read().split():
+        for tid in os.listdir(f"/proc/{child}/task"):
+            try:
+                os.sched_setaffinity(int(tid), cores)
+            except OSError:
+                pass
+
+
+def start_browser(profile: Path, cores: set[int] | None):
+    """Chromium via chromedriver, started from this thread with ``cores`` (its children inherit)."""
+    from console_browser_kit import chromium
+
+    before = os.sched_getaffinity(0)
+    if cores:
+        os.sched_setaffinity(0, cores)
     try:
-        with tempfile.TemporaryDirectory() as tmp, \
-                open_console(None if console == "none" else 0, say=None) as server:
-            if console == "browser":
-                from console_browser_kit import chromium
+        return chromium(profile)
+    finally:
+        os.sched_setaffinity(0, before)
 
-                driver = chromium(Path(tmp) / "profile")
-                driver.get(server.url)
-            result, _ = run_demo(guidance_s=guidance_s, run_root=Path(tmp), console=None, console_server=server)
+
+def land_sends() -> list[float]:
+    """Wrap cflib's high-level land so each call (on the link's sender thread) is timed."""
+    from cflib.crazyflie.high_level_commander import HighLevelCommander
+
+    times: list[float] = []
+    original = HighLevelCommander.land
+
+    def land(self, *args, **kwargs):
+        times.append(time.monotonic())
+        return original(self, *args, **kwargs)
+
+    HighLevelCommander.land = land
+    land.original = original
+    return times
+
+
+def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = None) -> dict:
+    """One flight in ``mode``; with ``click_after_s``, click Land all that long into guidance."""
+    TimedPublisher.calls_ms = []
+    session.ConsolePublisher = BlockPublisher
+    driver = client = None
+    out: dict = {"console": mode, "load": os.getloadavg()[0]}
+    pin = pin and mode != "browser-free"
+    viewer_cores = VIEWER_CORE if pin else None
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            if mode.startswith("browser"):
+                driver = start_browser(Path(tmp) / "profile", viewer_cores)
+            with open_console(None if mode == "none" else 0, say=None) as server:
+                if driver is not None:
+                    driver.get(server.url)
+                if mode == "client":
+                    client = subprocess.Popen(
+                        [sys.executable, "-c", CLIENT, server.url.replace("http", "ws", 1) + "ws"],
+                        stdout=subprocess.PIPE, text=True,
+                        preexec_fn=(lambda: os.sched_setaffinity(0, VIEWER_CORE)) if pin else None)
+                    client.stdout.readline()
+
+                def actions(runtime, world, phase):
+                    if pin and phase.value == "preflight":
+                        pin_this_thread(LOOP_CORE)
+                        if PIN_WORLD:  # the simulated world too, with the viewer (starves it under load)
+                            pin_children(VIEWER_CORE)
+                    if click_after_s is not None and phase.value == "guidance":
+                        threading.Timer(click_after_s, lambda: driver.find_element("id", "land").click()).start()
+
+                cpu0, wall0 = server_cpu_s(server), time.monotonic()
+                result, _ = run_demo(guidance_s=guidance_s, run_root=Path(tmp), console=None,
+                                     console_server=server, world_actions=actions)
+                if server is not None:
+                    out["server_cpu_ms_per_s"] = (server_cpu_s(server) - cpu0) / (time.monotonic() - wall0) * 1e3
+                if driver is not None:
+                    stats = driver.execute_script("return window.swarmtouchConsole.stats")
+                    out["page_latency_ms"] = np.asarray(stats["latency_ms"], float)
+                    out["stats"] = stats
             run = load_run(result.run_dir)
             guidance = run.column("phase") == "guidance"
             latency = run.column("latency_ms")[guidance]
             out["lat_p99_ms"] = float(np.percentile(latency[np.isfinite(latency)], 99))
             out["work_p99_ms"] = result.summary["timing"]["work_p99_ms"]
             out["overruns"] = result.summary["timing"]["overruns"]
-            out["completed"] = result.summary["completed"]
-            if driver is not None:
-                stats = driver.execute_script("return window.swarmtouchConsole.stats")
-                out["page_latency_ms"] = np.asarray(stats["latency_ms"], float)
-                out["received"] = stats["received"]
-                out["dropped"] = server.slot.dropped
+            out["events"] = list(run.events)
+            out["truth"] = np.genfromtxt(result.run_dir / "world_truth.csv", delimiter=",", names=True)
     finally:
         if driver is not None:
             driver.quit()
-        publisher_module.ConsolePublisher = original
-        session.ConsolePublisher = original
-    calls = np.asarray(TimedPublisher.calls_ms)
-    out["publish_ms"] = calls
+        if client is not None:
+            client.kill()
+            client.wait()
+        session.ConsolePublisher = publisher_module.ConsolePublisher
+        pin_this_thread(set(range(os.cpu_count() or 1)))
+    out["publish_ms"] = np.asarray(TimedPublisher.calls_ms)
     return out
+
+
+def spread(values) -> str:
+    v = np.asarray(values, float)
+    return f"{np.median(v):6.2f} ({v.min():.2f}..{v.max():.2f})"
+
+
+def loop_cost(args) -> None:
+    modes = args.modes.split(",")
+    rows: list[dict] = []
+    for r in range(args.rounds):
+        order = modes[r % len(modes):] + modes[:r % len(modes)]
+        for mode in order:
+            row = fly(args.guidance, mode, pin=not args.no_pin)
+            row["round"] = r
+            rows.append(row)
+            print(f"  round {r} {mode:>12}: work p99 {row['work_p99_ms']:.2f} ms, lat p99 {row['lat_p99_ms']:.2f} ms, "
+                  f"load {row['load']:.1f}", flush=True)
+    base = {row["round"]: row for row in rows if row["console"] == "none"}
+    print(f"\n{len(rows)} flights of {args.guidance:.0f} s guidance, {args.rounds} rounds; "
+          f"{'loop on core 0, viewer on core 1' if not args.no_pin else 'not pinned'}; "
+          f"load average {spread([r['load'] for r in rows])}")
+    print(f"{'console':>12} {'work p99 [ms]':>22} {'d work vs none':>22} {'lat p99 [ms]':>22} {'d lat vs none':>22} "
+          f"{'publish mean/p99 [ms]':>22} {'server CPU [ms/s]':>20}")
+    for mode in modes:
+        mine = [r for r in rows if r["console"] == mode]
+        paired = [r for r in mine if r["round"] in base]
+        dwork = [r["work_p99_ms"] - base[r["round"]]["work_p99_ms"] for r in paired]
+        dlat = [r["lat_p99_ms"] - base[r["round"]]["lat_p99_ms"] for r in paired]
+        calls = np.concatenate([r["publish_ms"] for r in mine]) if mine else np.zeros(0)
+        pub = f"{calls.mean():.4f}/{np.percentile(calls, 99):.3f}" if calls.size else "-"
+        cpu = [r["server_cpu_ms_per_s"] for r in mine if "server_cpu_ms_per_s" in r]
+        print(f"{mode:>12} {spread([r['work_p99_ms'] for r in mine]):>22} {spread(dwork) if dwork else '-':>22} "
+              f"{spread([r['lat_p99_ms'] for r in mine]):>22} {spread(dlat) if dlat else '-':>22} {pub:>22} "
+              f"{spread(cpu) if cpu else '-':>20}")
+    page = [r["page_latency_ms"] for r in rows if "page_latency_ms" in r]
+    if page:
+        page = np.concatenate(page)
+        print(f"snapshot -> browser (loop thread to page's onmessage, same clock): {page.size} snapshots, "
+              f"p50 {np.percentile(page, 50):.1f} ms, p95 {np.percentile(page, 95):.1f} ms, max {page.max():.1f} ms")
+    print("work: a tick's own work p99 (whole run); lat: mocap frame -> last setpoint of the tick p99 (guidance); "
+          "d: minus the same round's no-console flight; median (min..max) over rounds")
+
+
+def alternating(args) -> None:
+    """A/B in one flight: the console publishes in every other second; the viewer stays connected."""
+    ticks = time_ticks()
+    BlockPublisher.enabled = True
+    mode = args.modes.split(",")[-1]
+    rows = []
+    for k in range(args.ab):
+        ticks.clear()
+        row = fly(args.guidance, mode, pin=not args.no_pin)
+        phases = {e["name"]: e["t_s"] for e in row["events"] if e["kind"] == "phase"}
+        t = np.array(ticks)
+        guided = (t[:, 0] > phases["guidance"] + 1.0) & (t[:, 0] < phases.get("landing", np.inf))
+        on = on_block(t[:, 0]) & guided
+        off = ~on_block(t[:, 0]) & guided
+        lat_on, lat_off = t[on, 2][np.isfinite(t[on, 2])], t[off, 2][np.isfinite(t[off, 2])]
+        r = {"work_on": np.percentile(t[on, 1], 99), "work_off": np.percentile(t[off, 1], 99),
+             "lat_on": np.percentile(lat_on, 99), "lat_off": np.percentile(lat_off, 99),
+             "work_on_p50": np.median(t[on, 1]), "work_off_p50": np.median(t[off, 1]),
+             "n": int(on.sum()), "load": row["load"], "page": row.get("page_latency_ms"),
+             "cpu": row.get("server_cpu_ms_per_s", 0.0), "publish": row["publish_ms"]}
+        rows.append(r)
+        print(f"  flight {k}: work p99 on {r['work_on']:.2f} / off {r['work_off']:.2f} ms, latency p99 on "
+              f"{r['lat_on']:.2f} / off {r['lat_off']:.2f} ms ({r['n']} ticks each), load {r['load']:.1f}", flush=True)
+    pin = "loop on core 0, viewer on core 1" if not args.no_pin and mode != "browser-free" else "not pinned"
+    print(f"\n{len(rows)} flights with {mode} ({pin}), {args.guidance:.0f} s guidance each, the console publishing "
+          f"in alternate {BlockPublisher.BLOCK_S:.0f} s blocks; load average {spread([r['load'] for r in rows])}")
+    print("median (min..max) over flights, per flight the p99 of its publishing blocks' ticks and of its silent ones:")
+    for key, what in (("work", "tick work p99"), ("lat", "latency p99"), ("work_p50", "tick work p50")):
+        on_key, off_key = (f"{key}_on", f"{key}_off") if key != "work_p50" else ("work_on_p50", "work_off_p50")
+        print(f"  {what:16s} publishing {spread([r[on_key] for r in rows])}  silent {spread([r[off_key] for r in rows])}"
+              f"  difference {spread([r[on_key] - r[off_key] for r in rows])} ms")
+    print(f"  console server thread's CPU {spread([r['cpu'] for r in rows])} ms per second of flight "
+          f"(publishing half the time)")
+    calls = np.concatenate([r["publish"] for r in rows])
+    built = calls[calls > np.median(calls) * 5]  # the ticks that captured a snapshot
+    print(f"  the console's call on the loop thread: {calls.mean() * 1e3:.0f} us a tick on average; the captures "
+          f"(every 4th tick) p50 {np.median(built) * 1e3:.0f} us, p99 {np.percentile(built, 99) * 1e3:.0f} us")
+    page = [r["page"] for r in rows if r["page"] is not None and len(r["page"])]
+    if page:
+        page = np.concatenate(page)
+        print(f"snapshot -> browser: {page.size} snapshots, p50 {np.percentile(page, 50):.1f} ms, "
+              f"p95 {np.percentile(page, 95):.1f} ms")
+
+
+def synthetic(args) -> None:
+    """A/B without the flight: an 80 Hz thread doing a tick's worth of Python and numpy, the real
+    server, publisher and viewer, the console publishing in alternate seconds. No simulated world
+    or cflib threads share the process, so what remains between the blocks is the console's."""
+    from console_browser_kit import chromium  # noqa: F401  (the browser mode needs it importable)
+    from swarmtouch.console.publisher import ConsolePublisher
+    from swarmtouch.controller.hand_velocity import HandPose
+    from swarmtouch.runtime.config import load_runtime_config
+    from swarmtouch.runtime.runner import Phase, Runtime
+
+    mode = args.modes.split(",")[-1]
+    runtime = Runtime(load_runtime_config(ROOT / "host/swarmtouch/configs/paper_lab.toml"), console=None)
+    n = len(runtime.config.drones)
+    runtime._t0 = time.monotonic()  # a runtime in guidance, as a flight's would be (no links)
+    runtime._phase, runtime._phase_started_s, runtime._guidance_started_s = Phase.GUIDANCE, 0.0, 0.0
+    runtime._drone_pos = np.random.default_rng(1).uniform(0, 1, (n, 3))
+    runtime._goals = runtime._drone_pos + 0.05
+    runtime._drone_seen_s[:] = 1e12
+    runtime._hand_pose, runtime._hand_seen_s = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=0.0), 1e12
+    runtime._patterns_sent = [(0.0, "EI")]
+    work = np.random.default_rng(2).normal(size=(64, 64))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        driver = client = None
+        with open_console(0, say=None) as server:
+            try:
+                if mode.startswith("browser"):
+                    driver = start_browser(Path(tmp) / "profile", None if args.no_pin or mode == "browser-free"
+                                           else VIEWER_CORE)
+                    driver.get(server.url)
+                else:
+                    client = subprocess.Popen(
+                        [sys.executable, "-c", CLIENT, server.url.replace("http", "ws", 1) + "ws"],
+                        stdout=subprocess.PIPE, text=True,
+                        preexec_fn=None if args.no_pin else (lambda: os.sched_setaffinity(0, VIEWER_CORE)))
+                    client.stdout.readline()
+                if not args.no_pin and mode != "browser-free":
+                    pin_this_thread(LOOP_CORE)
+                publisher = ConsolePublisher(server.slot)
+                period = 0.0125
+                start = next_tick = time.monotonic()
+                while (now := time.monotonic()) - start < args.synthetic:
+                    if next_tick > now:
+                        time.sleep(next_tick - now)
+                    woke = time.monotonic()
+                    t_s = woke - start
+                    for _ in range(6):  # ~0.5 ms of numpy and Python, a median tick's work
+                        work = np.tanh(work @ work.T * 1e-3)
+                        sum(range(500))
+                    done = time.monotonic()
+                    on = bool(on_block(t_s))
+                    if on:
+                        publisher.publish(runtime, t_s)
+                    rows.append((t_s, on, (woke - next_tick) * 1e3, (done - woke) * 1e3))
+                    next_tick += period
+            finally:
+                if driver is not None:
+                    driver.quit()
+                if client is not None:
+                    client.kill()
+                    client.wait()
+                pin_this_thread(set(range(os.cpu_count() or 1)))
+    t = np.array(rows)
+    on = t[:, 1] > 0
+    print(f"synthetic 80 Hz loop, {args.synthetic:.0f} s, {mode} "
+          f"({'loop on core 0, viewer on core 1' if not args.no_pin and mode != 'browser-free' else 'not pinned'}), "
+          f"load average {os.getloadavg()[0]:.1f}; publishing / silent seconds:")
+    for col, what in ((2, "wake-up lateness"), (3, "tick work")):
+        for q in (50, 99):
+            a, b = np.percentile(t[on, col], q), np.percentile(t[~on, col], q)
+            print(f"  {what:17s} p{q}: {a:6.3f} / {b:6.3f} ms  (difference {a - b:+.3f} ms)")
+
+
+def land_stages(args) -> None:
+    sends = land_sends()
+    unix_minus_mono = time.time() - time.monotonic()
+    stages = []
+    for k in range(args.land):
+        sends.clear()
+        row = fly(args.guidance + 10, "browser-free", pin=False, click_after_s=args.guidance)
+        stats, events, truth = row["stats"], row["events"], row["truth"]
+        start = next(e for e in events if e["kind"] == "start")["monotonic_s"]
+        stop = next(e for e in events if e["kind"] == "stop_requested")
+        click = stats["land_unix_ms"] / 1e3 - unix_minus_mono
+        server = next(r for r in stats["replies"] if r.get("cmd") == "land")["received_unix_s"] - unix_minus_mono
+        z = np.column_stack([truth[f"cf{i}_z_m"] for i in range(1, 5)])
+        down = np.flatnonzero((truth["monotonic_s"] > click) & np.all(z < 0.05, axis=1))
+        sent = max(t for t in sends if t > click)
+        stage = {"server": server - click, "loop": start + stop["t_s"] - server, "sent": sent - (start + stop["t_s"]),
+                 "down": truth["monotonic_s"][down[0]] - sent, "total": truth["monotonic_s"][down[0]] - click,
+                 "load": row["load"], "origin": stop.get("origin")}
+        # The figure the test used to take: the world's own clock against the run's (they differ
+        # by however long the world ran before the run started, and by its slips under load).
+        late = np.flatnonzero((truth["t_s"] > stop["t_s"]) & np.all(z < 0.05, axis=1))
+        stage["own_clocks_s"] = truth["t_s"][late[0]] - stop["t_s"]
+        stages.append(stage)
+        print(f"  flight {k}: " + ", ".join(f"{key} {v * 1e3:.0f} ms" if key not in ("total", "load", "origin", "own_clocks_s")
+                                          else f"{key} {v:.2f}" if key != "origin" else f"{key} {v}"
+                                          for key, v in stage.items()), flush=True)
+    print(f"\nLand all, {len(stages)} flights with Chromium on the same machine (load average "
+          f"{spread([s['load'] for s in stages])}); median (min..max):")
+    for key, what in (("server", "click -> server took the command"), ("loop", "server -> the loop took the stop"),
+                      ("sent", "loop -> last land command sent (cflib)"), ("down", "land sent -> every drone below 5 cm"),
+                      ("total", "click -> every drone below 5 cm"),
+                      ("own_clocks_s", "the same on the world's own clock (wrong)")):
+        seconds = key in ("total", "own_clocks_s")
+        print(f"  {what:42s} {spread([s[key] * (1 if seconds else 1e3) for s in stages])} {'s' if seconds else 'ms'}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--guidance", type=float, default=15.0, help="seconds of guidance per flight")
-    parser.add_argument("--rounds", type=int, default=1, help="rounds of the three flights, in rotated order "
-                                                               "(the machine's load drifts: compare within a round)")
+    parser.add_argument("--guidance", type=float, default=12.0, help="seconds of guidance per flight")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of flights, each mode once, in rotated order")
+    parser.add_argument("--modes", default="none,server,client,browser", help=f"comma-separated, of {', '.join(MODES)}")
+    parser.add_argument("--no-pin", action="store_true", help="leave the loop and the viewers on any core")
+    parser.add_argument("--pin-world", action="store_true", help="the simulated world on the viewer's core too")
+    parser.add_argument("--synthetic", type=float, default=0.0, help="instead: this many seconds of a synthetic "
+                        "80 Hz loop (no flight) with the last of --modes connected, publishing in alternate seconds")
+    parser.add_argument("--land", type=int, default=0, help="instead: time Land all's stages over this many flights")
+    parser.add_argument("--ab", type=int, default=0, help="instead: this many flights with the last of --modes "
+                        "connected, the console publishing in alternate seconds (A/B within a flight)")
     args = parser.parse_args()
-    modes = ["none", "server", "browser"]
-    rows = []
-    for r in range(args.rounds):
-        order = modes[r % 3:] + modes[:r % 3]
-        rows += sorted((fly(args.guidance, mode) for mode in order), key=lambda row: modes.index(row["console"]))
-    print(f"{'console':>8} {'lat p99':>8} {'work p99':>9} {'overruns':>9} {'publish mean':>13} {'publish p99':>12} "
-          f"{'snapshot p99':>13} {'completed':>10}")
-    for r in rows:
-        calls = r["publish_ms"]
-        built = calls[calls > np.median(calls) * 5] if calls.size else calls  # the ticks that built one
-        print(f"{r['console']:>8} {r['lat_p99_ms']:8.2f} {r['work_p99_ms']:9.2f} {r['overruns']:9d} "
-              f"{(calls.mean() if calls.size else 0):13.4f} {(np.percentile(calls, 99) if calls.size else 0):12.3f} "
-              f"{(np.percentile(built, 99) if built.size else 0):13.3f} {str(r['completed']):>10}")
-    page = np.concatenate([r["page_latency_ms"] for r in rows if "page_latency_ms" in r])
-    if page.size:
-        print(f"snapshot -> browser (loop thread to page's onmessage, same clock): {page.size} snapshots, "
-              f"p50 {np.percentile(page, 50):.1f} ms, p95 {np.percentile(page, 95):.1f} ms, max {page.max():.1f} ms; "
-              f"dropped before sending: {sum(r.get('dropped', 0) for r in rows)}")
-    print("lat: mocap frame -> last setpoint of the tick [ms]; work: a tick's own work [ms]; publish: the "
-          "console's call on the loop thread per tick [ms] (snapshot: the calls that built one)")
+    global PIN_WORLD
+    PIN_WORLD = args.pin_world
+    if bad := [m for m in args.modes.split(",") if m not in MODES]:
+        parser.error(f"--modes: unknown {', '.join(bad)}; use some of {', '.join(MODES)}")
+    if args.land:
+        land_stages(args)
+    elif args.ab:
+        alternating(args)
+    elif args.synthetic:
+        synthetic(args)
+    else:
+        loop_cost(args)
     return 0
 
 
