@@ -127,6 +127,25 @@ def pin_this_thread(cores: set[int]) -> None:
     os.sched_setaffinity(0, cores)
 
 
+def tree_cpu_s(root: int) -> float:
+    """CPU time [s] used so far by process ``root`` and its live descendants (from /proc)."""
+    stats = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        stats[int(pid)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"))
+    tree, total, grew = {root}, 0.0, True
+    while grew:
+        grew = False
+        for pid, (ppid, _) in stats.items():
+            if ppid in tree and pid not in tree:
+                tree.add(pid)
+                grew = True
+    return sum(stats[pid][1] for pid in tree if pid in stats)
+
+
 def pin_children(cores: set[int]) -> None:
     """Every thread of this process's child processes (the simulated world) onto ``cores``."""
     for child in open(f"/proc/self/task/{os.getpid()}/children").read().split():
@@ -349,6 +368,8 @@ def synthetic(args) -> None:
                     client.stdout.readline()
                 if not args.no_pin and mode != "browser-free":
                     pin_this_thread(LOOP_CORE)
+                viewer_pid = driver.service.process.pid if driver is not None else client.pid
+                viewer_cpu0 = tree_cpu_s(viewer_pid)
                 publisher = ConsolePublisher(server.slot)
                 period = 0.0125
                 start = next_tick = time.monotonic()
@@ -366,6 +387,7 @@ def synthetic(args) -> None:
                         publisher.publish(runtime, t_s)
                     rows.append((t_s, on, (woke - next_tick) * 1e3, (done - woke) * 1e3))
                     next_tick += period
+                viewer_ms_per_s = (tree_cpu_s(viewer_pid) - viewer_cpu0) / (time.monotonic() - start) * 1e3
             finally:
                 if driver is not None:
                     driver.quit()
@@ -377,7 +399,8 @@ def synthetic(args) -> None:
     on = t[:, 1] > 0
     print(f"synthetic 80 Hz loop, {args.synthetic:.0f} s, {mode} "
           f"({'loop on core 0, viewer on core 1' if not args.no_pin and mode != 'browser-free' else 'not pinned'}), "
-          f"load average {os.getloadavg()[0]:.1f}; publishing / silent seconds:")
+          f"load average {os.getloadavg()[0]:.1f}; the viewer's CPU {viewer_ms_per_s:.0f} ms a second "
+          f"(publishing half the time); publishing / silent seconds:")
     for col, what in ((2, "wake-up lateness"), (3, "tick work")):
         for q in (50, 99):
             a, b = np.percentile(t[on, col], q), np.percentile(t[~on, col], q)

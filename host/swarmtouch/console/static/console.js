@@ -18,6 +18,10 @@
     if (parent) parent.appendChild(e);
     return e;
   }
+  // Only what changed is written: an unchanged attribute or text still costs the browser a
+  // style and layout pass, and the page's CPU is what competes with the loop on a shared machine.
+  function attr(e, k, v) { v = String(v); if (e.getAttribute(k) !== v) e.setAttribute(k, v); }
+  function text(e, v) { if (e.textContent !== v) e.textContent = v; }
   function say(text, refused) {
     const m = $("message");
     m.textContent = text;
@@ -78,45 +82,45 @@
       const mark = g.droneMarks[i];
       if (d.pos_m) {
         const x = m.x(d.pos_m), y = m.y(d.pos_m);
-        mark.setAttribute("transform", `translate(${x.toFixed(1)},${y.toFixed(1)})`);
-        mark.setAttribute("data-x", x.toFixed(1));
-        mark.setAttribute("data-y", y.toFixed(1));
-        mark.setAttribute("data-pos-m", d.pos_m.join(","));
-        mark.setAttribute("visibility", "visible");
+        attr(mark, "transform", `translate(${x.toFixed(1)},${y.toFixed(1)})`);
+        attr(mark, "data-x", x.toFixed(1));
+        attr(mark, "data-y", y.toFixed(1));
+        attr(mark, "data-pos-m", d.pos_m.join(","));
+        attr(mark, "visibility", "visible");
       } else {
-        mark.setAttribute("visibility", "hidden");
-        mark.setAttribute("data-pos-m", "");
+        attr(mark, "visibility", "hidden");
+        attr(mark, "data-pos-m", "");
       }
-      mark.setAttribute("opacity", d.tracked && d.link === "up" ? 1 : 0.35);
+      attr(mark, "opacity", d.tracked && d.link === "up" ? 1 : 0.35);
       const goal = g.goalMarks[i];
       if (d.goal_m) {
-        goal.setAttribute("cx", m.x(d.goal_m)); goal.setAttribute("cy", m.y(d.goal_m));
-        goal.setAttribute("visibility", "visible");
-      } else goal.setAttribute("visibility", "hidden");
+        attr(goal, "cx", m.x(d.goal_m)); attr(goal, "cy", m.y(d.goal_m));
+        attr(goal, "visibility", "visible");
+      } else attr(goal, "visibility", "hidden");
     });
     const hand = snap.hand && snap.hand.pos_m;
     state.layout.links.forEach(([a, b], k) => {
       const pa = a < 0 ? hand : pos[a], pb = pos[b], line = g.linkLines[k];
       if (pa && pb) {
-        line.setAttribute("x1", m.x(pa)); line.setAttribute("y1", m.y(pa));
-        line.setAttribute("x2", m.x(pb)); line.setAttribute("y2", m.y(pb));
-        line.setAttribute("visibility", "visible");
-      } else line.setAttribute("visibility", "hidden");
+        attr(line, "x1", m.x(pa)); attr(line, "y1", m.y(pa));
+        attr(line, "x2", m.x(pb)); attr(line, "y2", m.y(pb));
+        attr(line, "visibility", "visible");
+      } else attr(line, "visibility", "hidden");
     });
     if (hand) {
-      g.handMark.setAttribute("transform", `translate(${m.x(hand).toFixed(1)},${m.y(hand).toFixed(1)})`);
-      g.handMark.setAttribute("visibility", "visible");
-      g.handMark.setAttribute("opacity", snap.hand.tracked ? 1 : 0.35);
+      attr(g.handMark, "transform", `translate(${m.x(hand).toFixed(1)},${m.y(hand).toFixed(1)})`);
+      attr(g.handMark, "visibility", "visible");
+      attr(g.handMark, "opacity", snap.hand.tracked ? 1 : 0.35);
       const v = snap.hand.vel_mps;
       if (v) {
         const tip = hand.map((p, k) => p + 0.5 * v[k]);  // 0.5 s ahead
-        g.handArrow.setAttribute("x1", m.x(hand)); g.handArrow.setAttribute("y1", m.y(hand));
-        g.handArrow.setAttribute("x2", m.x(tip)); g.handArrow.setAttribute("y2", m.y(tip));
-        g.handArrow.setAttribute("visibility", "visible");
-      } else g.handArrow.setAttribute("visibility", "hidden");
+        attr(g.handArrow, "x1", m.x(hand)); attr(g.handArrow, "y1", m.y(hand));
+        attr(g.handArrow, "x2", m.x(tip)); attr(g.handArrow, "y2", m.y(tip));
+        attr(g.handArrow, "visibility", "visible");
+      } else attr(g.handArrow, "visibility", "hidden");
     } else {
-      g.handMark.setAttribute("visibility", "hidden");
-      g.handArrow.setAttribute("visibility", "hidden");
+      attr(g.handMark, "visibility", "hidden");
+      attr(g.handArrow, "visibility", "hidden");
     }
     for (const o of state.layout.obstacles) {
       const c = (snap.obstacles_m && snap.obstacles_m[o.body]) || o.center_m;
@@ -128,12 +132,12 @@
       }
       const r = o.radius_m * m.s;
       if (g.axes[1] === 1) {
-        mark.setAttribute("cx", m.x(c)); mark.setAttribute("cy", m.y(c)); mark.setAttribute("r", r);
+        attr(mark, "cx", m.x(c)); attr(mark, "cy", m.y(c)); attr(mark, "r", r);
       } else {
         const top = [c[0], c[1], o.height_m || state.layout.geofence_max_m[2]];
-        mark.setAttribute("x", m.x(c) - r); mark.setAttribute("width", 2 * r);
+        attr(mark, "x", m.x(c) - r); attr(mark, "width", 2 * r);
         const floor = [0, 0, Math.max(0, state.layout.geofence_min_m[2])];
-        mark.setAttribute("y", m.y(top)); mark.setAttribute("height", Math.max(0, m.y(floor) - m.y(top)));
+        attr(mark, "y", m.y(top)); attr(mark, "height", Math.max(0, m.y(floor) - m.y(top)));
       }
     }
   }
@@ -159,13 +163,13 @@
     });
   }
   function drawGlove(glove) {
-    if (!glove) { $("glove-link").textContent = "no glove"; return; }
-    $("glove-link").textContent = glove.link;
+    if (!glove) { text($("glove-link"), "no glove"); return; }
+    text($("glove-link"), glove.link);
     $("glove-link").className = glove.link === "up" ? "up" : "down";
-    $("glove-pattern").textContent = (glove.pattern || "–") + (glove.stopped ? " (stopped)" : "");
+    text($("glove-pattern"), (glove.pattern || "–") + (glove.stopped ? " (stopped)" : ""));
     glove.levels.forEach((lv, i) => {
-      tips[i].setAttribute("fill", LEVEL_FILL[lv] || LEVEL_FILL[0]);
-      tips[i].setAttribute("data-level", lv);
+      attr(tips[i], "fill", LEVEL_FILL[lv] || LEVEL_FILL[0]);
+      attr(tips[i], "data-level", lv);
     });
   }
 
@@ -201,7 +205,8 @@
   }
 
   // ------------------------------------------------------------------ per snapshot
-  let views = null;
+  let views = null, lastChartMs = -Infinity, lastFaults = "";
+  const CHART_EVERY_MS = 200;  // the strip chart redraws at 5 Hz: a 20 s window needs no more
   function onSnapshot(snap) {
     state.stats.received += 1;
     if (snap.sent_unix_s) state.stats.latency_ms.push(Date.now() - snap.sent_unix_s * 1000);
@@ -209,38 +214,42 @@
     if (state.outcome && !snap.outcome) { location.reload(); return; }  // a new run serves here: start afresh
     if (!state.layout && snap.layout) {
       state.layout = snap.layout;
-      $("run-name").textContent = "— " + snap.layout.name;
+      text($("run-name"), "— " + snap.layout.name);
       views = [buildView($("top"), [0, 1]), buildView($("side"), [0, 2])];
     }
     if (!views) return;
     state.last = snap;
     const ph = $("phase");
-    ph.textContent = snap.phase;
-    ph.setAttribute("data-phase", snap.phase);
-    $("elapsed").textContent = `run ${snap.t_s.toFixed(1)} s · ${snap.phase} ${snap.phase_s.toFixed(1)} s`;
+    text(ph, snap.phase);
+    attr(ph, "data-phase", snap.phase);
+    text($("elapsed"), `run ${snap.t_s.toFixed(1)} s · ${snap.phase} ${snap.phase_s.toFixed(1)} s`);
     views.forEach((g) => drawView(g, snap));
     const body = $("drones").tBodies[0];
     snap.drones.forEach((d, i) => {
       let row = body.rows[i];
-      if (!row) { row = body.insertRow(); for (let k = 0; k < 6; k++) row.insertCell(); row.setAttribute("data-name", state.layout.drones[i]); }
+      if (!row) { row = body.insertRow(); for (let k = 0; k < 6; k++) row.insertCell(); attr(row, "data-name", state.layout.drones[i]); }
       const cells = [state.layout.drones[i], d.link, d.tracked ? "yes" : "NO",
                      d.vbat_v === null ? "–" : d.vbat_v.toFixed(2) + " V", d.link_phase,
                      d.pos_m ? d.pos_m[2].toFixed(2) + " m" : "–"];
-      cells.forEach((v, k) => { row.cells[k].textContent = v; });
-      row.cells[0].style.color = COLOURS[i % COLOURS.length];
-      row.cells[1].className = d.link === "up" ? "up" : "down";
-      row.cells[2].className = d.tracked ? "up" : "down";
+      cells.forEach((v, k) => { text(row.cells[k], v); });
+      if (!row.cells[0].style.color) row.cells[0].style.color = COLOURS[i % COLOURS.length];
+      attr(row.cells[1], "class", d.link === "up" ? "up" : "down");
+      attr(row.cells[2], "class", d.tracked ? "up" : "down");
     });
     drawGlove(snap.glove);
     if (snap.outcome) showOutcome(snap);
     const f = snap.formation;
-    $("formation-state").textContent = f ? `${f.shape}/${f.trend} ${f.stretch_pct.toFixed(1)} %` : "–";
+    text($("formation-state"), f ? `${f.shape}/${f.trend} ${f.stretch_pct.toFixed(1)} %` : "–");
     state.history.push({ t: snap.t_s, stretch: f ? f.stretch_pct : null, speed: snap.hand_speed_mps });
     while (state.history.length && state.history[0].t < snap.t_s - CHART_S) state.history.shift();
-    drawChart();
-    const faults = $("faults");
-    faults.innerHTML = "";
-    for (const text of snap.faults || []) { const li = document.createElement("li"); li.textContent = text; faults.appendChild(li); }
+    if (snap.outcome || performance.now() - lastChartMs >= CHART_EVERY_MS) { lastChartMs = performance.now(); drawChart(); }
+    const faultText = JSON.stringify(snap.faults || []);
+    if (faultText !== lastFaults) {
+      lastFaults = faultText;
+      const faults = $("faults");
+      faults.innerHTML = "";
+      for (const line of snap.faults || []) { const li = document.createElement("li"); li.textContent = line; faults.appendChild(li); }
+    }
   }
 
   // The run's last snapshot says how it ended: the page keeps that state, and says so.
