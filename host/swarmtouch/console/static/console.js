@@ -270,7 +270,8 @@
     ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "up"; };
     ws.onclose = (ev) => {
       if (state.outcome || ev.reason === "run over") {  // the run ended: keep its last state on screen
-        $("conn").textContent = "run over (the page reconnects when a run serves here again)"; $("conn").className = "over";
+        $("conn").textContent = "run over"; $("conn").className = "over";
+        $("conn").title = "the page keeps the run's last state, and reconnects when a run serves here again";
         state.outcome = state.outcome || { text: "run over" };
         setTimeout(connect, 3000);
         return;
