@@ -169,6 +169,24 @@ def start_browser(profile: Path, cores: set[int] | None):
         os.sched_setaffinity(0, before)
 
 
+def start_client(url: str, cores: set[int] | None) -> subprocess.Popen:
+    """The headless WebSocket client (:data:`CLIENT`) on ``cores``, once it is connected."""
+    client = subprocess.Popen([sys.executable, "-c", CLIENT, url.replace("http", "ws", 1) + "ws"],
+                              stdout=subprocess.PIPE, text=True,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores else None)
+    client.stdout.readline()
+    return client
+
+
+def close_viewers(driver, client) -> None:
+    """Quit the browser and kill the client, whichever there is."""
+    if driver is not None:
+        driver.quit()
+    if client is not None:
+        client.kill()
+        client.wait()
+
+
 def land_sends() -> list[float]:
     """Wrap cflib's high-level land so each call (on the link's sender thread) is timed."""
     from cflib.crazyflie.high_level_commander import HighLevelCommander
@@ -201,11 +219,7 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
                 if driver is not None:
                     driver.get(server.url)
                 if mode == "client":
-                    client = subprocess.Popen(
-                        [sys.executable, "-c", CLIENT, server.url.replace("http", "ws", 1) + "ws"],
-                        stdout=subprocess.PIPE, text=True,
-                        preexec_fn=(lambda: os.sched_setaffinity(0, VIEWER_CORE)) if pin else None)
-                    client.stdout.readline()
+                    client = start_client(server.url, VIEWER_CORE if pin else None)
 
                 def actions(runtime, world, phase):
                     if pin and phase.value == "preflight":
@@ -233,11 +247,7 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
             out["events"] = list(run.events)
             out["truth"] = np.genfromtxt(result.run_dir / "world_truth.csv", delimiter=",", names=True)
     finally:
-        if driver is not None:
-            driver.quit()
-        if client is not None:
-            client.kill()
-            client.wait()
+        close_viewers(driver, client)
         session.ConsolePublisher = publisher_module.ConsolePublisher
         pin_this_thread(set(range(os.cpu_count() or 1)))
     out["publish_ms"] = np.asarray(TimedPublisher.calls_ms)
@@ -361,11 +371,7 @@ def synthetic(args) -> None:
                                            else VIEWER_CORE)
                     driver.get(server.url)
                 else:
-                    client = subprocess.Popen(
-                        [sys.executable, "-c", CLIENT, server.url.replace("http", "ws", 1) + "ws"],
-                        stdout=subprocess.PIPE, text=True,
-                        preexec_fn=None if args.no_pin else (lambda: os.sched_setaffinity(0, VIEWER_CORE)))
-                    client.stdout.readline()
+                    client = start_client(server.url, None if args.no_pin else VIEWER_CORE)
                 if not args.no_pin and mode != "browser-free":
                     pin_this_thread(LOOP_CORE)
                 viewer_pid = driver.service.process.pid if driver is not None else client.pid
@@ -389,11 +395,7 @@ def synthetic(args) -> None:
                     next_tick += period
                 viewer_ms_per_s = (tree_cpu_s(viewer_pid) - viewer_cpu0) / (time.monotonic() - start) * 1e3
             finally:
-                if driver is not None:
-                    driver.quit()
-                if client is not None:
-                    client.kill()
-                    client.wait()
+                close_viewers(driver, client)
                 pin_this_thread(set(range(os.cpu_count() or 1)))
     t = np.array(rows)
     on = t[:, 1] > 0
