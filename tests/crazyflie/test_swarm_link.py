@@ -291,17 +291,3 @@ def test_second_interrupt_while_landing_cuts_the_motors(make_swarm):
             assert swarm.states().locked.all() and not swarm.states().motors_on.any()
     finally:
         signal.signal(signal.SIGINT, previous)
-
-
-def test_termination_signals_become_keyboard_interrupts():
-    import os
-    import signal
-
-    from swarmtouch.links.crazyflie import termination_signals_interrupt
-
-    before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
-        with termination_signals_interrupt():
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(1.0)
-    assert signal.getsignal(signal.SIGTERM) is before

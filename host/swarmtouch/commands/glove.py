@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import threading
 from pathlib import Path
 from typing import Callable
 
 from swarmtouch import protocol
+from swarmtouch.signals import Interrupts
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, connect
 from swarmtouch.links.glove.link import GloveLink, GloveQueryError
 from swarmtouch.links.glove.patterns import (
@@ -169,7 +169,7 @@ def run_play(args: argparse.Namespace) -> int:
     with connect(args, on_event=on_event, on_link_lost=on_link_lost) as link:
         # Catch Ctrl-C from the moment the pattern may start, so it always ends with the link's
         # Stop: a KeyboardInterrupt raised between play() and the wait would skip it.
-        with _interrupt_sets(finished):
+        with Interrupts(event=finished):
             _require(link.play(target, repeat=args.repeat, priority=args.priority).wait(5.0), f"play {args.pattern}")
             if args.repeat == 0:
                 print(f"playing {pattern_name(target)} until Ctrl-C", flush=True)
@@ -290,20 +290,4 @@ def print_table(duty) -> None:
         print(f"  {finger:<8}" + "".join(f"{duty[motor * 3 + k]:>6}" for k in range(3)))
 
 
-class _interrupt_sets:
-    """Within the block, Ctrl-C (and SIGTERM) set ``event`` instead of raising."""
-
-    def __init__(self, event: threading.Event) -> None:
-        self._event = event
-        self._previous: dict[int, object] = {}
-
-    def __enter__(self) -> "_interrupt_sets":
-        if threading.current_thread() is threading.main_thread():
-            for signum in (signal.SIGINT, signal.SIGTERM):
-                self._previous[signum] = signal.signal(signum, lambda *_: self._event.set())
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
 

@@ -7,13 +7,13 @@ reach it, then prints every motor change until Ctrl-C.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
 from swarmtouch import protocol
+from swarmtouch.signals import Interrupts
 
 GROUP = "sim"
 
@@ -42,15 +42,17 @@ def _finger(motor: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarmtouch_sim.glove import EmulatorBuildError, GloveEmulator, GloveEmulatorError
-    from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
-
     if not 0.0 <= args.loss <= 1.0 or args.latency_ms < 0:
         print("swarmtouch sim glove: --loss must be 0..1 and --latency-ms at least 0", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
+    with Interrupts() as interrupts:
+        return _serve(args, interrupts.event)
+
+
+def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
+    from swarmtouch_sim.glove import EmulatorBuildError, GloveEmulator, GloveEmulatorError
+    from swarmtouch_sim.glove.xbee_emulator import XBeeModuleEmulator
+
     glove_link = None if args.xbee else args.link
     try:
         glove = GloveEmulator(clock="real", baud=0 if args.unpaced else protocol.UART_BAUD, link_path=glove_link,

@@ -7,10 +7,8 @@ machine until Ctrl-C, and prints the ``[mocap]`` settings that connect SwarmTouc
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
-
 from swarmtouch.mocap.trajectory import HAND_PROFILES, hand_trajectory
+from swarmtouch.signals import Interrupts
 
 GROUP = "sim"
 
@@ -106,12 +104,10 @@ def run(args: argparse.Namespace) -> int:
     print("Connect SwarmTouch with these settings in its config file:\n")
     print(_settings_toml(server.natnet_source_settings(), args.y_up))
     print("\nCtrl-C stops.", flush=True)
-    stop = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        stop.wait(args.duration)
+        with Interrupts() as interrupts:
+            interrupts.event.wait(args.duration)
     finally:
-        signal.signal(signal.SIGINT, previous)
         stats = server.stats()
         server.close()
     print(f"Sent {stats.frames_sent} frames ({stats.datagrams_sent} datagrams); requests: {stats.requests or 'none'}.")

@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import signal
 import sys
-import threading
+
+from swarmtouch.signals import Interrupts
 
 GROUP = "sim"
 
@@ -78,10 +78,8 @@ def run(args: argparse.Namespace) -> int:
             return 2
         truth = TruthSender(host, int(port))
         swarm.add_state_listener(truth, 1.0 / args.truth_rate)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    with swarm:
+    with Interrupts() as interrupts, swarm:
+        stop = interrupts.event
         print(f"simulating {args.drones} Crazyflies (Ctrl-C to stop); cflib URIs:", flush=True)
         for uri in swarm.uris:
             print(uri, flush=True)

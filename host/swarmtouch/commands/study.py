@@ -7,9 +7,7 @@ import argparse
 import json
 import logging
 import secrets
-import signal
 import sys
-import threading
 from datetime import datetime
 from pathlib import Path
 
@@ -18,6 +16,7 @@ from swarmtouch.figures import add_figure_options
 from swarmtouch.links.glove.link import GloveConnectError
 from swarmtouch.links.glove.config import GloveConfigError, parse_glove_config
 from swarmtouch.links.glove.patterns import PatternFileError, load_custom_patterns
+from swarmtouch.signals import Interrupts
 
 GROUP = "study"
 
@@ -287,40 +286,31 @@ def _session(args: argparse.Namespace, log, stimulus, where: str, plan_path: Pat
     print(f"SwarmTouch tactile study: subject {plan.subject}, session {plan.session}, {len(plan.patterns)} patterns x "
           f"{plan.repeats} = {total} trials ({plan.order_mode} order, seed {plan.seed}), {starting} trial "
           f"{log.next_trial}; glove: {where}; saving to {log.csv_path}", flush=True)
-    stop = threading.Event()
-    signalled: list[int] = []
-
-    def on_signal(signum, _frame) -> None:
-        signalled.append(signum)
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    training = args.training if args.training is not None else not log.completed
-    training_log = TrainingLog(training_path(log.csv_path), plan_path) if training else None
-    practice = open_practice(log.csv_path, plan)
-    try:
-        with KeyInput(sys.stdin.fileno()) as keys:
-            runner = StudyRunner(stimulus, log, keys, sys.stdout, RunOptions(iti_ms=args.iti_ms, feedback=args.feedback),
-                                 stop, training_log=training_log)
-            if training_log is not None:
-                try:
-                    runner.train()
-                finally:
-                    training_log.close()
-            if practice is not None:
-                try:
-                    runner.run_practice(practice)
-                finally:
-                    practice.close()
-            runner.run_trials()
-    except StudyStopped as exc:
-        print(f"\nstopped ({exc}) with {len(log.completed)} of {total} trials recorded in {log.csv_path}. Continue "
-              f"with: swarmtouch study run --subject {plan.subject} --session {plan.session} --data-dir "
-              f"{args.data_dir} --resume (and the glove's options)", file=sys.stderr)
-        return 130 if signalled else 1
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+    with Interrupts() as interrupts:
+        stop = interrupts.event
+        training = args.training if args.training is not None else not log.completed
+        training_log = TrainingLog(training_path(log.csv_path), plan_path) if training else None
+        practice = open_practice(log.csv_path, plan)
+        try:
+            with KeyInput(sys.stdin.fileno()) as keys:
+                runner = StudyRunner(stimulus, log, keys, sys.stdout, RunOptions(iti_ms=args.iti_ms, feedback=args.feedback),
+                                     stop, training_log=training_log)
+                if training_log is not None:
+                    try:
+                        runner.train()
+                    finally:
+                        training_log.close()
+                if practice is not None:
+                    try:
+                        runner.run_practice(practice)
+                    finally:
+                        practice.close()
+                runner.run_trials()
+        except StudyStopped as exc:
+            print(f"\nstopped ({exc}) with {len(log.completed)} of {total} trials recorded in {log.csv_path}. Continue "
+                  f"with: swarmtouch study run --subject {plan.subject} --session {plan.session} --data-dir "
+                  f"{args.data_dir} --resume (and the glove's options)", file=sys.stderr)
+            return 130 if interrupts.count else 1
     correct = sum(r.correct for r in log.completed)
     print(f"all {total} trials recorded in {log.csv_path} ({correct} correct). "
           f"Analyse with: swarmtouch study analyze {log.csv_path.parent}")

@@ -8,11 +8,10 @@ from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError
                                                SwarmLinkError)
 from swarmtouch.links.crazyflie.connect import ConnectReport, DroneConnectResult
 from swarmtouch.links.crazyflie.drone import DroneCounters, Telemetry
-from swarmtouch.links.crazyflie.signals import termination_signals_interrupt
 from swarmtouch.links.crazyflie.swarm_link import (CrazyflieSwarmLink, LinkLostEvent,
                                                    init_cflib_drivers)
 from swarmtouch.links.crazyflie.toc_cache import TocCacheRefused
 
 __all__ = ["ConnectReport", "CrazyflieSwarmLink", "DroneConnectResult", "DroneCounters",
            "LinkLostEvent", "PreflightError", "SwarmConnectError", "SwarmLinkConfig",
-           "SwarmLinkError", "Telemetry", "TocCacheRefused", "init_cflib_drivers", "termination_signals_interrupt"]
+           "SwarmLinkError", "Telemetry", "TocCacheRefused", "init_cflib_drivers"]
