@@ -1,5 +1,11 @@
-"""The fault matrix: every runtime fault, injected into a simulated flight, ends as the README's
-fault table says.
+"""The fault matrix end to end: one run per kind of link, the fault injected into the demo's
+simulated world, ending as the README's fault table says.
+
+Every row of the fault table runs in simulated time against the phase machine
+(``test_phase_machine.py``: exit codes, events, fault lines, counters, the drones' fate); these
+rows keep what only the real links and processes can show: signals and the exit code of a real
+``swarmtouch demo`` process, a SIGKILL's logs, the glove link's counters over the XBee emulator,
+the motion capture (natnet) dying, a drone's cflib link dying, the whole world dying.
 
 Per row: the run ends within 10 s of its end condition (the fault, or the plan's end for a fault
 the flight rides through) with the documented exit code; every drone that flew is landed (or
@@ -9,8 +15,8 @@ summary.json all parse, and the events name the fault.
 Rows marked ``as_process`` run ``swarmtouch demo`` as a process (SIGKILL, and one Ctrl-C for the
 command's own exit code); the others run the demo in this process, with a quicker takeoff, and
 inject through the world's commands or a signal to this process (the runtime's handlers are
-installed while it runs); their exit code is ``RunResult.exit_code``, the very value the demo
-command returns.
+installed while it runs); their exit code is ``RunResult.exit_code``, the very value
+the demo command returns.
 """
 
 from __future__ import annotations
@@ -66,33 +72,10 @@ def _goals_held(run, mask, drones) -> None:
         assert np.ptp(goal, axis=0).max() < 1e-9, f"{drone}'s goal moved while it should hold"
 
 
-def _hand_held(run, truth) -> None:
-    lost = next(e for e in run.events_of("fault") if "hand not tracked" in e["text"])
-    found = run.events_of("hand_found")[0]
-    assert 0.4 < found["t_s"] - lost["t_s"] < 1.5  # lost for 1.5 s, noticed after 0.5 s
-    t = run.column("t_s")
-    _goals_held(run, (t > lost["t_s"] + 0.02) & (t < found["t_s"] - 0.02), DRONES)
-
-
 def _others_held(run, truth) -> None:
     hold = run.column("phase") == "hold"
     assert hold.sum() > 40
     _goals_held(run, hold, DRONES[:3])
-
-
-def _silence_reported(run, truth) -> None:
-    # A loaded machine may add a short silence of its own; the injected one is there, and the
-    # summary counts what the events say.
-    gaps = [e["gap_ms"] for e in run.events_of("mocap_silence")]
-    assert any(250 < g < 600 for g in gaps), gaps
-    timing = run.summary["timing"]
-    assert timing["mocap_silences"] == len(gaps)
-    assert timing["mocap_longest_gap_ms"] == pytest.approx(max(gaps), abs=20)
-
-
-def _not_crashed(truth) -> None:
-    for drone in DRONES:
-        assert not truth[f"{drone}_crashed"].any(), f"{drone} crashed"
 
 
 def _figures_left_for_later(run, truth) -> None:
@@ -123,15 +106,11 @@ def _glove_restarted_once(run, truth) -> None:
     assert len(_glove_faults(run)) == 1, _glove_faults(run)
 
 
-def _noise_is_no_restart(run, truth) -> None:
-    # The firmware answers each foreign-schema frame with its Identity: answers, not restarts.
+def _noise_and_slow_status_ridden_through(run, truth) -> None:
+    # The firmware answers each foreign-schema frame with its Identity: answers, not restarts;
+    # a late XBee Transmit Status resends nothing over a newer command and loses no link.
     counters = _glove_counters(run)
     assert counters["identity_replies"] >= 1 and counters["glove_restarts"] == 0, counters
-    assert _glove_faults(run) == [], _glove_faults(run)
-
-
-def _slow_status_ridden_through(run, truth) -> None:
-    counters = _glove_counters(run)
     assert counters["link_losses"] == 0 and counters["delivery_failures"] == 0, counters
     assert _glove_faults(run) == [], _glove_faults(run)
 
@@ -139,37 +118,19 @@ def _slow_status_ridden_through(run, truth) -> None:
 ROWS = [
     Row("sigint", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGINT", check=_figures_left_for_later,
         as_process=True),
+    # In this process: the runtime's own handlers (swarmtouch.signals) cut the motors through cflib.
     Row("second-sigint", "SIGINT SIGINT", ExitCode.EMERGENCY_STOP, r"fault: emergency stop",
         drones=dict.fromkeys(DRONES, CUT)),
-    Row("sigterm", "SIGTERM", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*SIGTERM"),
-    # Takeoff rows: landed from a climb cut short; the link's landing (its duration from the
-    # height when it was commanded, while the drone still climbs) may stop the motors 10-15 cm
-    # up: down, not crashed.
-    Row("interrupt-during-takeoff", "SIGINT", ExitCode.INTERRUPTED, r"stop_requested: .*interrupt.*takeoff",
-        phase=Phase.TAKEOFF, drones=dict.fromkeys(DRONES, DOWN), check=lambda run, truth: _not_crashed(truth)),
     # The runtime cannot act: each drone's firmware watchdog stops its motors (README).
     Row("sigkill", "SIGKILL", -signal.SIGKILL, "", drones=dict.fromkeys(DRONES, DOWN), as_process=True),
-    Row("glove-killed", "kill-glove", ExitCode.COMPLETED, r"fault: glove link lost", ends_run=False),
     Row("glove-restarted", "restart-glove", ExitCode.COMPLETED, r"fault: the glove restarted", ends_run=False,
         check=_glove_restarted_once),
-    Row("glove-line-noise", "glove-noise 3000", ExitCode.COMPLETED, r"^glove_link: ", ends_run=False,
-        check=_noise_is_no_restart),
-    Row("xbee-slow-status", "glove-status-delay 0.8", ExitCode.COMPLETED, r"^glove_link: ", ends_run=False,
-        check=_slow_status_ridden_through),
-    Row("hand-lost", "lose-hand 1.5", ExitCode.COMPLETED, r"fault: hand not tracked", ends_run=False,
-        guidance_s=4.0, check=_hand_held),
-    Row("mocap-paused", "pause-mocap 0.35", ExitCode.COMPLETED, r"mocap_silence", ends_run=False,
-        check=_silence_reported),
+    Row("glove-line-noise-and-xbee-slow-status", "glove-noise 3000; glove-status-delay 0.8", ExitCode.COMPLETED,
+        r"^glove_link: ", ends_run=False, check=_noise_and_slow_status_ridden_through),
     Row("mocap-killed", "kill-mocap", ExitCode.FAULT, r"fault: drone cf\d lost .*every drone is lost",
         check=_latency_counts_ticks_only),
     Row("drone-link-lost", "kill-drone 3", ExitCode.FAULT, r"fault: drone cf4 lost .*link", ends_run=False,
         drones={**dict.fromkeys(DRONES[:3], LANDED), "cf4": DOWN}, check=_others_held),
-    Row("drone-lost-in-mocap", "lose-body cf2", ExitCode.FAULT, r"fault: drone cf2 lost .*not tracked",
-        ends_run=False, drones={**dict.fromkeys(DRONES, LANDED), "cf2": DOWN}),
-    Row("drone-lost-during-takeoff", "lose-body cf3", ExitCode.FAULT, r"fault: drone cf3 lost .*during takeoff",
-        phase=Phase.TAKEOFF, drones=dict.fromkeys(DRONES, DOWN), check=lambda run, truth: _not_crashed(truth)),
-    Row("all-drones-lost-guidance-0", "; ".join(f"lose-body {d}" for d in DRONES), ExitCode.FAULT,
-        r"every drone is lost", guidance_s=0.0, drones=dict.fromkeys(DRONES, DOWN)),
     Row("swarm-simulator-killed", lambda world: world.kill(), ExitCode.FAULT, r"every drone is lost",
         drones={}),
 ]

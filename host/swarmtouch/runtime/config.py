@@ -20,13 +20,13 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Literal, Mapping
 
 from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
 from swarmtouch.controller.formation import Formation
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
-from swarmtouch.mocap import parse_source_config
+from swarmtouch.mocap import SourceConfig, parse_source_config
 from swarmtouch.paramsets import (ConfigError, ParamSet, check_ranges, from_mapping,
                                   parse_toml, ranged, read_text, reject_unknown_keys, require_mapping)
 
@@ -97,6 +97,10 @@ class FlightParams(ParamSet):
         Longest wait for every drone to land [s].
     max_speed_mps : float
         Fastest a goal may move [m/s]; becomes the controller's per-tick goal step.
+    on_drone_land : {"continue", "land_all"}
+        A drone landed on command during guidance (a critical battery): ``continue`` lands it
+        and guidance goes on with the others; ``land_all`` lands every drone and ends the run.
+        (A drone *lost* always lands and holds the others.)
     """
 
     config_path: ClassVar[str] = "flight"
@@ -108,6 +112,7 @@ class FlightParams(ParamSet):
     landed_height_m: float = ranged(0.1, gt=0, le=1)
     land_timeout_s: float = ranged(8.0, gt=0, le=600)
     max_speed_mps: float = ranged(2.0, gt=0, le=10, note="a Crazyflie flies safely well below 3 m/s")
+    on_drone_land: Literal["continue", "land_all"] = "continue"
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -139,7 +144,7 @@ class RuntimeConfig:
     log_dir: Path
     loop: LoopParams
     flight: FlightParams
-    mocap: Any  # a swarmtouch.mocap source config
+    mocap: SourceConfig
     hand_body: str
     drones: tuple[DroneConfig, ...]
     formation: Formation

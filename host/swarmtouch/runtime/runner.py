@@ -1,84 +1,55 @@
-"""The SwarmTouch runtime: motion capture in, formation out, tactile feedback, everything logged.
+"""The SwarmTouch runtime's shell: the 80 Hz loop, the links, the signals and the run log.
 
-One loop at the configured rate (80 Hz) runs every phase::
+One loop at the configured rate (80 Hz) runs every phase of the pure phase machine
+(:mod:`swarmtouch.runtime.core`)::
 
-    PREFLIGHT -> TAKEOFF -> GUIDANCE (-> HOLD) -> LANDING -> DONE
+    PREFLIGHT -> TAKEOFF -> GUIDANCE (<-> HOLD) -> LANDING -> DONE
 
-Each tick: newest mocap frame -> extpos to every tracked drone -> the phase's work (in
-GUIDANCE: hand velocity -> impedance -> goals -> safety, then setpoints to every drone and the
-pattern to the glove when the formation state changes) -> the tick's row in the run log.
+Each tick: the links' notes and the commands received, and the newest mocap frame, go into the
+machine (:class:`~swarmtouch.runtime.core.io.TickInputs`); what it returns is carried out in
+order: the link orders (takeoff, go_to, land, patterns), the setpoints to every flying drone,
+extpos to every tracked one, the events and the tick's row in the run log. The machine decides;
+this module only translates, and owns the threads, sockets, signals and files.
 
-Faults: Ctrl-C (or SIGTERM) lands everything, a second Ctrl-C cuts the motors; the hand lost for
-longer than ``loop.hand_lost_hold_s`` holds the formation where it is until the hand is back; a
-drone lost in the motion capture or on its link is landed (if it can still hear us) and the
-others hold (during takeoff, every drone lands); once every drone is lost the run ends; a lost
-glove is reported and the flight goes on. How the run ended (:mod:`swarmtouch.runtime.outcome`)
-gives ``completed`` and the exit code.
+Faults (the machine's docstring and the README's fault table): Ctrl-C (or SIGTERM) lands
+everything, a second Ctrl-C cuts the motors (at once, from the signal handler: a cut does not
+wait for the tick); the hand lost holds the formation; a lost drone is landed and the others
+hold; a lost glove is reported and the flight goes on.
 
-Callbacks from the links' threads only queue notes; the loop thread alone touches the log and
-the phase, so nothing needs a lock and nothing is lost.
+Callbacks from the links' threads and commands from other threads only queue notes; the loop
+thread alone steps the machine and writes the log, so nothing needs a lock and nothing is lost.
 """
 
 from __future__ import annotations
 
 import collections
-import dataclasses
-import enum
 import gc
-import json
 import math
 import shutil
-import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from swarmtouch import provenance
-from swarmtouch.controller.formation_controller import ControllerTick, FormationController
-from swarmtouch.controller.hand_velocity import HandPose
-from swarmtouch.links.glove.patterns import pattern_name
 from swarmtouch.foxglove.publisher import FoxglovePublisher, resolved_config, scene_for
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
+from swarmtouch.runtime.closing import CLOSE_WAIT_S, close_parts, glove_counters
 from swarmtouch.runtime.config import RuntimeConfig
+from swarmtouch.runtime.core import (STOPPED_BY, Command, CutMotors, EmergencyStop, GloveNote, GoTo, Land, LandAll,
+                                     LinkLost, MocapInput, Phase, PhaseMachine, PlayPattern, StartPreflight, StopGlove,
+                                     TakeOff, TickInputs, TickOutput)
 from swarmtouch.runtime.outcome import EndedBy, ExitCode, exit_code
 from swarmtouch.runtime.summary import summarize
-from swarmtouch.runtime.timing import MOCAP_SILENCE_S, TickTimer
+from swarmtouch.runtime.timing import TickTimer
+from swarmtouch.signals import Interrupts
 
-
-#: A hand frame older than this [s] is not passed to the controller (it sees a gap instead).
-HAND_FRAME_FRESH_S = 0.12
-
-#: After the link's landing duration, how much longer [s] a drone the motion capture no longer
-#: sees is given before it counts as down (the link stops its motors 0.3 s after the duration).
-LANDING_MARGIN_S = 0.5
-
-#: How long the run waits for its links to close [s] (a healthy close of the demo's links takes
-#: 0.3-1.6 s).
-CLOSE_WAIT_S = 4.0
-#: Who cut the motors, by the origin of the emergency stop (the fault line names it).
-STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove"}
-
-
-class Phase(str, enum.Enum):
-    """Where a run is."""
-
-    PREFLIGHT = "preflight"
-    TAKEOFF = "takeoff"
-    GUIDANCE = "guidance"
-    HOLD = "hold"
-    LANDING = "landing"
-    DONE = "done"
-
-
-class RunAborted(RuntimeError):
-    """The run could not start or had to stop; the message says why and what to do."""
-
+__all__ = ["CLOSE_WAIT_S", "Phase", "RunResult", "Runtime", "STOPPED_BY"]
 
 @dataclass
 class RunResult:
@@ -103,24 +74,6 @@ class RunResult:
     exit_code: ExitCode = ExitCode.FAULT
 
 
-@dataclass
-class _Note:
-    """Something a link thread told the loop."""
-
-    kind: str
-    fields: dict[str, Any] = field(default_factory=dict)
-
-
-def _glove_counters(glove: Any) -> dict:
-    """The glove link's counters as plain JSON (empty if the link cannot give them)."""
-    try:
-        counters = glove.counters()
-        fields = {f.name: getattr(counters, f.name) for f in dataclasses.fields(counters)}
-        return json.loads(json.dumps({k: dict(v) if hasattr(v, "items") else v for k, v in fields.items()}, default=str))
-    except Exception as exc:  # a broken link still closes; the event says why it is empty
-        return {"error": str(exc)}
-
-
 def _glove_link(*args, **kwargs):
     from swarmtouch.links.glove.link import GloveLink
 
@@ -132,6 +85,12 @@ def _default_factories() -> dict[str, Callable]:
     from swarmtouch.mocap import create_source
 
     return {"mocap": create_source, "swarm": CrazyflieSwarmLink, "glove": _glove_link}
+
+
+def _machine_state(name: str) -> property:
+    """``Runtime._<name>`` reads (and, for tests, sets) the machine's ``<name>``: the console's
+    snapshot reads the loop's state this way between ticks."""
+    return property(lambda self: getattr(self.core, name), lambda self, value: setattr(self.core, name, value))
 
 
 class Runtime:
@@ -157,6 +116,11 @@ class Runtime:
         Objects whose ``publish(runtime, t_s)`` the loop calls once per tick, after the tick's
         log row (and once more with ``force=True`` when the loop ends); each must return at
         once (the console's drops to <= 20 Hz and never waits).
+
+    Attributes
+    ----------
+    core : PhaseMachine
+        The run's phases and faults (read it between ticks, from the loop thread).
     """
 
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
@@ -164,51 +128,42 @@ class Runtime:
                  factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None,
                  publishers: tuple = ()) -> None:
         self.config = config
+        self.core = PhaseMachine(config, dry_run=dry_run)
         self.foxglove = FoxglovePublisher(len(config.drones), live=foxglove)
         self.dry_run = dry_run
         self._console = console
         self._on_phase = on_phase
         self._run_root = Path(run_root) if run_root is not None else config.log_dir
         self._factories = {**_default_factories(), **(factories or {})}
-        self._notes: collections.deque[_Note] = collections.deque()
-        self._interrupts = 0
-        self._interrupt_signal = "request_stop"
-        self._stop_origin = "terminal"  # who asked to land (terminal keys, console, api)
-        self._emergency_origin = "terminal"
+        self._notes: collections.deque = collections.deque()  # LinkLost, GloveNote, Command (any thread)
         self._publishers = tuple(publishers)
-        self._phase = Phase.PREFLIGHT
-        self._phase_started_s = 0.0
         self._t0 = 0.0
-        n = len(config.drones)
-        self._drone_pos = np.full((n, 3), np.nan)
-        self._obstacle_pos: dict[str, tuple[float, float, float]] = {}
-        self._obstacles_placed = False
-        self._obstacles_warned = False
-        self._drone_quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
-        self._drone_seen_s = np.full(n, -math.inf)
-        self._hand_seen_s = -math.inf
-        self._hand_pose: HandPose | None = None
-        self._active = np.ones(n, dtype=bool)  # drones still flying with the formation
-        self._goals: np.ndarray | None = None
-        self._controller: FormationController | None = None
-        self._last_tick: ControllerTick | None = None
-        self._hand_held = False
+        self._cut = False  # the motors were cut (emergency_stop, any thread)
         self._preflight_thread: threading.Thread | None = None
         self._preflight_error: BaseException | None = None
-        self._formation_goals: np.ndarray | None = None
-        self._guidance_started_s = math.inf
         self._last_received = None
-        self._last_arrival_s: float | None = None
-        self._emergency = False
-        self._ended_by: EndedBy | None = None
-        self._drones_lost = 0
-        self._land_timed_out = False
-        self._landing_until_s = np.zeros(n)  # each drone's commanded landing is over by then (run clock)
-        self._link_lost = np.zeros(n, dtype=bool)  # it cannot hear us: nothing to wait for
-        self._faults: list[str] = []
-        self._patterns_sent: list[tuple[float, str]] = []
         self.mocap = self.swarm = self.glove = None
         self.log: RunLogWriter | None = None
+
+    # The loop's state, as the console's snapshot reads it (swarmtouch.console.snapshot).
+    _phase = _machine_state("phase")
+    _phase_started_s = _machine_state("phase_started_s")
+    _guidance_started_s = _machine_state("guidance_started_s")
+    _drone_pos = _machine_state("drone_pos")
+    _drone_quat = _machine_state("drone_quat")
+    _drone_seen_s = _machine_state("drone_seen_s")
+    _hand_pose = _machine_state("hand_pose")
+    _hand_seen_s = _machine_state("hand_seen_s")
+    _goals = _machine_state("goals")
+    _active = _machine_state("active")
+    _link_lost = _machine_state("link_lost")
+    _obstacle_pos = _machine_state("obstacle_pos")
+    _last_tick = _machine_state("last_tick")
+    _patterns_sent = _machine_state("patterns_sent")
+    _faults = _machine_state("faults")
+
+    def _tracked(self) -> np.ndarray:
+        return self.core.tracked(self._now())
 
     # ------------------------------------------------------------------ helpers
 
@@ -223,72 +178,86 @@ class Runtime:
         if self.log is not None:
             self.log.event(self._now(), kind, **fields)
 
-    def _enter(self, phase: Phase) -> None:
-        self._phase = phase
-        self._phase_started_s = self._now()
-        self._event("phase", name=phase.value)
-        self._say(f"[{self._now():6.2f} s] {phase.value}")
-        if self._on_phase is not None:
-            self._on_phase(phase)
+    def _carry_out(self, out: TickOutput) -> None:
+        """Write what the machine said, and carry out its link orders, in order."""
+        now = self._now()
+        for kind, fields in out.events:
+            if self.log is not None:
+                self.log.event(now, kind, **fields)
+        for line in out.say:
+            self._say(line)
+        for phase in out.entered:
+            if self._on_phase is not None:
+                self._on_phase(phase)
+        for order in out.orders:
+            self._order(order)
 
-    def _end(self, cause: EndedBy) -> None:
-        """Record what ended the run: the first cause wins, an emergency stop overrides all."""
-        if self._ended_by is None or cause == EndedBy.EMERGENCY_STOP:
-            self._ended_by = cause
+    def _order(self, order) -> None:
+        if isinstance(order, PlayPattern):
+            if self.glove is not None:
+                self.glove.play(order.pattern, repeat=1, priority=order.priority)
+        elif isinstance(order, StopGlove):
+            if self.glove is not None:
+                self.glove.stop()
+        elif self.swarm is None:
+            return  # nothing connected: nothing flies
+        elif isinstance(order, Land):
+            try:
+                if order.indices is None:
+                    duration = self.swarm.land_all(wait=order.wait, reason=order.reason)
+                else:
+                    duration = self.swarm.land(indices=list(order.indices), wait=order.wait)
+            except Exception as exc:
+                self._carry_out(self.core.landing_failed(self._now(), order, str(exc)))
+            else:
+                self.core.landing_started(self._now(), order.indices, duration)
+        elif isinstance(order, CutMotors):
+            if not self._cut:
+                self._cut = True
+                self.swarm.emergency_stop()
+        elif isinstance(order, TakeOff):
+            self.swarm.takeoff(order.height_m, order.duration_s, wait=False)
+        elif isinstance(order, GoTo):
+            self.swarm.go_to(order.goals_m, order.duration_s, wait=False)
+        elif isinstance(order, StartPreflight):
+            self._preflight_thread = threading.Thread(target=self._run_preflight, name="preflight", daemon=True)
+            self._preflight_thread.start()
+        else:
+            raise TypeError(f"not a runtime order: {order!r}")
 
-    def _fault(self, text: str, **fields: Any) -> None:
-        self._faults.append(text)
-        self._event("fault", text=text, **fields)
-        self._say(f"[{self._now():6.2f} s] warning: {text}")
+    def _run_preflight(self) -> None:
+        try:
+            self.swarm.preflight()
+        except BaseException as exc:  # reported by the loop thread
+            self._preflight_error = exc
 
     # ------------------------------------------------------------------ link callbacks (other threads)
 
     def _on_drone_link_lost(self, event: Any) -> None:
-        self._notes.append(_Note("drone_link_lost", {"index": getattr(event, "index", None), "reason": str(event)}))
+        self._notes.append(LinkLost(getattr(event, "index", None), str(event)))
 
     def _on_glove_event(self, event: Any) -> None:
-        self._notes.append(_Note("glove_event", {"event": event}))
+        self._notes.append(GloveNote("event", {"kind": event.kind, "pattern": event.pattern,
+                                               "uptime_ms": event.uptime_ms}))
 
     def _on_glove_lost(self, reason: str) -> None:
-        self._notes.append(_Note("glove_lost", {"reason": reason}))
+        self._notes.append(GloveNote("lost", {"reason": reason}))
 
     def _on_glove_restored(self, identity: Any) -> None:
-        self._notes.append(_Note("glove_restored", {}))
+        self._notes.append(GloveNote("restored"))
 
     def _on_glove_restarted(self, identity: Any) -> None:
-        self._notes.append(_Note("glove_restarted", {}))
+        self._notes.append(GloveNote("restarted"))
 
     def _on_glove_supply_low(self, supply_mv: int) -> None:
-        self._notes.append(_Note("glove_supply_low", {"supply_mv": supply_mv}))
+        self._notes.append(GloveNote("supply_low", {"supply_mv": supply_mv}))
 
-    def _handle_notes(self) -> None:
+    def _take_notes(self) -> tuple[tuple, tuple, tuple]:
+        lost, glove, commands = [], [], []
         while self._notes:
             note = self._notes.popleft()
-            if note.kind == "glove_event":
-                from swarmtouch.protocol import EventKind
-
-                e = note.fields["event"]
-                self._event("glove_event", event=EventKind(e.kind).name, pattern=pattern_name(e.pattern),
-                            glove_uptime_ms=e.uptime_ms)
-            elif note.kind == "glove_lost":
-                self._fault(f"glove link lost ({note.fields['reason']}); flight goes on without feedback")
-            elif note.kind == "glove_restored":
-                self._event("glove_restored")
-                self._say(f"[{self._now():6.2f} s] glove link is back")
-            elif note.kind == "glove_restarted":
-                patterns = len(self.config.glove.link.custom_patterns)
-                self._fault(f"the glove restarted (brown-out or reset): its calibration came back from EEPROM"
-                            + (f", its {patterns} custom pattern(s) are defined again" if patterns else ""))
-            elif note.kind == "glove_supply_low":
-                threshold_mv = self.config.glove.link.supply_warning_mv
-                self._event("glove_supply_low", supply_mv=note.fields["supply_mv"], threshold_mv=threshold_mv)
-                self._say(f"[{self._now():6.2f} s] glove supply {note.fields['supply_mv']} mV, below {threshold_mv} mV")
-            elif note.kind == "drone_link_lost":
-                i = note.fields["index"]
-                if i is not None:
-                    self._link_lost[i] = True
-                if i is not None and self._active[i]:
-                    self._drone_lost(i, f"link lost: {note.fields['reason']}")
+            (lost if isinstance(note, LinkLost) else glove if isinstance(note, GloveNote) else commands).append(note)
+        return tuple(lost), tuple(glove), tuple(commands)
 
     # ------------------------------------------------------------------ opening and closing
 
@@ -314,290 +283,21 @@ class Runtime:
             except Exception as exc:
                 if cfg.glove.required:
                     raise
-                self._fault(f"glove not connected ({exc}); flying without feedback (glove.required = false)")
-
-    def _prepare_controller(self) -> None:
-        """Build the controller before the loop runs, and warm up a scratch copy.
-
-        Building it (discretisation, neighbour index) and its first steps (lazy imports, caches)
-        take far longer than a tick; doing that here keeps the first guidance tick on time.
-        """
-        cfg = self.config
-        scratch = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
-        nominal = np.asarray(cfg.formation.nominal_m) + (0.0, 0.0, 1.0)
-        for k in range(3):
-            scratch.step(k * cfg.loop.period_s, HandPose(np.array([0.0, 0.0, 1.0]), stamp_s=k * cfg.loop.period_s), nominal)
-        self._controller = FormationController(cfg.formation, cfg.controller, obstacles=cfg.obstacles)
-        if cfg.obstacles:
-            self._event("obstacles", obstacles=[
-                {"name": o.name, "center_m": o.center_m, "body": o.body, "radius_m": o.radius_m, "height_m": o.height_m}
-                for o in cfg.obstacles], margin_m=cfg.controller.obstacles.margin_m)
+                self._carry_out(self.core.fault(self._now(), f"glove not connected ({exc}); flying without feedback "
+                                                "(glove.required = false)"))
 
     def _close(self) -> None:
-        """Close every part at once, waiting at most :data:`CLOSE_WAIT_S` for all.
-
-        By now every drone is down (or the link's own close lands it first); what is left is
-        tearing links down, which for dead links took up to 11 s (cflib joins its threads, each
-        sender waits for its queue): a part still closing then finishes in the background.
-        """
         if self.glove is not None:  # what the glove link rode through (retries, noise, restarts)
-            self._event("glove_link", **_glove_counters(self.glove))
-        closing = []
-        for name in ("glove", "swarm", "mocap"):
-            part = getattr(self, name)
-            if part is not None:
-                thread = threading.Thread(target=self._close_part, args=(name, part), name=f"close-{name}", daemon=True)
-                thread.start()
-                closing.append((name, thread))
-        deadline = time.monotonic() + CLOSE_WAIT_S
-        for name, thread in closing:
-            thread.join(max(0.0, deadline - time.monotonic()))
-            if thread.is_alive():
-                self._event("close_slow", part=name, waited_s=CLOSE_WAIT_S)
-                self._say(f"  closing {name} takes longer than {CLOSE_WAIT_S} s: left to finish in the background")
+            self._event("glove_link", **glove_counters(self.glove))
+        close_parts({"glove": self.glove, "swarm": self.swarm, "mocap": self.mocap}, self._event, self._say)
 
-    def _close_part(self, name: str, part: Any) -> None:
-        try:
-            part.close()
-        except Exception as exc:  # closing must reach every part
-            self._say(f"  closing {name}: {exc}")
 
-    # ------------------------------------------------------------------ per tick
+    # ------------------------------------------------------------------ commands (any thread)
 
-    def _measure(self) -> float | None:
-        """Read the newest frame; returns its arrival time on the run's clock (None before any)."""
-        received = self.mocap.latest()
-        if received is None:
-            return None
-        frame = received.frame
-        now = self._now()
-        arrival = received.arrival_s - self._t0
-        hand = frame.tracked(self.config.hand_body)
-        if hand is not None:
-            self._hand_pose = HandPose(np.asarray(hand.pos_m, float), np.asarray(hand.quat_xyzw, float), frame.timestamp_s)
-            self._hand_seen_s = arrival
-        for body in self._controller.obstacle_field.bodies if self._controller is not None else ():
-            pose = frame.tracked(body)
-            if pose is not None:
-                self._obstacle_pos[body] = pose.pos_m
-        for i, body in enumerate(self.config.bodies):
-            pose = frame.tracked(body)
-            if pose is not None:
-                self._drone_pos[i] = pose.pos_m
-                self._drone_quat[i] = pose.quat_xyzw
-                self._drone_seen_s[i] = arrival
-            elif now - self._drone_seen_s[i] > self.config.loop.drone_lost_s:
-                self._drone_pos[i] = np.nan
-        return arrival
-
-    def _tracked(self) -> np.ndarray:
-        return (self._now() - self._drone_seen_s) <= self.config.loop.drone_lost_s
-
-    def _send_extpos(self) -> None:
-        rows = np.flatnonzero(self._tracked())
-        if rows.size:
-            self.swarm.send_extpos(self._drone_pos[rows], indices=rows.tolist())
-
-    def _drone_lost(self, i: int, why: str) -> None:
-        name = self.config.drones[i].name
-        if self._phase == Phase.PREFLIGHT:
-            raise RunAborted(f"drone {name} lost before takeoff ({why}); check it and run again")
-        self._active[i] = False
-        self._drones_lost += 1
-        flying = self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD)
-        if not flying:
-            self._fault(f"drone {name} lost ({why}) while {self._phase.value}: landing it", drone=name)
-        elif not self._active.any():
-            self._fault(f"drone {name} lost ({why}): every drone is lost, the run ends", drone=name)
-        elif self._phase == Phase.TAKEOFF:
-            self._fault(f"drone {name} lost ({why}) during takeoff: landing every drone", drone=name)
-        else:
-            self._fault(f"drone {name} lost ({why}): landing it; the others hold", drone=name)
-        try:
-            self._landed_by(self.swarm.land(indices=[i], wait=False), [i])
-        except Exception as exc:
-            self._say(f"  could not land {name}: {exc}")
-        if flying and (self._phase == Phase.TAKEOFF or not self._active.any()):
-            self._end(EndedBy.FAULT)
-            self._land()
-        elif self._phase == Phase.GUIDANCE:
-            self._enter(Phase.HOLD)
-
-    def _landed_by(self, duration_s: float, indices: list[int] | None = None) -> None:
-        """Note a landing of ``indices`` (all drones by default) just commanded, lasting ``duration_s`` [s]."""
-        rows = slice(None) if indices is None else indices
-        until = self._now() + float(duration_s or 0.0) + LANDING_MARGIN_S
-        self._landing_until_s[rows] = np.maximum(self._landing_until_s[rows], until)
-
-    def _send_pattern(self, pattern: int) -> str:
-        name = pattern_name(pattern)
-        self._patterns_sent.append((self._now(), name))
-        self._event("pattern", pattern=name)
-        if self.glove is not None:
-            self.glove.play(pattern, repeat=1, priority=self.config.glove.priority)
-        return name
-
-    def _guidance(self) -> str:
-        """One guidance tick: the controller's goals, or the held ones while the hand is lost."""
-        now = self._now()
-        hand_lost = now - self._hand_seen_s > self.config.loop.hand_lost_hold_s
-        if hand_lost != self._hand_held:
-            self._hand_held = hand_lost
-            if hand_lost:
-                self._fault(f"hand not tracked for {self.config.loop.hand_lost_hold_s} s: formation holds position")
-            else:
-                self._event("hand_found")
-                self._say(f"[{now:6.2f} s] hand tracked again: guidance resumes")
-        if hand_lost:
-            self._last_tick = None
-            return ""
-        # Only a fresh frame is the hand's pose now; an older one would look like a hand at rest.
-        fresh = now - self._hand_seen_s <= HAND_FRAME_FRESH_S
-        tick = self._controller.step(now, self._hand_pose if fresh else None, self._drone_pos, self._obstacle_pos)
-        field = self._controller.obstacle_field
-        if len(field) and not self._obstacles_placed:
-            if not field.unknown:
-                self._obstacles_placed = True  # where they are once all are known: for the plots
-                self._event("obstacle_positions", centers_m=field.centers_m.round(4).tolist())
-            elif not self._obstacles_warned:
-                self._obstacles_warned = True
-                self._fault(f"obstacles not seen by the motion capture yet, not avoided until they are: "
-                            f"{', '.join(field.unknown)}; check their rigid-body names")
-        self._last_tick = tick
-        self._goals = tick.goals_m
-        return self._send_pattern(tick.pattern) if tick.pattern is not None else ""
-
-    def _step_phase(self) -> str:
-        """The current phase's work for this tick; returns the pattern sent (by name) or ''."""
-        cfg, now = self.config, self._now()
-        in_phase = now - self._phase_started_s
-        if self._interrupts and self._phase not in (Phase.LANDING, Phase.DONE):
-            self._event("stop_requested", by="interrupt", signal=self._interrupt_signal, origin=self._stop_origin,
-                        phase=self._phase.value)
-            self._end(EndedBy.INTERRUPT)
-            self._land()
-            return ""
-        if self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD):
-            for i in np.flatnonzero(self._active & ~self._tracked()):
-                if self._phase not in (Phase.LANDING, Phase.DONE):
-                    self._drone_lost(int(i), f"not tracked for {cfg.loop.drone_lost_s} s")
-        if self._phase == Phase.PREFLIGHT:
-            self._preflight_tick(in_phase)
-        elif self._phase == Phase.TAKEOFF:
-            self._takeoff_tick(in_phase)
-        elif self._phase == Phase.GUIDANCE:
-            pattern = self._guidance()
-            if cfg.loop.guidance_s and in_phase >= cfg.loop.guidance_s:
-                self._event("stop_requested", by="guidance_s")
-                self._end(EndedBy.PLAN)
-                self._land()
-            return pattern
-        elif self._phase == Phase.HOLD:
-            if cfg.loop.guidance_s and now - self._guidance_started_s >= cfg.loop.guidance_s:
-                self._event("stop_requested", by="guidance_s")
-                self._end(EndedBy.PLAN)
-                self._land()
-        elif self._phase == Phase.LANDING:
-            self._landing_tick(in_phase)
-        return ""
-
-    def _preflight_tick(self, in_phase: float) -> None:
-        cfg = self.config
-        if self._preflight_thread is None:
-            missing = [b for b, seen in zip(cfg.bodies, self._tracked()) if not seen]
-            if self._now() - self._hand_seen_s > cfg.loop.drone_lost_s:
-                missing.insert(0, cfg.hand_body)
-            if missing:
-                if in_phase > cfg.loop.mocap_wait_s:
-                    raise RunAborted(f"preflight: motion capture does not track {', '.join(missing)} after "
-                                        f"{cfg.loop.mocap_wait_s} s; check the rigid bodies' names and that they "
-                                        "are visible, then run again")
-                return
-            self._event("preflight", step="all bodies tracked")
-            self._preflight_thread = threading.Thread(target=self._run_preflight, name="preflight", daemon=True)
-            self._preflight_thread.start()
-            return
-        if self._preflight_thread.is_alive():
-            return
-        if self._preflight_error is not None:
-            raise RunAborted(f"preflight failed: {self._preflight_error}")
-        self._event("preflight", step="estimators settled")
-        if self.dry_run:
-            self._say("dry run: preflight passed; not taking off")
-            self._end(EndedBy.PLAN)
-            self._enter(Phase.DONE)
-        else:
-            self._enter(Phase.TAKEOFF)
-            self.swarm.takeoff(self.config.flight.takeoff_height_m, self.config.flight.takeoff_s, wait=False)
-
-    def _run_preflight(self) -> None:
-        try:
-            self.swarm.preflight()
-        except BaseException as exc:  # reported by the loop thread
-            self._preflight_error = exc
-
-    def _formation_places(self) -> np.ndarray:
-        """Where the formation wants the drones, from the hand's position, inside the geofence."""
-        safety = self.config.controller.safety
-        places = np.asarray(self._hand_pose.pos_m, float) + self.config.formation.nominal_m
-        return np.clip(places, safety.geofence_min_m, safety.geofence_max_m)
-
-    def _takeoff_tick(self, in_phase: float) -> None:
-        flight = self.config.flight
-        if self._formation_goals is None:
-            if in_phase >= flight.takeoff_s:
-                self._formation_goals = self._formation_places()
-                self.swarm.go_to(self._formation_goals, flight.approach_s, wait=False)
-                self._event("approach", goals_m=self._formation_goals.round(3).tolist())
-            return
-        error = np.linalg.norm(self._drone_pos - self._formation_goals, axis=1)
-        arrived = np.all(error[self._active] <= flight.arrive_tolerance_m)
-        if arrived and in_phase >= flight.takeoff_s + flight.approach_s:
-            # The controller's goals start where the drones are, and move on from there.
-            self._goals = self._formation_goals.copy()
-            self._guidance_started_s = self._now()
-            self._enter(Phase.GUIDANCE)
-        elif in_phase > flight.takeoff_s + flight.approach_s + flight.arrive_timeout_s:
-            worst = self.config.drones[int(np.nanargmax(error))].name
-            self._fault(f"formation not reached after {flight.arrive_timeout_s} s (worst {worst}, "
-                        f"{np.nanmax(error):.2f} m off): landing")
-            self._end(EndedBy.FAULT)
-            self._land()
-
-    def _land(self) -> None:
-        self._enter(Phase.LANDING)
-        self._goals = None
-        self._last_tick = None
-        try:
-            self._landed_by(self.swarm.land_all(wait=False, reason="run ended"))
-        except Exception as exc:
-            self._fault(f"landing command failed: {exc}")
-        if self.glove is not None:
-            self.glove.stop()
-
-    def _landing_tick(self, in_phase: float) -> None:
-        flight = self.config.flight
-        heights = self._drone_pos[:, 2]
-        tracked = self._tracked()
-        # A drone the motion capture no longer sees is down once its commanded landing is over,
-        # or at once if its link is dead (its own firmware stops it; no command can reach it).
-        unseen_down = (self._now() >= self._landing_until_s) | self._link_lost
-        landed = np.all(np.where(tracked, heights <= flight.landed_height_m, unseen_down))
-        if landed and in_phase > 0.5:
-            self._enter(Phase.DONE)
-        elif in_phase > flight.land_timeout_s:
-            up = [d.name for d, h, t in zip(self.config.drones, heights, tracked) if not t or h > flight.landed_height_m]
-            self._fault(f"landing took longer than {flight.land_timeout_s} s ({', '.join(up)} not seen down)")
-            self._land_timed_out = True
-            self._enter(Phase.DONE)
-
-    # ------------------------------------------------------------------ signals
-
-    def _interrupt(self, signum, frame) -> None:
-        self._interrupts += 1
-        self._interrupt_signal = signal.Signals(signum).name
-        if self._interrupts == 1:
+    def _interrupt(self, count: int, name: str) -> None:
+        if count == 1:
             self._say("\nCtrl-C: landing every drone (press Ctrl-C again to cut the motors)")
+            self._notes.append(LandAll("terminal", name))
         elif self.swarm is not None:
             self._say("\nCtrl-C again: emergency stop, motors cut")
             self.emergency_stop()
@@ -615,14 +315,24 @@ class Runtime:
         self.request_stop(origin)
         return "landing every drone"
 
+    def command(self, command: Command) -> None:
+        """Hand ``command`` to the phase machine at the next tick (callable from any thread).
+
+        :class:`~swarmtouch.runtime.core.io.HoldGuidance`, :class:`~swarmtouch.runtime.core.io.ResumeGuidance`,
+        :class:`~swarmtouch.runtime.core.io.LandDrone` (and :class:`LandAll`, as :meth:`request_stop`);
+        an emergency stop goes through :meth:`emergency_stop`, which cuts the motors at once.
+        """
+        if isinstance(command, EmergencyStop):
+            self.emergency_stop(command.origin)
+        else:
+            self._notes.append(command)
+
     def request_stop(self, origin: str = "terminal") -> None:
         """Land and end the run, as the first Ctrl-C does (callable from any thread).
 
         ``origin`` (``terminal``, ``console``, ``foxglove``...) goes into the ``stop_requested`` event.
         """
-        if not self._interrupts:
-            self._stop_origin = origin
-        self._interrupts = max(self._interrupts, 1)
+        self._notes.append(LandAll(origin))
 
     def emergency_stop(self, origin: str = "terminal") -> bool:
         """Cut every drone's motors now, as the second Ctrl-C does (callable from any thread).
@@ -632,10 +342,8 @@ class Runtime:
         """
         if self.swarm is None:
             return False
-        if not self._emergency:
-            self._emergency_origin = origin
-        self._emergency = True
-        self._end(EndedBy.EMERGENCY_STOP)
+        self._notes.append(EmergencyStop(origin))
+        self._cut = True
         self.swarm.emergency_stop()
         return True
 
@@ -664,60 +372,40 @@ class Runtime:
         # on the machine, so the simulators' records line up with the run's).
         self._event("start", monotonic_s=self._t0)
         timer = TickTimer(cfg.loop.period_s)
-        previous = {}
-        in_main = threading.current_thread() is threading.main_thread()
-        if in_main:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, self._interrupt)
         switch_interval = sys.getswitchinterval()
-        try:
-            self._open()
-            self._prepare_controller()
-            # The loop shares the GIL with cflib's, natnet's and the glove link's threads: a 1 ms
-            # switch interval (Python's default is 5 ms) bounds how long a frame's wake-up waits.
-            # Objects made while connecting (TOCs, parameter tables) are frozen out of the cyclic
-            # collector, so its full collections stay short during flight.
-            sys.setswitchinterval(0.001)
-            gc.freeze()
-            self._enter(Phase.PREFLIGHT)
-            self._loop(timer)
-            if self._emergency:
-                by = STOPPED_BY.get(self._emergency_origin, self._emergency_origin)
-                self._fault(f"emergency stop: motors cut by {by}", origin=self._emergency_origin)
-        except Exception as exc:
-            self._end(EndedBy.REFUSED if self._phase == Phase.PREFLIGHT else EndedBy.FAULT)
-            self._fault(f"run stopped: {exc}", error=type(exc).__name__)
-            self._say(f"error: {exc}")
-            if self.swarm is not None and self._phase not in (Phase.PREFLIGHT, Phase.DONE):
-                try:
-                    self.swarm.land_all(wait=True, reason=str(exc))
-                except Exception:
-                    pass
-        finally:
+        with Interrupts(self._interrupt):
             try:
+                self._open()
+                self._carry_out(self.core.prepare(self._now()))
+                # The loop shares the GIL with cflib's, natnet's and the glove link's threads: a 1 ms
+                # switch interval (Python's default is 5 ms) bounds how long a frame's wake-up waits.
+                # Objects made while connecting (TOCs, parameter tables) are frozen out of the cyclic
+                # collector, so its full collections stay short during flight.
+                sys.setswitchinterval(0.001)
+                gc.freeze()
+                self._carry_out(self.core.start(self._now()))
+                self._loop(timer)
+                for command in self._take_notes()[2]:  # an emergency stop that ended the loop
+                    self._carry_out(self.core.command(self._now(), command))
+            except Exception as exc:
+                self._carry_out(self.core.abort(self._now(), str(exc), type(exc).__name__))
+            finally:  # the signal handlers stay until the links are closed
                 for publisher in self._publishers:  # the run's last state, e.g. the drones down
                     publisher.publish(self, self._now(), force=True)
                 sys.setswitchinterval(switch_interval)
                 gc.unfreeze()
                 self._close()
-            finally:  # whatever failed above, the caller gets its own handlers back
-                for sig, handler in previous.items():
-                    signal.signal(sig, handler)
-            completed = self._completed()
-            code = exit_code(self._ended_by, completed)
-            self._event("end", ended_by=self._ended_by.value if self._ended_by else None, completed=completed,
-                        exit_code=int(code))
-            self.log.flush()
-            self.foxglove.close()
-            summary = summarize(run_dir, self.config, timer.summary(), self._faults, completed=completed,
-                                ended_by=self._ended_by.value if self._ended_by else None, exit_code=int(code))
-            self.log.close(summary)
-        return RunResult(run_dir, summary, completed, self._ended_by, code)
-
-    def _completed(self) -> bool:
-        """Flew the plan and landed every drone on command (see :mod:`swarmtouch.runtime.outcome`)."""
-        return (self._ended_by == EndedBy.PLAN and self._phase == Phase.DONE and not self._emergency
-                and self._drones_lost == 0 and not self._land_timed_out)
+        core = self.core
+        completed = core.completed
+        code = exit_code(core.ended_by, completed)
+        ended_by = core.ended_by.value if core.ended_by else None
+        self._event("end", ended_by=ended_by, completed=completed, exit_code=int(code))
+        self.log.flush()
+        self.foxglove.close()
+        summary = summarize(run_dir, self.config, timer.summary(), core.faults, completed=completed,
+                            ended_by=ended_by, exit_code=int(code))
+        self.log.close(summary)
+        return RunResult(run_dir, summary, completed, core.ended_by, code)
 
     def _wait_for_tick(self, last_start: float, next_tick: float) -> float:
         """Block until this tick should start; returns the next fixed-rate deadline."""
@@ -739,41 +427,51 @@ class Runtime:
             next_tick = time.monotonic()
         return next_tick + period
 
+    def _inputs(self, start: float) -> TickInputs:
+        lost, glove, commands = self._take_notes()
+        received = self.mocap.latest()
+        thread = self._preflight_thread
+        done = thread is not None and not thread.is_alive()
+        error = self._preflight_error
+        return TickInputs(
+            now_s=start - self._t0,
+            mocap=None if received is None else MocapInput(received.frame, received.arrival_s - self._t0),
+            link_lost=lost, glove=glove, commands=commands, preflight_done=done,
+            preflight_error=None if error is None or not done else str(error))
+
     def _loop(self, timer: TickTimer) -> None:
-        cfg = self.config
+        cfg, core = self.config, self.core
         next_tick = time.monotonic()
         last_start = -math.inf
         next_status = 0.0
-        while self._phase != Phase.DONE and not self._emergency:
+        while not core.finished and not self._cut:
             next_tick = self._wait_for_tick(last_start, next_tick)
             start = last_start = time.monotonic()
-            self._handle_notes()
-            arrival = self._measure()
-            fresh = arrival is not None and arrival != self._last_arrival_s
-            if fresh:
-                timer.frame(arrival)
-                if self._last_arrival_s is not None and arrival - self._last_arrival_s > MOCAP_SILENCE_S:
-                    self._event("mocap_silence", gap_ms=round((arrival - self._last_arrival_s) * 1e3, 1))
-                self._last_arrival_s = arrival
-            pattern = self._step_phase()
-            flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
-            if flying:
-                rows = np.flatnonzero(self._active)
-                self.swarm.send_setpoints(self._goals[rows], indices=rows.tolist())
+            out = core.step(self._inputs(start))
+            if out.frame_arrival_s is not None:
+                timer.frame(out.frame_arrival_s)
+            self._carry_out(out)
+            if out.row is None:
+                break  # the tick ended the run before its row (an abort, an emergency stop)
+            if out.setpoints is not None:
+                rows, goals = out.setpoints
+                self.swarm.send_setpoints(goals, indices=rows)
             sent = time.monotonic()
             # After the setpoints: the estimators can take the measurement a millisecond later.
-            self._send_extpos()
+            if out.extpos is not None:
+                rows, positions = out.extpos
+                self.swarm.send_extpos(positions, indices=rows)
             end = time.monotonic()
+            flying = out.setpoints is not None
             latency_ms, period_ms, overrun = timer.record(start - self._t0, sent - self._t0, end - self._t0,
-                                                          arrival if flying and fresh else None)
+                                                          out.frame_arrival_s if flying else None)
+            row = out.row
             self.log.tick(record.row(record.TickState(
-                t_s=start - self._t0, phase=self._phase.value,
-                hand_pos_m=self._hand_pose.pos_m if self._hand_pose is not None else None,
-                drone_pos_m=self._drone_pos, goals_m=self._goals if flying else None,
-                controller=self._last_tick if self._phase == Phase.GUIDANCE else None,
-                pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
-            ), cfg.formation), self.foxglove.extra(self.swarm, self._drone_quat, self._hand_pose, self._obstacle_pos,
-                                                   self._link_lost))
+                t_s=start - self._t0, phase=row.phase, hand_pos_m=row.hand_pos_m, drone_pos_m=row.drone_pos_m,
+                goals_m=row.goals_m, controller=row.controller, pattern_sent=row.pattern_sent,
+                latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
+            ), cfg.formation), self.foxglove.extra(self.swarm, core.drone_quat, core.hand_pose, core.obstacle_pos,
+                                                   core.link_lost))
             for publisher in self._publishers:
                 publisher.publish(self, start - self._t0)
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
@@ -781,14 +479,15 @@ class Runtime:
                 self._status_line()
 
     def _status_line(self) -> None:
-        tick = self._last_tick
-        parts = [f"[{self._now():6.2f} s] {self._phase.value:9s}"]
+        core = self.core
+        tick = core.last_tick
+        parts = [f"[{self._now():6.2f} s] {core.phase.value:9s}"]
         if tick is not None:
             speed = float(np.linalg.norm(tick.hand.vel_mps))
             f = tick.formation
             parts.append(f"hand {speed:4.2f} m/s  stretch {f.deviation_pct:+5.1f} %  {f.shape.value}/{f.trend.value}")
-        if self._patterns_sent:
-            parts.append(f"last pattern {self._patterns_sent[-1][1]}")
+        if core.patterns_sent:
+            parts.append(f"last pattern {core.patterns_sent[-1][1]}")
         tracked = int(self._tracked().sum())
         parts.append(f"tracked {tracked}/{len(self.config.drones)}")
         self._say("  ".join(parts))
