@@ -37,9 +37,12 @@ G_MPS2 = 9.81
 WATCHDOG_STOP_S = 2.0
 
 
-def sim_config(*, guidance_s: float = 3.0, flight: dict | None = None, loop: dict | None = None, glove: bool = True):
+def sim_config(*, guidance_s: float = 3.0, flight: dict | None = None, loop: dict | None = None, glove: bool = True,
+               obstacles: list[dict] | None = None):
     """The paper lab's config with the demo's quicker flight (what the fault matrix flew)."""
     doc = tomllib.loads((REPO / "host/swarmtouch/configs/paper_lab.toml").read_text())
+    if obstacles:
+        doc["obstacles"] = obstacles
     doc["loop"].update({"guidance_s": guidance_s, **(loop or {})})
     doc["flight"].update({"takeoff_s": 1.0, "approach_s": 1.5, "max_speed_mps": 2.0, **(flight or {})})
     if not glove:
@@ -85,6 +88,7 @@ class SimFlight:
         self.drones = [SimDrone(np.array([x, y, 0.0])) for x, y, _ in nominal + (0.0, 0.0, 1.0)]
         self.now = 0.0
         self.visible = {d.body: True for d in cfg.drones} | {cfg.hand_body: True}
+        self.extra_bodies: dict[str, tuple[float, float, float]] = {}  # streamed as they are (obstacles)
         self.mocap = "on"  # on, paused, dead
         self.frame: MocapInput | None = None
         self.frame_number = 0
@@ -238,6 +242,7 @@ class SimFlight:
         bodies = {cfg.hand_body: BodyPose(tuple(hand_at(self.now, self.guidance_from_s)))}
         for d, drone in zip(self.drones, cfg.drones):
             bodies[drone.body] = BodyPose(tuple(d.pos))
+        bodies.update({name: BodyPose(pos) for name, pos in self.extra_bodies.items()})
         bodies = {k: v for k, v in bodies.items() if self.visible.get(k, True)}
         self.frame_number += 1
         self.frame = MocapInput(MocapFrame(self.frame_number, self.now, bodies), self.now)

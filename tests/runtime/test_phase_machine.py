@@ -388,3 +388,25 @@ def test_a_stale_hand_frame_is_not_given_to_the_controller():
     assert all(has for dt, has in seen.items() if dt <= 0.2 - 0.0125)  # fresh: the last frame, repeated
     assert not any(has for dt, has in seen.items() if dt > 0.2 + 1e-9)  # stale: no frame
     assert flight.events_of("hand_found") == [] and flight.exit_code == ExitCode.COMPLETED  # never lost
+
+
+def test_a_drone_lost_while_landing_is_landed_and_the_run_ends_as_planned():
+    flight = SimFlight(sim_config(guidance_s=1.0)).in_phase(Phase.LANDING, 0.2, lambda f: f.kill_link(0))
+    flight.run()
+    m = flight.machine
+    assert any(f.startswith("drone cf1 lost (link lost: drone 0: link lost) while landing: landing it") for f in m.faults)
+    assert m.ended_by == EndedBy.PLAN and flight.exit_code == ExitCode.FAULT and flight.phases()[-1] == "done"
+
+
+def test_obstacles_unseen_are_a_warning_then_placed_when_seen():
+    post = {"name": "post", "body": "post", "radius_m": 0.15}
+    flight = SimFlight(sim_config(guidance_s=2.0, obstacles=[post]))
+    flight.in_phase(Phase.GUIDANCE, 0.5, lambda f: f.extra_bodies.__setitem__("post", (3.0, 3.0, 0.0)))
+    flight.run()
+    (obstacles,) = flight.events_of("obstacles")
+    assert obstacles["obstacles"][0]["name"] == "post"
+    (warning,) = [f for f in flight.machine.faults if "obstacles not seen" in f]
+    assert "post" in warning
+    (placed,) = flight.events_of("obstacle_positions")
+    assert placed["centers_m"][0][:2] == [3.0, 3.0]
+    assert flight.exit_code == ExitCode.COMPLETED

@@ -49,7 +49,11 @@ def columns(formation: Formation) -> list[str]:
 
 @dataclass
 class TickState:
-    """What one tick of the runtime knew and did (the inputs of :func:`row`)."""
+    """What one tick of the runtime knew and did (the inputs of :func:`row`).
+
+    The phase machine fills it (:attr:`swarmtouch.runtime.core.io.TickOutput.row`); the loop adds
+    the timing it measured (``latency_ms``, ``period_ms``, ``overrun``).
+    """
 
     t_s: float
     phase: str
@@ -58,9 +62,9 @@ class TickState:
     goals_m: np.ndarray | None
     controller: ControllerTick | None
     pattern_sent: str
-    latency_ms: float
-    period_ms: float
-    overrun: bool
+    latency_ms: float = math.nan
+    period_ms: float = math.nan
+    overrun: bool = False
 
 
 def row(state: TickState, formation: Formation) -> list:

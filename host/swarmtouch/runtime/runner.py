@@ -463,14 +463,11 @@ class Runtime:
                 self.swarm.send_extpos(positions, indices=rows)
             end = time.monotonic()
             flying = out.setpoints is not None
-            latency_ms, period_ms, overrun = timer.record(start - self._t0, sent - self._t0, end - self._t0,
-                                                          out.frame_arrival_s if flying else None)
             row = out.row
-            self.log.tick(record.row(record.TickState(
-                t_s=start - self._t0, phase=row.phase, hand_pos_m=row.hand_pos_m, drone_pos_m=row.drone_pos_m,
-                goals_m=row.goals_m, controller=row.controller, pattern_sent=row.pattern_sent,
-                latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
-            ), cfg.formation), self.foxglove.extra(self.swarm, core.drone_quat, core.hand_pose, core.obstacle_pos,
+            row.latency_ms, row.period_ms, row.overrun = timer.record(start - self._t0, sent - self._t0,
+                                                                      end - self._t0,
+                                                                      out.frame_arrival_s if flying else None)
+            self.log.tick(record.row(row, cfg.formation), self.foxglove.extra(self.swarm, core.drone_quat, core.hand_pose, core.obstacle_pos,
                                                    core.link_lost))
             for publisher in self._publishers:
                 publisher.publish(self, start - self._t0)

@@ -7,11 +7,9 @@ No threads, no sockets, no signals, no files, no clock: :class:`PhaseMachine` is
 from swarmtouch.runtime.core.hand import HandRule
 from swarmtouch.runtime.core.io import (Command, CutMotors, EmergencyStop, GloveNote, GoTo, HoldGuidance, Land,
                                         LandAll, LandDrone, LinkLost, MocapInput, Order, Phase, PlayPattern,
-                                        ResumeGuidance, StartPreflight, StopGlove, TakeOff, TickInputs, TickOutput,
-                                        TickRow)
+                                        ResumeGuidance, StartPreflight, StopGlove, TakeOff, TickInputs, TickOutput)
 from swarmtouch.runtime.core.machine import LANDING_MARGIN_S, STOPPED_BY, PhaseMachine
 
 __all__ = ["Command", "CutMotors", "EmergencyStop", "GloveNote", "GoTo", "HandRule", "HoldGuidance", "LANDING_MARGIN_S",
            "Land", "LandAll", "LandDrone", "LinkLost", "MocapInput", "Order", "Phase", "PhaseMachine", "PlayPattern",
-           "ResumeGuidance", "STOPPED_BY", "StartPreflight", "StopGlove", "TakeOff", "TickInputs", "TickOutput",
-           "TickRow"]
+           "ResumeGuidance", "STOPPED_BY", "StartPreflight", "StopGlove", "TakeOff", "TickInputs", "TickOutput"]

@@ -9,6 +9,12 @@ Outputs (:class:`TickOutput`): the orders for the links in the order they are to
 (:data:`Order`), the setpoints and extpos of the tick, the tick's log row, the log's events, the
 progress lines, the phases entered, and whether the tick ended the loop.
 
+Wiring a command source (terminal keys, a battery watch, a panel): from any thread call
+``Runtime.command(HoldGuidance("keys"))``, ``Runtime.command(ResumeGuidance("keys"))``,
+``Runtime.command(LandDrone(i, "battery 3.05 V", origin="battery"))``; ``Runtime.request_stop(origin)``
+and ``Runtime.emergency_stop(origin)`` stay for land all and the cut. The runtime queues them and
+hands them to the machine at the next tick (the cut happens at once, in the caller's thread).
+
 The shell (:mod:`swarmtouch.runtime.runner`) only translates: links and queues to inputs, outputs
 to link calls and log writes. A failed landing order is handed back with
 :meth:`PhaseMachine.landing_failed <swarmtouch.runtime.core.machine.PhaseMachine.landing_failed>`,
@@ -23,8 +29,8 @@ from typing import Any, Union
 
 import numpy as np
 
-from swarmtouch.controller.formation_controller import ControllerTick
 from swarmtouch.mocap.frame import MocapFrame
+from swarmtouch.runtime.record import TickState
 
 
 class Phase(str, enum.Enum):
@@ -212,18 +218,6 @@ Order = Union[StartPreflight, TakeOff, GoTo, Land, CutMotors, PlayPattern, StopG
 
 
 @dataclass
-class TickRow:
-    """What the tick's log row records from the machine (the shell adds the timing)."""
-
-    phase: str
-    hand_pos_m: np.ndarray | None
-    drone_pos_m: np.ndarray
-    goals_m: np.ndarray | None
-    controller: ControllerTick | None
-    pattern_sent: str
-
-
-@dataclass
 class TickOutput:
     """What to do after one tick (or one call of the machine), in order.
 
@@ -241,8 +235,8 @@ class TickOutput:
         Position setpoints for those drones this tick.
     extpos : (rows, pos_m) or None
         Motion-capture positions for those drones' estimators (sent after the setpoints).
-    row : TickRow or None
-        The tick's log row; None when the tick ended the run before its row (an abort, an
+    row : swarmtouch.runtime.record.TickState or None
+        The tick's log row without the loop's timing (the shell fills that in); None when the tick ended the run before its row (an abort, an
         emergency stop): then nothing more is sent.
     frame_arrival_s : float or None
         The frame this tick used, if it is new (for the loop's timing).
@@ -254,7 +248,7 @@ class TickOutput:
     orders: list[Order] = field(default_factory=list)
     setpoints: tuple[list[int], np.ndarray] | None = None
     extpos: tuple[list[int], np.ndarray] | None = None
-    row: TickRow | None = None
+    row: TickState | None = None
     frame_arrival_s: float | None = None
 
     def event(self, kind: str, **fields: Any) -> None:

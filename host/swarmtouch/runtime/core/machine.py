@@ -33,8 +33,9 @@ from swarmtouch.runtime.core.faults import FaultsMixin
 from swarmtouch.runtime.core.hand import HandRule
 from swarmtouch.runtime.core.io import (CutMotors, EmergencyStop, GoTo, HoldGuidance, Land, LandAll, LandDrone, MocapInput,
                                         Phase, PlayPattern, ResumeGuidance, StartPreflight, StopGlove, TakeOff,
-                                        TickInputs, TickOutput, TickRow)
+                                        TickInputs, TickOutput)
 from swarmtouch.runtime.outcome import EndedBy
+from swarmtouch.runtime.record import TickState
 from swarmtouch.runtime.timing import MOCAP_SILENCE_S
 
 #: After the link's landing duration, how much longer [s] a drone the motion capture no longer
@@ -176,9 +177,9 @@ class PhaseMachine(FaultsMixin):
         rows = np.flatnonzero(self.tracked(self._now))
         if rows.size:
             out.extpos = (rows.tolist(), self.drone_pos[rows])
-        out.row = TickRow(self.phase.value, self.hand_pose.pos_m if self.hand_pose is not None else None,
-                          self.drone_pos, self.goals if flying else None,
-                          self.last_tick if self.phase == Phase.GUIDANCE else None, pattern)
+        out.row = TickState(self._now, self.phase.value, self.hand_pose.pos_m if self.hand_pose is not None else None,
+                            self.drone_pos, self.goals if flying else None,
+                            self.last_tick if self.phase == Phase.GUIDANCE else None, pattern)
         return out
 
     def command(self, now_s: float, command) -> TickOutput:
