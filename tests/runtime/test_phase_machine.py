@@ -101,6 +101,11 @@ def _one_glove_fault(text: str):
     return check
 
 
+def _not_crashed(flight: SimFlight) -> None:
+    # Landed from a climb cut short: down, not crashed.
+    assert not any(d.crashed for d in flight.drones), [d.crashed for d in flight.drones]
+
+
 @dataclass
 class Row:
     id: str
@@ -127,7 +132,8 @@ ROWS = [
     Row("console-land-all", _command(LandAll("console")), ExitCode.INTERRUPTED,
         r"stop_requested: interrupt request_stop console guidance"),
     Row("interrupt-during-takeoff", _command(LandAll("terminal", "SIGINT")), ExitCode.INTERRUPTED,
-        r"stop_requested: .*interrupt.*takeoff", phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), DOWN)),
+        r"stop_requested: .*interrupt.*takeoff", phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), DOWN),
+        check=_not_crashed),
     Row("glove-killed", _glove("lost", reason="port vanished"), ExitCode.COMPLETED, r"fault: glove link lost",
         ends_run=False, check=_one_glove_fault("flight goes on without feedback")),
     Row("glove-restarted", _glove("restarted"), ExitCode.COMPLETED, r"fault: the glove restarted", ends_run=False,
@@ -143,7 +149,7 @@ ROWS = [
     Row("drone-lost-in-mocap", _hide("cf2"), ExitCode.FAULT, r"fault: drone cf2 lost .*not tracked", ends_run=False,
         drones={0: LANDED, 1: DOWN, 2: LANDED, 3: LANDED}),
     Row("drone-lost-during-takeoff", _hide("cf3"), ExitCode.FAULT, r"fault: drone cf3 lost .*during takeoff",
-        phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), DOWN)),
+        phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), DOWN), check=_not_crashed),
     Row("all-drones-lost-guidance-0", lambda f: [_hide(d)(f) for d in DRONES], ExitCode.FAULT, r"every drone is lost",
         guidance_s=0.0, drones=dict.fromkeys(range(4), DOWN)),
     Row("every-link-lost", lambda f: [f.kill_link(i) for i in range(4)], ExitCode.FAULT, r"every drone is lost",
@@ -161,8 +167,7 @@ def _check_drones(row: Row, flight: SimFlight) -> None:
             assert not flight.drones[i].crashed
         elif how == CUT:
             assert flight.fastest_descent_mps(i) > 2.0, f"{DRONES[i]}: its motors were not cut"
-        else:
-            assert not flight.drones[i].crashed or how == DOWN
+        # DOWN: on the ground either way (landed, or fell when its link died)
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[r.id for r in ROWS])
