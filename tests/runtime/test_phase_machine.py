@@ -20,7 +20,7 @@ import pytest
 from phase_sim import DRONES, SimFlight, sim_config
 from swarmtouch.runtime.core import (CutMotors, EmergencyStop, HoldGuidance, Land, LandAll, LandDrone, Phase,
                                      PlayPattern, ResumeGuidance, StopGlove, TakeOff)
-from swarmtouch.runtime.core.io import GloveNote
+from swarmtouch.runtime.core.io import GloveNote, TickInputs
 from swarmtouch.runtime.outcome import EndedBy, ExitCode
 
 INJECT_S = 1.0
@@ -415,3 +415,37 @@ def test_obstacles_unseen_are_a_warning_then_placed_when_seen():
     (placed,) = flight.events_of("obstacle_positions")
     assert placed["centers_m"][0][:2] == [3.0, 3.0]
     assert flight.exit_code == ExitCode.COMPLETED
+
+
+def test_land_drone_during_takeoff_lands_every_drone_and_a_repeat_or_a_wrong_index_is_ignored():
+    flight = (SimFlight(sim_config())
+              .in_phase(Phase.TAKEOFF, 0.5, _command(LandDrone(7, "battery"), LandDrone(0, "battery 3.0 V"),
+                                                      LandDrone(0, "battery 2.9 V"))))
+    flight.run()
+    m = flight.machine
+    commands = flight.events_of("command")
+    assert commands[0]["ignored"] == "no drone 7 (there are 4)" and len(commands) == 3
+    assert m.drones_landed == 1 and m.ended_by == EndedBy.FAULT and flight.exit_code == ExitCode.FAULT
+    assert [f for f in m.faults if "cf1" in f] == ["drone cf1 landed (battery 3.0 V, from battery): landing every drone"]
+    assert flight.phases() == ["preflight", "takeoff", "landing", "done"]
+    _not_crashed(flight)
+
+
+def test_the_last_drone_landed_on_command_ends_the_run_even_with_continue():
+    flight = SimFlight(sim_config(guidance_s=5.0))
+    flight.in_phase(Phase.GUIDANCE, 1.0, _command(*(LandDrone(i, "battery") for i in range(4))))
+    flight.run()
+    m = flight.machine
+    assert m.drones_landed == 4 and m.ended_by == EndedBy.FAULT
+    assert m.faults[-1].endswith(": landing every drone") and all(f.endswith("the others go on") for f in m.faults[:3])
+    assert flight.phases()[-2:] == ["landing", "done"]
+
+
+def test_resume_without_a_hold_and_unknown_inputs_are_refused():
+    flight = SimFlight(sim_config()).in_phase(Phase.GUIDANCE, 0.5, _command(ResumeGuidance("keys"))).run()
+    assert flight.events_of("command")[0]["ignored"] == "in guidance"
+    m = SimFlight(sim_config()).machine
+    with pytest.raises(TypeError, match="not a runtime command"):
+        m.command(1.0, "land")
+    with pytest.raises(ValueError, match="not a glove note"):
+        m.step(TickInputs(1.0, glove=(GloveNote("exploded"),)))
