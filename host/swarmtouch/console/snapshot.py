@@ -99,7 +99,7 @@ def capture(runtime: Any, now_s: float) -> Capture:
         goals_m=None if runtime._goals is None else runtime._goals.copy(), tracked=runtime._tracked(),
         active=runtime._active.copy(), link_lost=runtime._link_lost.copy(),
         hand_pos_m=None if pose is None else pose.pos_m,
-        hand_tracked=now_s - runtime._hand_seen_s <= runtime.config.loop.hand_lost_hold_s,
+        hand_tracked=runtime.core.hand_tracked(now_s),  # the runtime's one hand rule
         hand_vel_mps=tick.hand.vel_mps.tolist() if tick is not None else None,
         formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
         obstacles_m=dict(runtime._obstacle_pos),
