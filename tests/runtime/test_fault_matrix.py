@@ -182,7 +182,8 @@ def _run_in_process(row: Row, tmp_path):
 
     run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase, flight=QUICK_FLIGHT)
     ended = time.monotonic()
-    assert injected, "the fault was never injected"
+    assert injected, (f"the fault was never injected: phases {run.result.summary['phases']}, "
+                      f"faults {run.result.summary['faults']}")
     end_condition = injected[0] if row.ends_run else injected[0] - INJECT_S + row.guidance_s
     return run.result.exit_code, end_condition, ended, run.result.run_dir, run.truth
 

@@ -199,8 +199,9 @@ class Runtime:
         elif isinstance(order, StopGlove):
             if self.glove is not None:
                 self.glove.stop()
-        elif self.swarm is None:
-            return  # nothing connected: nothing flies
+        elif self.swarm is None:  # nothing connected: nothing flies, nothing to wait for
+            if isinstance(order, Land):
+                self.core.landing_started(self._now(), order.indices, 0.0)
         elif isinstance(order, Land):
             try:
                 if order.indices is None:
