@@ -61,15 +61,15 @@ def test_snapshot_of_a_guidance_tick(repo_root):
 
 def test_the_last_snapshot_says_how_the_run_ended(repo_root):
     rt = _runtime(repo_root)
-    rt._phase, rt._ended_by = Phase.DONE, EndedBy.INTERRUPT
+    rt.core.phase, rt.core.ended_by = Phase.DONE, EndedBy.INTERRUPT
     assert snapshot.build(rt, 20.0)["outcome"] is None  # landing or down, but the loop still runs
     final = snapshot.build(rt, 20.0, final=True)
     assert final["phase"] == "done"
     assert final["outcome"] == {"ended_by": "interrupt", "completed": False, "exit_code": 130,
                                 "text": "stopped on request: every drone landed on command"}
-    rt._ended_by = EndedBy.PLAN
+    rt.core.ended_by = EndedBy.PLAN
     assert snapshot.build(rt, 20.0, final=True)["outcome"]["exit_code"] == 0
-    rt._ended_by = EndedBy.EMERGENCY_STOP
+    rt.core.ended_by = EndedBy.EMERGENCY_STOP
     assert snapshot.build(rt, 20.0, final=True)["outcome"]["text"] == "emergency stop: motors cut"
 
 
