@@ -297,5 +297,10 @@ def emit(spec: Spec, banner: str) -> str:
 
     out += _dispatch(spec, "to_glove")
     out += _dispatch(spec, "to_host")
+    commands = " || ".join(f"msg_id == {m.name}::ID" for m in spec.commands if not m.universal) or "false"
+    out += ["/// Whether a message (schema SCHEMA_HASH) is a command: a request answered by Ack or Nack naming",
+            "/// its frame (the spec's `reply` and `echo`). A command repeated within RETRY_WINDOW_MS is a",
+            "/// retry: answer it again, do not execute it twice.",
+            f"constexpr bool is_command(uint8_t msg_id) {{ return {commands}; }}", ""]
     out += ["}  // namespace proto", "}  // namespace swarmtouch", "", "#endif  // SWARMTOUCH_PROTOCOL_H", ""]
     return "\n".join(out)

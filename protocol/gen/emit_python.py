@@ -15,7 +15,7 @@ from .model import (
     Spec,
 )
 
-RUNTIME = (Path(__file__).parent / "templates" / "python_runtime.py").read_text()
+RUNTIME = (Path(__file__).parent / "templates" / "python_runtime.py.in").read_text()
 
 
 def _annotation(ftype: FieldType) -> str:
@@ -68,6 +68,12 @@ def _dataclass(name: str, doc: str, fields: tuple[Field, ...], class_vars: list[
     for f in fields:
         lines.append(f"    {f.name}: {_annotation(f.type)} = {_default(f.type)}")
     return lines + ["", ""]
+
+
+def _tuple(items) -> str:
+    """Python source of a tuple of already-rendered items: ``()``, ``(a,)``, ``(a, b)``."""
+    items = list(items)
+    return f"({items[0]},)" if len(items) == 1 else f"({', '.join(items)})"
 
 
 def emit(spec: Spec, banner: str) -> str:
@@ -209,4 +215,16 @@ def emit(spec: Spec, banner: str) -> str:
     out += ["}", "", "MESSAGES_BY_NAME: dict[str, type] = {"]
     out += [f'    "{m.name}": {m.name},' for m in spec.all_messages]
     out += ["}", ""]
+    requests = [m for m in spec.all_messages if m.direction == "to_glove"]
+    out += ["# Which messages answer each request (spec: `reply`); empty: none.",
+            "REPLIES: dict[type, tuple[type, ...]] = {"]
+    out += [f"    {m.name}: {_tuple(m.replies)}," for m in requests]
+    out += ["}", "", "# Fields of each reply that repeat its request (spec: `echo`), as (field, source).",
+            "REPLY_ECHOES: dict[type, tuple[tuple[str, str], ...]] = {"]
+    for m in spec.all_messages:
+        echoes = [(f.name, f.echo) for f in m.fields if f.echo]
+        if echoes:
+            out.append(f"    {m.name}: {_tuple(_tuple(repr(x) for x in pair) for pair in echoes)},")
+    out += ["}", "", "# Requests whose reply names their frame (Ack/Nack): never executed twice, see RETRY_WINDOW_MS.",
+            f"COMMANDS: frozenset[type] = frozenset({{{', '.join(m.name for m in spec.commands)}}})", ""]
     return "\n".join(out)

@@ -84,6 +84,9 @@ class Field:
     name: str
     type: FieldType
     doc: str = ""
+    echo: str = ""
+    """In a reply: what the field repeats from its request (``frame.seq``, ``frame.msg_id`` or a
+    request field's name); a reply whose echo fields differ answers another request."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,8 @@ class MessageDef:
     universal: bool
     min_size: int
     max_size: int
+    replies: tuple[str, ...] = ()
+    """For a request (to_glove): the messages that answer it (empty: none, as for Heartbeat)."""
 
     @property
     def snake(self) -> str:
@@ -205,6 +210,16 @@ class Spec:
         n = self.max_frame_bytes
         return n + (n + 253) // 254
 
+    def message(self, name: str) -> MessageDef:
+        return next(m for m in self.all_messages if m.name == name)
+
+    @property
+    def commands(self) -> tuple[MessageDef, ...]:
+        """Requests answered by a reply that names their frame (Ack/Nack): executing one twice is
+        wrong, so the firmware answers a retry within ``retry_window_ms`` without executing it."""
+        return tuple(m for m in self.all_messages if any(
+            f.echo == "frame.seq" for r in m.replies for f in self.message(r).fields))
+
     def struct(self, name: str) -> StructDef:
         return next(s for s in self.structs if s.name == name)
 
@@ -287,10 +302,13 @@ def _parse_fields(raw: list, where: str, constants, structs, allow_vararray: boo
                 raise SpecError(f"{fw} ({name}): counted arrays are allowed in messages only")
             if i != len(raw) - 1:
                 raise SpecError(f"{fw} ({name}): a counted array must be the last field")
-        unknown = set(entry) - {"name", "type", "doc"}
+        unknown = set(entry) - {"name", "type", "doc", "echo"}
         if unknown:
             raise SpecError(f"{fw}: unknown keys {sorted(unknown)}")
-        fields.append(Field(name, ftype, entry.get("doc", "")))
+        echo = entry.get("echo", "")
+        if not isinstance(echo, str) or echo and not re.fullmatch(r"frame\.seq|frame\.msg_id|[a-z][a-z0-9_]*", echo):
+            raise SpecError(f"{fw} ({name}).echo: {echo!r}: use \"frame.seq\", \"frame.msg_id\" or a request field's name")
+        fields.append(Field(name, ftype, entry.get("doc", ""), echo))
     return tuple(fields)
 
 
@@ -328,7 +346,17 @@ def _parse_messages(raw, where, constants, structs, universal: bool) -> tuple[Me
         max_size = sum(s[1] for s in sizes)
         if max_size > MAX_PAYLOAD_LIMIT:
             raise SpecError(f"{mw}: payload up to {max_size} bytes exceeds the limit of {MAX_PAYLOAD_LIMIT}")
-        out.append(MessageDef(name, msg_id, direction, fields, entry.get("doc", ""), universal, min_size, max_size))
+        if direction == "to_host":
+            if "reply" in entry:
+                raise SpecError(f"{mw}.reply: only requests (to_glove) have a reply; remove it")
+            replies: tuple[str, ...] = ()
+        else:
+            if any(f.echo for f in fields):
+                raise SpecError(f"{mw}: echo belongs on the fields of replies (to_host), not of requests")
+            reply = _require(entry, "reply", mw, str)
+            replies = tuple(r.strip() for r in reply.split("|")) if reply.strip() else ()
+        out.append(MessageDef(name, msg_id, direction, fields, entry.get("doc", ""), universal, min_size, max_size,
+                              replies))
     names = [m.name for m in out]
     ids = [m.id for m in out]
     for n in set(names):
@@ -339,6 +367,25 @@ def _parse_messages(raw, where, constants, structs, universal: bool) -> tuple[Me
             dup = [m.name for m in out if m.id == j]
             raise SpecError(f"{where}: duplicate message id 0x{j:02X} ({', '.join(dup)})")
     return tuple(out)
+
+
+def _check_replies(messages: tuple[MessageDef, ...]) -> None:
+    """Every reply names a to_host message, and every echo it carries exists in its request."""
+    by_name = {m.name: m for m in messages}
+    for m in messages:
+        where = f"{'universal' if m.universal else 'messages'} ({m.name}).reply"
+        for name in m.replies:
+            reply = by_name.get(name)
+            if reply is None or reply.direction != "to_host":
+                replies = ", ".join(r.name for r in messages if r.direction == "to_host")
+                raise SpecError(f"{where}: {name!r} is not a to_host message (one of {replies}, joined by |)")
+            if reply.universal != m.universal:
+                raise SpecError(f"{where}: {name!r}: universal requests get universal replies, others not")
+            request_fields = {f.name: f.type for f in m.fields}
+            for f in reply.fields:
+                if f.echo and not f.echo.startswith("frame.") and request_fields.get(f.echo) != f.type:
+                    raise SpecError(f"{where}: {name}.{f.name} echoes {f.echo!r}, which {m.name} lacks "
+                                    f"(or has with another type)")
 
 
 def _parse_patterns(raw, constants, fingers, levels) -> tuple[Pattern, ...]:
@@ -415,7 +462,7 @@ def _parse_enums(raw: dict) -> tuple[EnumDef, ...]:
 
 REQUIRED_CONSTANTS = (
     "uart_baud", "motor_count", "watchdog_timeout_ms", "heartbeat_period_ms", "gap_ms",
-    "max_steps", "max_custom_patterns", "custom_pattern_base", "max_kick_ms",
+    "max_steps", "max_custom_patterns", "custom_pattern_base", "max_kick_ms", "retry_window_ms",
 )
 REQUIRED_ENUMS = ("NackReason", "DropReason", "EventKind", "CalibrationSource")
 UNO_PWM_PINS = (3, 5, 6, 9, 10, 11)
@@ -499,6 +546,8 @@ def parse(raw: dict, source: str = "swarmtouch.toml") -> Spec:
     if clash:
         raise SpecError(f"messages: names {sorted(clash)} are used twice (messages, universal, structs)")
 
+    _check_replies(universal + messages)
+
     unknown = set(raw) - {"protocol", "constants", "fingers", "levels", "patterns", "enums", "structs", "messages", "universal"}
     if unknown:
         raise SpecError(f"spec: unknown top-level tables {sorted(unknown)}")
@@ -526,7 +575,8 @@ def schema_hash(spec: Spec) -> int:
         "patterns": [[p.id, p.name, [[list(s.levels), s.duration_ms, s.gap_ms] for s in p.steps]] for p in spec.patterns],
         "enums": [[e.name, [[v.name, v.value] for v in e.values]] for e in spec.enums],
         "structs": [[s.name, [[f.name, f.type.spelling()] for f in s.fields]] for s in spec.structs],
-        "messages": [[m.name, m.id, m.direction, [[f.name, f.type.spelling()] for f in m.fields]] for m in spec.messages],
+        "messages": [[m.name, m.id, m.direction, [[f.name, f.type.spelling(), f.echo] for f in m.fields], list(m.replies)]
+                     for m in spec.messages],
     }
     digest = hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).digest()
     value = int.from_bytes(digest[:4], "little")

@@ -88,6 +88,8 @@ def _message(raw: dict, name: str) -> dict:
         pytest.param(lambda r: r["patterns"][4]["steps"][0].update(level="mid"), id="pattern table"),
         pytest.param(lambda r: r["enums"]["NackReason"]["values"][0].update(value=9), id="enum value"),
         pytest.param(lambda r: r["constants"].update(max_steps=7), id="limit"),
+        pytest.param(lambda r: _message(r, "GetStatus").update(reply="Calibration"), id="reply"),
+        pytest.param(lambda r: _message(r, "Pong")["fields"][0].pop("echo"), id="echo"),
     ],
 )
 def test_changing_what_bytes_mean_changes_the_schema_hash(edit):
@@ -118,6 +120,15 @@ def test_docs_and_pins_do_not_change_the_schema_hash():
         (lambda r: _message(r, "Play")["fields"][0].update(type="u8[n_things]"), "neither a number nor a constant"),
         (lambda r: r["constants"].pop("watchdog_timeout_ms"), "missing key 'watchdog_timeout_ms'"),
         (lambda r: _message(r, "Status")["fields"].extend([{"name": f"pad{i}", "type": "u32"} for i in range(40)]), "exceeds the limit"),
+        (lambda r: _message(r, "Play").pop("reply"), r"messages\[3\] \(Play\): missing key 'reply'"),
+        (lambda r: _message(r, "Play").update(reply="Ack|Pong2"), r"'Pong2' is not a to_host message"),
+        (lambda r: _message(r, "Play").update(reply="Stop"), r"'Stop' is not a to_host message"),
+        (lambda r: _message(r, "Ack").update(reply="Ack"), r"only requests \(to_glove\) have a reply"),
+        (lambda r: _message(r, "Play").update(reply="Identity"), "universal requests get universal replies"),
+        (lambda r: _message(r, "GetStatus").update(reply="Pong"), r"Pong.nonce echoes 'nonce', which GetStatus lacks"),
+        (lambda r: _message(r, "Ack")["fields"][0].update(echo="frame.crc"), r"use \"frame.seq\""),
+        (lambda r: _message(r, "Ping")["fields"][0].update(echo="nonce"), "echo belongs on the fields of replies"),
+        (lambda r: r["constants"].pop("retry_window_ms"), "missing key 'retry_window_ms'"),
     ],
 )
 def test_invalid_spec_is_rejected_with_a_message_that_says_where(edit, message):
@@ -131,3 +142,31 @@ def test_generator_reports_a_spec_error_and_exits_2(tree: Path):
     result = _check(tree)
     assert result.returncode == 2
     assert "unknown type 'u33'" in result.stderr
+
+
+def test_the_spec_names_its_outputs_only_through_generate_py():
+    """generate.py's OUTPUT_PATHS is the one list; the spec's header points to it (a list there went stale)."""
+    import importlib.util
+
+    module_spec = importlib.util.spec_from_file_location("generate_under_test", PROTOCOL_DIR / "generate.py")
+    generate = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(generate)
+    assert sorted(generate.OUTPUT_PATHS.values()) == sorted(GENERATED)
+    header = (PROTOCOL_DIR / "swarmtouch.toml").read_text().split("[protocol]")[0]
+    assert not any(path in header for path in GENERATED), "list the outputs in generate.py only"
+    marked = {line.split()[0] for line in (ROOT / ".gitattributes").read_text().splitlines()
+              if line.strip() and not line.startswith("#") and "linguist-generated" in line}
+    assert marked == set(GENERATED), "mark every generated file (and only those) linguist-generated in .gitattributes"
+
+
+def test_replies_come_from_the_spec_on_both_sides():
+    from swarmtouch import protocol
+
+    requests = [m for m in SPEC.all_messages if m.direction == "to_glove"]
+    assert {cls.__name__: tuple(r.__name__ for r in replies) for cls, replies in protocol.REPLIES.items()} == {
+        m.name: m.replies for m in requests}
+    assert {c.__name__ for c in protocol.COMMANDS} == {"Play", "Stop", "DefinePattern", "TestMotor", "SetCalibration"}
+    header = (ROOT / "firmware/glove/include/swarmtouch_protocol.h").read_text()
+    line = next(x for x in header.splitlines() if "constexpr bool is_command" in x)
+    assert sorted(part.split("::")[0].split()[-1] for part in line.split("||")) == sorted(c.__name__ for c in protocol.COMMANDS)
+    assert f"RETRY_WINDOW_MS = {SPEC.constants['retry_window_ms']};" in header

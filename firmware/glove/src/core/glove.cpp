@@ -30,23 +30,10 @@ Glove::Glove(MotorOutput& motors, ByteSink& out, Storage& storage, SupplySensor&
 
 namespace {
 
-/// A retry of a command arrives within the host's retry window; later, the same bytes are a new
-/// command (sequence numbers wrap every 256 frames).
-constexpr uint32_t RETRY_WINDOW_MS = 2000;
-
-bool isCommand(const FrameView& f) {
-  if (f.schema_hash != proto::SCHEMA_HASH) return false;
-  switch (f.msg_id) {
-    case proto::Play::ID:
-    case proto::Stop::ID:
-    case proto::DefinePattern::ID:
-    case proto::TestMotor::ID:
-    case proto::SetCalibration::ID:
-      return true;
-    default:
-      return false;
-  }
-}
+/// Commands (Ack/Nack replies) and their retry window come from the spec (protocol/swarmtouch.toml:
+/// `reply`, `echo`, retry_window_ms): a retry arrives within the host's window; later, the same
+/// bytes are a new command (sequence numbers wrap every 256 frames).
+bool isCommand(const FrameView& f) { return f.schema_hash == proto::SCHEMA_HASH && proto::is_command(f.msg_id); }
 
 }  // namespace
 
@@ -62,7 +49,7 @@ void Glove::begin(uint32_t now_ms) {
 
 bool Glove::answeredAlready(const FrameView& f) {
   if (last_command_id_ == 0 || !isCommand(f) || f.msg_id != last_command_id_ || f.seq != last_command_seq_ ||
-      static_cast<uint32_t>(now_ms_ - last_command_ms_) >= RETRY_WINDOW_MS ||
+      static_cast<uint32_t>(now_ms_ - last_command_ms_) >= proto::RETRY_WINDOW_MS ||
       proto::crc16(f.payload, f.payload_len) != last_command_crc_) {
     return false;
   }
