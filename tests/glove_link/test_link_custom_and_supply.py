@@ -89,7 +89,7 @@ def test_a_low_supply_warns_once_per_dip(stepped_glove, make_proxy, make_link, c
     link = make_link(serial_settings(proxy.port, supply_warning_mv=4500, supply_check_period_ms=100),
                      on_supply_low=low.append)
     assert link.status().supply_mv == 5000 and not link.supply_low
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
         stepped_glove.set_supply_mv(4210)
         wait_until(lambda: low, what="the supply warning")
         time.sleep(0.5)  # several more Status polls below the threshold

@@ -113,7 +113,7 @@ def test_other_firmware_release_of_the_same_protocol_connects_with_a_warning(ste
                                                                           caplog):
     to_glove, to_host = foreign_glove_rewrites(protocol.SCHEMA_HASH, firmware=(1, 2, 3))
     proxy = make_proxy(stepped_glove, to_glove=to_glove, to_host=to_host)
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
         link = make_link(serial_settings(proxy.port))
     assert (link.identity.fw_major, link.identity.fw_minor, link.identity.fw_patch) == (1, 2, 3)
     assert "glove firmware 1.2.3" in caplog.text and "make flash" in caplog.text

@@ -25,7 +25,7 @@ def test_one_deadbeef_frame_is_no_restart(stepped_glove, make_proxy, make_link, 
     proxy = make_proxy(stepped_glove)
     restored = []
     link = make_link(serial_settings(proxy.port), on_link_restored=restored.append)
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
         proxy.inject_to_glove(foreign_frame(0xDEADBEEF))
         wait_until(lambda: link.counters().identity_replies == 1, what="the glove's Identity answer")
         link.ping()
@@ -40,7 +40,7 @@ def test_twenty_seconds_of_garbage_give_no_restart_warning(stepped_glove, make_p
     link = make_link(serial_settings(proxy.port))
     rng = random.Random(11)
     foreign_sent = 0
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
         for chunk in range(100):  # 100 x 200 ms
             noise = bytes(rng.randrange(256) for _ in range(60))
             if chunk % 10 == 0:
@@ -60,7 +60,7 @@ def test_a_real_restart_gives_exactly_one_warning(restarting_glove, make_proxy, 
     restored = []
     link = make_link(serial_settings(proxy.port), on_link_restored=restored.append)
     assert link.play("EI").wait(5.0).ok
-    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove.link"):
+    with caplog.at_level(logging.WARNING, logger="swarmtouch.links.glove"):
         restarting_glove.restart(proxy)
         wait_until(lambda: restored, what="on_link_restored after the restart")
         for _ in range(5):

@@ -1,6 +1,9 @@
 """The glove link: the host's side of the glove protocol (protocol/swarmtouch.toml).
 
-- :mod:`~swarmtouch.links.glove.link`: :class:`GloveLink`, the non-blocking link the runtime holds;
+- :mod:`~swarmtouch.links.glove.link`: :class:`GloveLink`, the non-blocking link the runtime holds
+  (the shell: threads, transport, callbacks);
+- :mod:`~swarmtouch.links.glove.session` and :mod:`~swarmtouch.links.glove.session_types`:
+  :class:`GloveSession`, the protocol's pure core (no threads, no I/O, the clock given);
 - :mod:`~swarmtouch.links.glove.commands`: command handles, results and outcomes;
 - :mod:`~swarmtouch.links.glove.config`: the ``[glove]`` table;
 - :mod:`~swarmtouch.links.glove.transports`: the transport interface and the serial transport;

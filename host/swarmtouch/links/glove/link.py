@@ -9,21 +9,16 @@
         result = handle.wait(0.5)             # optional: Ack, Nack(reason), timeout, link down...
         status = link.status()                # queries block, with a timeout
 
-One worker thread owns the protocol: it is the only sender, and everything else reaches it
-through one inbox (commands from callers, bytes and failures from the transport). Commands go
-out one at a time (stop-and-wait: a retransmission can never overtake a newer command) and are
-retried on a missing reply; heartbeats keep the glove's watchdog fed; a Ping probes a quiet
-glove; a glove that stays silent for ``link_timeout_ms`` (or a transport that fails) makes the
-link lost, after which the worker reopens the transport and asks the glove who it is until it
-answers with our protocol. User callbacks run on their own thread, so a slow callback never
-delays the radio.
+The protocol itself (stop-and-wait commands with retries, heartbeats, probes, losing and
+restoring the link, glove restarts) is :class:`~swarmtouch.links.glove.session.GloveSession`, a
+pure core stepped by the clock. This module is its shell: one worker thread owns the session
+and the transport (it is the only sender), and everything else reaches it through one inbox
+(commands from callers, bytes and failures from the transport's reader). User callbacks run on
+their own thread, so a slow callback never delays the radio.
 """
 
 from __future__ import annotations
 
-import collections
-import dataclasses
-import enum
 import logging
 import queue
 import random
@@ -35,46 +30,17 @@ from typing import Callable, Sequence
 from swarmtouch import protocol
 from swarmtouch.links.glove.commands import CommandHandle, CommandResult, Outcome
 from swarmtouch.links.glove.config import GloveLinkConfig
-from swarmtouch.links.glove.counters import LinkCounters, Stats
+from swarmtouch.links.glove.counters import LinkCounters
 from swarmtouch.links.glove.patterns import custom_pattern_id, pattern_id
-from swarmtouch.links.glove.supply import SupplyMonitor
-from swarmtouch.links.glove.transports import (
-    DeliveryReport,
-    GloveConnectError,
-    GloveLinkError,
-    GloveTransport,
-    Received,
-    TransportError,
-    TransportFailed,
-    Wake,
-    create_transport,
-)
-from swarmtouch.protocol import (
-    SCHEMA_HASH,
-    Boot,
-    Calibration,
-    DefinePattern,
-    Dropped,
-    Event,
-    EventKind,
-    Frame,
-    FrameDecoder,
-    GetCalibration,
-    GetStatus,
-    Heartbeat,
-    Identify,
-    Identity,
-    Nack,
-    NackReason,
-    Ping,
-    Play,
-    Pong,
-    SetCalibration,
-    Status,
-    Step,
-    Stop,
-    TestMotor,
-)
+from swarmtouch.links.glove.session import GloveSession
+from swarmtouch.links.glove.session_types import (Cancel, CloseTransport, ConnectFailed, Connected, Finished,
+                                                  GloveEvent, GloveProtocolMismatch, GloveRestarted, LinkLost,
+                                                  LinkRestored, LinkState, Output, ReopenTransport, Send, SupplyLow,
+                                                  Upload, firmware_version, mismatch_message)
+from swarmtouch.links.glove.transports import (GloveConnectError, GloveLinkError, GloveTransport, Received,
+                                               TransportError, TransportFailed, Wake, create_transport)
+from swarmtouch.protocol import Calibration, DefinePattern, Event, GetCalibration, GetStatus, Identity, Ping
+from swarmtouch.protocol import Play, SetCalibration, Status, Step, Stop, TestMotor
 
 log = logging.getLogger(__name__)
 
@@ -89,23 +55,10 @@ __all__ = [
     "CommandHandle",
     "CommandResult",
     "Outcome",
+    "mismatch_message",
 ]
 
 TransportFactory = Callable[..., GloveTransport]
-
-
-class GloveProtocolMismatch(GloveConnectError):
-    """The glove runs firmware built from another protocol spec; the message says ``make flash``.
-
-    Attributes
-    ----------
-    identity : Identity
-        What the glove said it is.
-    """
-
-    def __init__(self, message: str, identity: Identity) -> None:
-        super().__init__(message)
-        self.identity = identity
 
 
 class GloveQueryError(GloveLinkError):
@@ -121,60 +74,10 @@ class GloveQueryError(GloveLinkError):
         self.result = result
 
 
-class LinkState(enum.Enum):
-    """Where the link is."""
-
-    IDLE = "idle"
-    """Not connected yet."""
-    CONNECTING = "connecting"
-    UP = "up"
-    DOWN = "down"
-    """Lost; the worker is re-establishing it."""
-    CLOSED = "closed"
-
-
-def _version(identity: Identity) -> str:
-    return f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}"
-
-
-def mismatch_message(identity: Identity) -> str | None:
-    """Why a glove that sent ``identity`` cannot be used, or None when it can."""
-    if identity.schema_hash == SCHEMA_HASH and identity.protocol_version == protocol.PROTOCOL_VERSION:
-        return None
-    return (f"glove firmware {_version(identity)} speaks protocol 0x{identity.schema_hash:08X} "
-            f"(v{identity.protocol_version}), this host 0x{SCHEMA_HASH:08X} (v{protocol.PROTOCOL_VERSION}): "
-            "run `make flash` to put this host's firmware on the glove")
-
-
-@dataclass
-class _Exchange:
-    """A command or query: sent, waiting for its reply, retried."""
-
-    message: object
-    handle: CommandHandle
-    seq: int = -1
-    attempts: int = 0
-    deadline_s: float = 0.0
-    token: int | None = None  # of the last attempt
-    tokens: list[int] = dataclasses.field(default_factory=list)  # of every attempt
-
-    def expects(self, frame: Frame) -> bool:
-        reply = frame.message
-        sent = self.message
-        if isinstance(sent, Ping):
-            return isinstance(reply, Pong) and reply.nonce == sent.nonce
-        if isinstance(sent, GetStatus):
-            return isinstance(reply, Status)
-        if isinstance(sent, GetCalibration):
-            return isinstance(reply, Calibration)
-        if isinstance(sent, Identify):
-            return isinstance(reply, Identity)
-        return isinstance(reply, (protocol.Ack, Nack)) and reply.seq == self.seq and reply.msg_id == sent.MSG_ID
-
-
 @dataclass(frozen=True)
 class _Submit:
-    exchange: _Exchange
+    message: object
+    handle: CommandHandle
 
 
 @dataclass(frozen=True)
@@ -226,51 +129,35 @@ class GloveLink:
         self._on_link_restored = on_link_restored
         self._on_restarted = on_restarted
         self._on_supply_low = on_supply_low
-        self._supply = SupplyMonitor(config.supply_warning_mv)
-        self._uploads: list[CommandHandle] = []
         self._transport_factory = transport_factory
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._callbacks: queue.SimpleQueue = queue.SimpleQueue()
-        self._stats = Stats()
-        self._state = LinkState.IDLE
-        self._identity: Identity | None = None
-        self._down_reason = ""
+        self._uploads: queue.SimpleQueue = queue.SimpleQueue()  # results of the custom patterns defined at connect
+        # Nonces differ between sessions, so a Pong from an earlier one never matches.
+        self._session = GloveSession(config, nonce=random.Random().getrandbits(31))
+        self._closed = False
         self._transport: GloveTransport | None = None
-        self._transport_ok = False
         self._worker: threading.Thread | None = None
         self._callback_thread: threading.Thread | None = None
+        self._started: Output | None = None
         self._connected = threading.Event()
         self._connect_error: GloveConnectError | None = None
-        # Worker-thread state from here on.
-        self._decoder = FrameDecoder()
-        self._queue: collections.deque[_Exchange] = collections.deque()
-        self._current: _Exchange | None = None
-        self._seq = 0
-        self._nonce = random.Random().getrandbits(31)  # nonces differ between sessions
-        self._last_tx_s = 0.0
-        self._last_rx_s = 0.0
-        self._probe_sent_s = 0.0
-        self._next_reconnect_s = 0.0
-        self._delivery_failures_in_a_row = 0
-        self._last_delivery_failure = ""
-        self._connect_deadline_s = 0.0
-        self._next_supply_check_s = 0.0
 
     # ------------------------------------------------------------------ public API
 
     @property
     def state(self) -> LinkState:
         """Where the link is (read from any thread)."""
-        return self._state
+        return LinkState.CLOSED if self._closed else self._session.state
 
     @property
     def is_up(self) -> bool:
-        return self._state is LinkState.UP
+        return self.state is LinkState.UP
 
     @property
     def identity(self) -> Identity | None:
         """What the glove said it is at the last (re)connect."""
-        return self._identity
+        return self._session.identity
 
     @property
     def transport(self) -> GloveTransport | None:
@@ -296,37 +183,37 @@ class GloveLink:
         GloveConnectError
             The port cannot be opened, or the glove does not answer; says what to check.
         """
-        if self._state is not LinkState.IDLE:
-            raise GloveLinkError(f"connect() was already called (the link is {self._state.value}); make a new GloveLink")
+        if self.state is not LinkState.IDLE:
+            raise GloveLinkError(f"connect() was already called (the link is {self.state.value}); make a new GloveLink")
         timeout_s = self.config.connect_timeout_ms / 1000.0 if timeout_s is None else timeout_s
-        self._transport = self._transport_factory(self.config.transport, self._inbox.put)
-        self._transport.open()
-        self._transport_ok = True
-        self._state = LinkState.CONNECTING
-        self._connect_deadline_s = time.monotonic() + timeout_s
+        self._transport = transport = self._transport_factory(self.config.transport, self._inbox.put)
+        transport.open()
+        self._session.where, self._session.hint = transport.describe(), transport.no_answer_hint()
+        self._started = self._session.start(time.monotonic(), timeout_s)  # the worker sends it
         self._callback_thread = threading.Thread(target=self._callback_loop, name="glove-link-callbacks", daemon=True)
         self._callback_thread.start()
         self._worker = threading.Thread(target=self._run, name="glove-link", daemon=True)
         self._worker.start()
         self._connected.wait(timeout_s + 1.0)
         error = self._connect_error
-        if error is None and self._state is not LinkState.UP:
-            error = GloveConnectError(f"no answer from the glove through {self._transport.describe()}")
+        if error is None and self.state is not LinkState.UP:
+            error = GloveConnectError(f"no answer from the glove through {transport.describe()}")
         if error is not None:
             self._shutdown()
             raise error
-        assert self._identity is not None
+        identity = self._session.identity
+        assert identity is not None
         try:
             self._await_uploads()
         except GloveLinkError as exc:
             self._shutdown()
             raise GloveConnectError(f"{exc}: fix the pattern file named by `patterns` in the glove config") from None
-        if (self._identity.fw_major, self._identity.fw_minor, self._identity.fw_patch) != protocol.FIRMWARE_VERSION:
+        if (identity.fw_major, identity.fw_minor, identity.fw_patch) != protocol.FIRMWARE_VERSION:
             log.warning("glove firmware %s, this host ships %s (same protocol, so it works): `make flash` updates it",
-                        _version(self._identity), ".".join(map(str, protocol.FIRMWARE_VERSION)))
-        log.info("glove connected through %s: firmware %s, protocol 0x%08X", self._transport.describe(),
-                 _version(self._identity), self._identity.schema_hash)
-        return self._identity
+                        firmware_version(identity), ".".join(map(str, protocol.FIRMWARE_VERSION)))
+        log.info("glove connected through %s: firmware %s, protocol 0x%08X", transport.describe(),
+                 firmware_version(identity), identity.schema_hash)
+        return identity
 
     def play(self, pattern: str | int, repeat: int = 1, priority: int = 0) -> CommandHandle:
         """Play a built-in (``"EI"``) or custom (``"custom0"``, id 32+) pattern. Never blocks.
@@ -378,27 +265,27 @@ class GloveLink:
         ``nonce`` (u32) is echoed by the glove; a fresh one by default.
         """
         start = time.monotonic()
-        self._query(Ping(self._next_nonce() if nonce is None else nonce), timeout_s)
+        self._query(Ping(self._session.next_nonce() if nonce is None else nonce), timeout_s)
         return time.monotonic() - start
 
     @property
     def supply_mv(self) -> int | None:
         """The glove's supply [mV] in the last Status seen (None before any, 0 = not measured yet)."""
-        return self._supply.last_mv
+        return self._session.supply.last_mv
 
     @property
     def supply_low(self) -> bool:
         """Whether the last Status reported a supply below ``config.supply_warning_mv``."""
-        return self._supply.low
+        return self._session.supply.low
 
     def counters(self) -> LinkCounters:
         """A snapshot of the link's counters (any thread)."""
         transport = self._transport
-        return self._stats.snapshot(transport.counters() if transport is not None else {})
+        return self._session.stats.snapshot(transport.counters() if transport is not None else {})
 
     def close(self, timeout_s: float = 1.0) -> None:
         """Stop the glove's motors (if the link is up), then stop the threads and close the port."""
-        if self._state is LinkState.UP:
+        if self.state is LinkState.UP:
             result = self.stop().wait(timeout_s)
             if result is None or not result.ok:
                 log.warning("could not stop the glove's motors before closing (%s); its watchdog stops them within "
@@ -416,17 +303,17 @@ class GloveLink:
     def _command(self, message: object) -> CommandHandle:
         protocol.encode_payload(message)  # bad arguments raise here, in the caller, before anything is queued
         handle = CommandHandle(message)
-        if self._state in (LinkState.IDLE, LinkState.CLOSED):
-            handle._complete(Outcome.CLOSED, detail=f"the link is {self._state.value}: call connect() first")
+        state = self.state
+        if state in (LinkState.IDLE, LinkState.CLOSED):
+            handle._complete(Outcome.CLOSED, detail=f"the link is {state.value}: call connect() first")
             return handle
-        self._inbox.put(_Submit(_Exchange(message, handle)))
+        self._inbox.put(_Submit(message, handle))
         return handle
 
     def _query(self, message: object, timeout_s: float | None):
         handle = self._command(message)
         if timeout_s is None:
-            cfg = self.config
-            timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
+            timeout_s = self._patience_s()
         result = handle.wait(timeout_s)
         if result is None:
             raise GloveQueryError(f"{type(message).__name__}: no answer within {timeout_s:.2f} s",
@@ -435,20 +322,21 @@ class GloveLink:
             raise GloveQueryError(f"{type(message).__name__} failed: {result.detail or result.outcome.value}", result)
         return result.reply
 
-    def _await_uploads(self) -> None:
-        """Wait for the custom patterns connect() queued; raises GloveLinkError naming a refused one."""
+    def _patience_s(self) -> float:
+        """How long a caller waits for one command: every attempt, and half a second of slack."""
         cfg = self.config
-        timeout_s = cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
-        uploads, self._uploads = self._uploads, []
-        for handle, pattern in zip(uploads, cfg.custom_patterns):
-            result = handle.wait(timeout_s)
-            if result is None or not result.ok:
-                why = "no answer" if result is None else (result.detail or result.outcome.value)
-                raise GloveLinkError(f"the glove did not take custom pattern {pattern.name!r} for slot {pattern.slot}: {why}")
+        return cfg.reply_timeout_ms * (cfg.command_retries + 1) / 1000.0 + 0.5
 
-    def _next_nonce(self) -> int:
-        self._nonce = (self._nonce + 1) & 0xFFFFFFFF
-        return self._nonce
+    def _await_uploads(self) -> None:
+        """Wait for the custom patterns defined at connect; raises GloveLinkError naming a refused one."""
+        for _ in self.config.custom_patterns:
+            try:
+                pattern, result = self._uploads.get(timeout=self._patience_s())
+            except queue.Empty:
+                raise GloveLinkError("the glove did not answer the definition of its custom patterns") from None
+            if not result.ok:
+                raise GloveLinkError(f"the glove did not take custom pattern {pattern.name!r} for slot {pattern.slot}: "
+                                     f"{result.detail or result.outcome.value}")
 
     def _shutdown(self, timeout_s: float = 1.0) -> None:
         worker = self._worker
@@ -458,7 +346,7 @@ class GloveLink:
                 worker.join(timeout_s + 1.0)
         elif self._transport is not None:
             self._transport.close()
-        self._state = LinkState.CLOSED
+        self._closed = True
         callbacks = self._callback_thread
         if callbacks is not None and callbacks.is_alive():
             self._callbacks.put(None)
@@ -476,7 +364,7 @@ class GloveLink:
             try:
                 function(*args)
             except Exception:  # a user callback must never kill the link
-                self._stats.add("callback_errors")
+                self._session.stats.add("callback_errors")
                 log.exception("glove link callback %s raised", getattr(function, "__name__", function))
 
     def _notify(self, function: Callable | None, *args) -> None:
@@ -486,11 +374,12 @@ class GloveLink:
     # ------------------------------------------------------------------ worker thread
 
     def _run(self) -> None:
-        now = time.monotonic()
-        self._last_rx_s = self._last_tx_s = now
-        self._start_exchange(_Exchange(Identify(), CommandHandle(Identify())), now)
+        session = self._session
         try:
-            while self._state is not LinkState.CLOSED:
+            started, self._started = self._started, None
+            if started is not None:
+                self._perform(started)
+            while session.state is not LinkState.CLOSED:
                 now = time.monotonic()
                 try:
                     item = self._inbox.get(timeout=max(0.0, self._next_deadline_s(now) - now))
@@ -502,338 +391,104 @@ class GloveLink:
                         item = self._inbox.get_nowait()
                     except queue.Empty:
                         item = None
-                if self._state is not LinkState.CLOSED:
+                if session.state is not LinkState.CLOSED:
                     self._service(time.monotonic())
         except Exception as exc:  # a bug here must not leave the caller waiting forever
             log.exception("glove link worker failed")
             self._connect_error = self._connect_error or GloveConnectError(f"the glove link failed: {exc}")
-            self._finish_closing(f"the glove link failed: {exc}")
+            self._perform(session.close(f"the glove link failed: {exc}"))
         finally:
             self._connected.set()
 
     def _handle(self, item: object) -> None:
+        session = self._session
         if isinstance(item, Received):
-            self._on_bytes(item)
+            self._perform(session.receive(item.data, item.t_s))
         elif isinstance(item, _Submit):
-            self._on_submit(item.exchange)
+            self._perform(session.submit(item.message, item.handle, time.monotonic()))
         elif isinstance(item, TransportFailed):
-            self._on_transport_failed(item.reason)
+            self._perform(session.transport_failed(item.reason, time.monotonic()))
         elif isinstance(item, _CloseRequest):
-            self._finish_closing("the link was closed")
+            self._perform(session.close("the link was closed"))
         elif not isinstance(item, Wake):
             log.error("glove link: unexpected inbox item %r", item)
 
-    def _next_deadline_s(self, now: float) -> float:
-        cfg = self.config
-        deadlines = [now + 1.0]  # wake at least once a second, whatever happens
-        if self._current is not None:
-            deadlines.append(self._current.deadline_s)
-        if self._state is LinkState.UP:
-            if cfg.supply_warning_mv:
-                deadlines.append(self._next_supply_check_s)
-            deadlines.append(self._last_tx_s + cfg.heartbeat_period_ms / 1000.0)
-            deadlines.append(self._last_rx_s + cfg.probe_period_ms / 1000.0)
-            deadlines.append(self._last_rx_s + cfg.link_timeout_ms / 1000.0)
-        elif self._state is LinkState.DOWN:
-            deadlines.append(self._next_reconnect_s)
-        elif self._state is LinkState.CONNECTING:
-            deadlines.append(self._connect_deadline_s)
-        transport_deadline = self._transport.next_deadline_s() if self._transport is not None else None
-        if transport_deadline is not None:
-            deadlines.append(transport_deadline)
-        return min(deadlines)
-
-    def _on_submit(self, exchange: _Exchange) -> None:
-        if self._state is not LinkState.UP:
-            outcome = Outcome.CLOSED if self._state is LinkState.CLOSED else Outcome.LINK_DOWN
-            self._stats.add("drops", "link_down")
-            exchange.handle._complete(outcome, detail=f"the glove link is {self._state.value}: {self._down_reason}")
-            return
-        if self._current is None and not self._queue:
-            self._start_exchange(exchange, time.monotonic())  # at once: a command's latency is the caller's
-            return
-        if len(self._queue) >= self.config.max_queued_commands:
-            self._stats.add("drops", "queue_full")
-            exchange.handle._complete(Outcome.QUEUE_FULL, detail=f"{len(self._queue)} commands were already waiting")
-            return
-        self._queue.append(exchange)
-
     def _service(self, now: float) -> None:
-        cfg = self.config
-        if self._transport is not None and self._transport_ok:
+        """Poll the transport's delivery bookkeeping, then let the session do what is due at ``now``."""
+        transport = self._transport
+        if transport is not None and self._session.transport_ok:
             try:
-                reports = self._transport.poll(now)
+                reports = transport.poll(now)
             except TransportError as exc:
-                self._on_transport_failed(str(exc))
+                self._perform(self._session.transport_failed(str(exc), now))
                 reports = []
             for report in reports:
-                self._on_delivery(report)
-        if self._state is LinkState.CONNECTING:
-            if now >= self._connect_deadline_s:
-                radio = f" (last report: {self._last_delivery_failure})" if self._last_delivery_failure else ""
-                self._fail_connect(GloveConnectError(f"no answer from the glove through {self._transport.describe()}"
-                                                     f"{radio}: {self._transport.no_answer_hint()}"))
-                return
-            if self._current is not None and now >= self._current.deadline_s:
-                self._send_exchange(self._current, now)  # keep asking until the connect deadline
-            return
-        if self._state is LinkState.DOWN:
-            if now >= self._next_reconnect_s:
-                self._try_reconnect(now)
-            return
-        if self._state is not LinkState.UP:
-            return
-        current = self._current
-        if current is not None and now >= current.deadline_s:
-            if current.attempts <= cfg.command_retries:
-                self._stats.add("retries")
-                self._send_exchange(current, now)
-            else:
-                self._stats.add("reply_timeouts")
-                self._finish_exchange(Outcome.TIMED_OUT, detail=f"no reply after {current.attempts} attempts "
-                                      f"of {cfg.reply_timeout_ms} ms")
-        if (cfg.supply_warning_mv and self._current is None and not self._queue
-                and now >= self._next_supply_check_s):
-            self._next_supply_check_s = now + cfg.supply_check_period_ms / 1000.0
-            self._queue.append(_Exchange(GetStatus(), CommandHandle(GetStatus())))
-        if self._current is None and self._queue:
-            self._start_exchange(self._queue.popleft(), now)
-        if self._state is not LinkState.UP:
-            return
-        silent_s = now - self._last_rx_s
-        if silent_s >= cfg.link_timeout_ms / 1000.0:
-            self._lose_link(f"nothing from the glove for {silent_s * 1000:.0f} ms through {self._transport.describe()}",
-                            now)
-            return
-        if silent_s >= cfg.probe_period_ms / 1000.0 and now - self._probe_sent_s >= cfg.probe_period_ms / 1000.0:
-            self._probe_sent_s = now
-            self._send(Ping(self._next_nonce()), now)
-        if now - self._last_tx_s >= cfg.heartbeat_period_ms / 1000.0:
-            self._send(Heartbeat(), now)
+                self._perform(self._session.delivery(report, now))
+        self._perform(self._session.tick(now))
 
-    def _start_exchange(self, exchange: _Exchange, now: float) -> None:
-        self._current = exchange
-        exchange.seq = self._take_seq()
-        self._send_exchange(exchange, now)
+    def _next_deadline_s(self, now: float) -> float:
+        deadline = self._session.next_deadline_s(now)
+        transport_deadline = self._transport.next_deadline_s() if self._transport is not None else None
+        return deadline if transport_deadline is None else min(deadline, transport_deadline)
 
-    def _send_exchange(self, exchange: _Exchange, now: float) -> None:
-        exchange.attempts += 1
-        exchange.deadline_s = now + self.config.reply_timeout_ms / 1000.0
-        # The same seq on every attempt, so a late reply to an earlier attempt still matches.
-        exchange.token = self._send(exchange.message, now, exchange.seq)
-        if exchange.token is not None:
-            exchange.tokens.append(exchange.token)
-
-    def _finish_exchange(self, outcome: Outcome, **details) -> None:
-        exchange, self._current = self._current, None
-        if exchange is None:
-            return
+    def _perform(self, output: Output) -> None:
+        """Do what the session asked, in order; a failed send is reported back to it (and what that
+        changes is done after the rest of this output, so callbacks keep their order)."""
+        later: list[Output] = []
         transport = self._transport
-        if transport is not None:
-            for token in exchange.tokens:  # answered or given up: no transport retry may send it again
-                transport.cancel(token)
-        exchange.handle._complete(outcome, attempts=exchange.attempts, **details)
+        failed = False
+        for action in output.actions:
+            if isinstance(action, Send):
+                if failed or transport is None:
+                    continue
+                try:
+                    token = transport.send(action.frame)
+                except TransportError as exc:
+                    failed = True
+                    later.append(self._session.transport_failed(str(exc), action.t_s))
+                    continue
+                self._session.sent(action, token)
+            elif isinstance(action, Cancel):
+                if transport is not None:
+                    transport.cancel(action.token)
+            elif isinstance(action, CloseTransport):
+                if transport is not None:
+                    transport.close()
+            elif isinstance(action, ReopenTransport) and transport is not None:
+                try:
+                    transport.open()
+                except GloveConnectError as exc:
+                    log.debug("reopening the glove's transport: %s", exc)
+                    continue
+                later.append(self._session.transport_reopened(time.monotonic()))
+        for finished in output.finished:
+            self._complete(finished)
+        for event in output.events:
+            self._dispatch(event)
+        for more in later:
+            self._perform(more)
 
-    def _take_seq(self) -> int:
-        seq = self._seq
-        self._seq = (self._seq + 1) & 0xFF
-        return seq
+    def _complete(self, finished: Finished) -> None:
+        ticket, result = finished.ticket, finished.result
+        if isinstance(ticket, CommandHandle):
+            ticket._complete(result.outcome, reply=result.reply, nack_reason=result.nack_reason,
+                             detail=result.detail, attempts=result.attempts)
+        elif isinstance(ticket, Upload) and ticket.reason == "connect":
+            self._uploads.put((ticket.pattern, result))
 
-    def _send(self, message: object, now: float, seq: int | None = None) -> int | None:
-        transport = self._transport
-        if transport is None or not self._transport_ok:
-            return None
-        frame = protocol.encode_frame(message, self._take_seq() if seq is None else seq)
-        try:
-            token = transport.send(frame)
-        except TransportError as exc:
-            self._on_transport_failed(str(exc))
-            return None
-        self._stats.add("frames_sent", type(message).__name__)
-        self._last_tx_s = now
-        return token
-
-    def _on_bytes(self, received: Received) -> None:
-        for item in self._decoder.feed(received.data):
-            if isinstance(item, Dropped):
-                self._stats.add("drops", item.reason.name.lower())
-                if item.reason is protocol.DropReason.BAD_SCHEMA and self._state is LinkState.UP:
-                    self._lose_link(f"the glove answers with protocol 0x{item.peer_schema_hash:08X}, this host speaks "
-                                    f"0x{SCHEMA_HASH:08X}: run `make flash`", received.t_s)
-                continue
-            self._on_frame(item, received.t_s)
-
-    def _on_frame(self, frame: Frame, now: float) -> None:
-        message = frame.message
-        self._stats.add("frames_received", type(message).__name__)
-        self._last_rx_s = max(self._last_rx_s, now)
-        if isinstance(message, Identity):
-            self._on_identity(message, now)
-            return
-        if isinstance(message, Boot):
-            self._on_boot(now)
-            return
-        if isinstance(message, Status):
-            self._check_supply(message)
-        if isinstance(message, Event):
-            kind = EventKind(message.kind).name if message.kind in EventKind._value2member_map_ else str(message.kind)
-            self._stats.add("events", kind)
-            if message.kind == EventKind.WATCHDOG:
-                log.warning("the glove's watchdog stopped its motors: no frame reached it for %d ms",
-                            protocol.WATCHDOG_TIMEOUT_MS)
-            self._notify(self._on_event, message)
-            return
-        current = self._current
-        if current is None or not current.expects(frame):
-            if not isinstance(message, Pong):  # probe pongs are expected and need no match
-                self._stats.add("drops", "unmatched_reply")
-            return
-        if isinstance(message, Nack):
-            reason = NackReason(message.reason) if message.reason in NackReason._value2member_map_ else None
-            name = reason.name if reason is not None else str(message.reason)
-            self._stats.add("nacks", name)
-            self._finish_exchange(Outcome.NACKED, reply=message, nack_reason=reason,
-                                  detail=f"the glove refused it: {name}")
-            return
-        if isinstance(message, protocol.Ack):
-            self._stats.add("acks")
-        self._finish_exchange(Outcome.ACKED, reply=message)
-
-    def _on_identity(self, identity: Identity, now: float) -> None:
-        problem = mismatch_message(identity)
-        if self._state is LinkState.CONNECTING:
-            if problem is not None:
-                self._fail_connect(GloveProtocolMismatch(problem, identity))
-                return
-            self._identity = identity
-            self._finish_exchange(Outcome.ACKED, reply=identity)
-            self._state = LinkState.UP
-            self._uploads = self._define_custom_patterns()  # connect() waits for them
+    def _dispatch(self, event: object) -> None:
+        if isinstance(event, GloveEvent):
+            self._notify(self._on_event, event.event)
+        elif isinstance(event, LinkLost):
+            self._notify(self._on_link_lost, event.reason)
+        elif isinstance(event, LinkRestored):
+            self._notify(self._on_link_restored, event.identity)
+        elif isinstance(event, GloveRestarted):
+            self._notify(self._on_restarted or self._on_link_restored, event.identity)
+        elif isinstance(event, SupplyLow):
+            self._notify(self._on_supply_low, event.supply_mv)
+        elif isinstance(event, Connected):
             self._connected.set()
-            return
-        if self._state is LinkState.DOWN:
-            if problem is not None:
-                if problem != self._down_reason:
-                    log.error("the glove came back with another protocol: %s", problem)
-                self._down_reason = problem
-                return
-            self._identity = identity
-            self._state = LinkState.UP
-            self._last_rx_s = now
-            self._delivery_failures_in_a_row = 0
-            self._stats.add("reconnects")
-            log.info("glove link restored through %s", self._transport.describe())
-            self._define_custom_patterns()  # it may have restarted while away
-            self._notify(self._on_link_restored, identity)
-            return
-        if self._state is LinkState.UP:
-            if problem is not None:  # the glove answers our frames as foreign: it was reflashed
-                self._lose_link(problem, now)
-            elif self._current is not None and isinstance(self._current.message, Identify):
-                self._finish_exchange(Outcome.ACKED, reply=identity)
-            else:
-                # Unprompted: the glove's answer to a frame with a foreign schema hash (noise that
-                # passed the CRC, or another host on the radio). A restart is announced by Boot.
-                self._stats.add("identity_replies")
-                log.debug("the glove answered a foreign-schema frame with its Identity (not a restart)")
-
-    def _on_boot(self, now: float) -> None:
-        if self._state is not LinkState.UP:
-            return  # while connecting or reconnecting, the Identify exchange follows anyway
-        # The firmware announces every (re)start: its custom patterns and unsaved calibration are gone.
-        self._stats.add("glove_restarts")
-        if self.config.custom_patterns:
-            log.warning("the glove restarted (unsaved calibration is lost); defining its %d custom pattern(s) again",
-                        len(self.config.custom_patterns))
-        else:
-            log.warning("the glove restarted (custom patterns and unsaved calibration are lost)")
-        self._define_custom_patterns()
-        self._notify(self._on_restarted or self._on_link_restored, self._identity)
-
-    def _define_custom_patterns(self) -> list[CommandHandle]:
-        """Queue the config's custom patterns ahead of every waiting command; returns their handles."""
-        exchanges = [_Exchange(DefinePattern(p.slot, p.steps), CommandHandle(DefinePattern(p.slot, p.steps)))
-                     for p in self.config.custom_patterns]
-        self._queue.extendleft(reversed(exchanges))
-        self._stats.add("custom_uploads", n=len(exchanges))
-        return [e.handle for e in exchanges]
-
-    def _check_supply(self, status: Status) -> None:
-        if self._supply.update(status.supply_mv):
-            self._stats.add("supply_warnings")
-            log.warning("the glove's supply is %d mV, below supply_warning_mv = %d: charge or replace its battery "
-                        "(a brown-out restarts it)", status.supply_mv, self._supply.threshold_mv)
-            self._notify(self._on_supply_low, status.supply_mv)
-
-    def _on_delivery(self, report: DeliveryReport) -> None:
-        if report.delivered:
-            self._delivery_failures_in_a_row = 0
-            return
-        if report.superseded:  # not a radio failure; a command's own retry (reply timeout) covers it
-            self._stats.add("deliveries_unconfirmed")
-            return
-        self._stats.add("delivery_failures")
-        self._delivery_failures_in_a_row += 1
-        self._last_delivery_failure = report.detail
-        current = self._current
-        if current is not None and current.token == report.token and self._state is LinkState.UP:
-            self._finish_exchange(Outcome.DELIVERY_FAILED, detail=report.detail)
-        if self._delivery_failures_in_a_row >= self.config.delivery_failures_for_loss and self._state is LinkState.UP:
-            self._lose_link(f"{self._delivery_failures_in_a_row} transmissions in a row were not delivered "
-                            f"({report.detail}): {self._transport.no_answer_hint()}", time.monotonic())
-
-    def _on_transport_failed(self, reason: str) -> None:
-        if not self._transport_ok:
-            return
-        self._transport_ok = False
-        if self._transport is not None:
-            self._transport.close()
-        if self._state is LinkState.CONNECTING:
-            self._fail_connect(GloveConnectError(f"the glove's transport failed while connecting: {reason}"))
-        elif self._state is LinkState.UP:
-            self._lose_link(reason, time.monotonic())
-        else:
-            self._down_reason = reason
-
-    def _lose_link(self, reason: str, now: float) -> None:
-        self._state = LinkState.DOWN
-        self._down_reason = reason
-        self._stats.add("link_losses")
-        self._fail_pending(Outcome.LINK_DOWN, f"the glove link was lost: {reason}")
-        self._next_reconnect_s = now + self.config.reconnect_period_ms / 1000.0
-        log.warning("glove link lost: %s", reason)
-        self._notify(self._on_link_lost, reason)
-
-    def _try_reconnect(self, now: float) -> None:
-        self._next_reconnect_s = now + self.config.reconnect_period_ms / 1000.0
-        transport = self._transport
-        if transport is None:
-            return
-        if not self._transport_ok:
-            try:
-                transport.open()
-            except GloveConnectError as exc:
-                log.debug("reopening the glove's transport: %s", exc)
-                return
-            self._transport_ok = True
-            self._decoder = FrameDecoder()
-        self._send(Identify(), now)
-
-    def _fail_pending(self, outcome: Outcome, detail: str) -> None:
-        self._finish_exchange(outcome, detail=detail)
-        while self._queue:
-            self._stats.add("drops", "link_down")
-            self._queue.popleft().handle._complete(outcome, detail=detail)
-
-    def _fail_connect(self, error: GloveConnectError) -> None:
-        self._connect_error = error
-        self._finish_closing(str(error))
-        self._connected.set()
-
-    def _finish_closing(self, reason: str) -> None:
-        self._down_reason = reason
-        self._fail_pending(Outcome.CLOSED, reason)
-        self._state = LinkState.CLOSED
-        if self._transport is not None:
-            self._transport.close()
-        self._transport_ok = False
+        elif isinstance(event, ConnectFailed):
+            self._connect_error = event.error
+            self._connected.set()
