@@ -3,21 +3,23 @@
 A transport moves whole glove frames one way and a byte stream the other. It never calls the
 link: its reader thread posts :class:`Received` and :class:`TransportFailed` into the link's
 inbox, and the link's worker thread (the only thread that sends) calls :meth:`send`,
-:meth:`poll` and :meth:`close`. Picked by the config's ``transport`` (see :func:`create_transport`).
+:meth:`poll` and :meth:`close`. Picked by the config's ``transport`` through
+:data:`TRANSPORT_TYPES` (see :func:`create_transport`).
 """
 
 from __future__ import annotations
 
+import importlib
 import logging
 import threading
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Mapping
 
 import serial
 
-from swarmtouch.links.glove.config import SerialTransportConfig, TransportConfig, XBeeTransportConfig
+from swarmtouch.links.glove.config import SerialTransportConfig, TransportConfig
 
 log = logging.getLogger(__name__)
 
@@ -218,12 +220,25 @@ class SerialTransport(GloveTransport):
         return {"bytes_sent": self._bytes_sent}
 
 
-def create_transport(config: TransportConfig, post: Post) -> GloveTransport:
-    """The transport for ``config`` (picked by its type, as the config's ``transport`` key says)."""
-    if isinstance(config, SerialTransportConfig):
-        return SerialTransport(config, post)
-    if isinstance(config, XBeeTransportConfig):
-        from swarmtouch.links.glove.xbee import XBeeTransport  # digi-xbee is imported only when used
+# ---------------------------------------------------------------------- registry
+# By config kind (the config's ``transport`` key). Modules are imported only when a transport of
+# that kind is created, so digi-xbee is needed only by those who use it, and this base module
+# never imports its subclasses (no import cycle).
+TRANSPORT_TYPES: Mapping[str, str] = {
+    "serial": "swarmtouch.links.glove.transports:SerialTransport",
+    "xbee": "swarmtouch.links.glove.xbee:XBeeTransport",
+}
 
-        return XBeeTransport(config, post)
-    raise TypeError(f"no glove transport for {type(config).__name__}")
+
+def transport_class(kind: str) -> type[GloveTransport]:
+    """The transport class registered as ``kind`` (``"serial"``, ``"xbee"``)."""
+    target = TRANSPORT_TYPES.get(kind)
+    if target is None:
+        raise TypeError(f"no glove transport of kind {kind!r}; registered: {', '.join(sorted(TRANSPORT_TYPES))}")
+    module_name, class_name = target.split(":")
+    return getattr(importlib.import_module(module_name), class_name)
+
+
+def create_transport(config: TransportConfig, post: Post) -> GloveTransport:
+    """The transport for ``config``, picked by its ``kind`` (as the config's ``transport`` key says)."""
+    return transport_class(config.kind)(config, post)
