@@ -308,7 +308,8 @@ def _convert(value: Any, hint: Any, path: str) -> Any:
     return value
 
 
-def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.Iterable[str] = ()) -> T:
+def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.Iterable[str] = (),
+                 given: Mapping[str, Any] | None = None) -> T:
     """Build the frozen parameter dataclass ``cls`` from a config mapping.
 
     Keys missing from ``mapping`` keep their defaults (a field without a default is required);
@@ -325,6 +326,9 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.I
         Dotted location of ``mapping`` in the config, used in error messages.
     ignore : iterable of str
         Keys the caller consumes itself (such as a source's ``type``), not fields of ``cls``.
+    given : Mapping, optional
+        Fields the caller built itself from other keys (the glove's transport from its flat
+        table); they are not keys of ``mapping``.
 
     Returns
     -------
@@ -333,7 +337,8 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.I
     """
     mapping = require_mapping(mapping, path)
     ignore = tuple(ignore)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    given = dict(given or {})
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init and f.name not in given}
     reject_unknown_keys(mapping, [*fields, *ignore], path)
     for name, f in fields.items():
         if name not in mapping and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
@@ -347,7 +352,7 @@ def from_mapping(cls: type[T], mapping: Any, path: str = "", *, ignore: typing.I
         if problem:
             raise ConfigError(problem)
     try:
-        return cls(**kwargs)
+        return cls(**kwargs, **given)
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:

@@ -131,7 +131,7 @@ def test_config_file_with_a_typo_names_the_key(tmp_path, capsys):
     path = tmp_path / "swarmtouch.toml"
     path.write_text('[glove]\ntransport = "serial"\nport = "/dev/ttyACM0"\nbaudrate = 57600\n')
     assert swarmtouch("glove", "status", "--config", str(path)) == 2
-    assert "glove.baudrate: unknown setting; did you mean 'baud'?" in capsys.readouterr().err
+    assert "glove.baudrate: unknown key; did you mean 'baud'?" in capsys.readouterr().err
 
 
 def test_pattern_file_error_is_reported_before_connecting(tmp_path, capsys):

@@ -125,7 +125,7 @@ def test_commands_before_connect_fail_at_once_with_a_hint(stepped_glove):
 
 def test_play_returns_immediately_while_the_glove_does_not_answer(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)
-    link = make_link(serial_settings(proxy.port, reply_timeout_ms=2000))
+    link = make_link(serial_settings(proxy.port, reply_timeout_ms=1900, command_retries=0))
     proxy.cut()
     handles = []
     worst_s = 0.0
@@ -139,7 +139,8 @@ def test_play_returns_immediately_while_the_glove_does_not_answer(stepped_glove,
 
 def test_commands_beyond_the_queue_limit_fail_at_once(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)
-    link = make_link(serial_settings(proxy.port, reply_timeout_ms=2000, max_queued_commands=4))
+    link = make_link(serial_settings(proxy.port, reply_timeout_ms=1900, command_retries=0,
+                                             max_queued_commands=4))
     proxy.cut()
     handles = [link.play("EI") for _ in range(8)]  # one in flight, four queued, three refused
     wait_until(lambda: sum(h.done() for h in handles) == 3, what="three refusals")

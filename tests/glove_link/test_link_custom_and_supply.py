@@ -9,7 +9,8 @@ import time
 import pytest
 
 from swarmtouch import cli
-from swarmtouch.links.glove.config import GloveConfigError, parse_glove_config
+from swarmtouch.links.glove.config import parse_glove_config
+from swarmtouch.paramsets import ConfigError
 from swarmtouch.links.glove.patterns import load_custom_patterns
 
 from glove_helpers import expected_timeline, run_fed, serial_settings, timeline, wait_until
@@ -71,15 +72,19 @@ def test_custom_patterns_are_defined_again_after_the_link_came_back(stepped_glov
 def test_a_pattern_file_the_glove_cannot_take_is_refused_before_connecting(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text('[[patterns]]\nslot = 9\nsteps = [{ fingers = [1], level = "low" }]\n')
-    with pytest.raises(GloveConfigError, match=r"glove\.patterns: .*bad\.toml.*slot"):
+    with pytest.raises(ConfigError, match=r"glove\.patterns: .*bad\.toml.*slot"):
         parse_glove_config(serial_settings("/dev/null", patterns=str(path)))
-    with pytest.raises(GloveConfigError, match=r"glove\.patterns: cannot read"):
+    with pytest.raises(ConfigError, match=r"glove\.patterns: cannot read"):
         parse_glove_config(serial_settings("/dev/null", patterns=str(tmp_path / "missing.toml")))
 
 
-@pytest.mark.parametrize("value", [-1, 1000, 6000, True, 4500.0, "4500"])
-def test_supply_warning_outside_what_an_uno_runs_on_is_refused(value):
-    with pytest.raises(GloveConfigError, match=r"glove\.supply_warning_mv = .*1800\.\.5500"):
+@pytest.mark.parametrize("value, message", [
+    (-1, "must be 0 \\(no warning\\) or 1800..5500, got -1"), (1000, ".*or 1800..5500, got 1000"),
+    (6000, ".*or 1800..5500, got 6000"), (True, "must be a whole number, got True"),
+    (4500.0, "must be a whole number, got 4500.0"), ("4500", "must be a whole number, got '4500'"),
+])
+def test_supply_warning_outside_what_an_uno_runs_on_is_refused(value, message):
+    with pytest.raises(ConfigError, match=rf"^glove\.supply_warning_mv: {message}"):
         parse_glove_config(serial_settings("/dev/null", supply_warning_mv=value))
 
 

@@ -20,7 +20,7 @@ from swarmtouch.controller.formation_controller import ControllerParams
 from swarmtouch.controller.hand_velocity import HandVelocityParams
 from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
-from swarmtouch.links.glove.config import GloveConfigError, GloveLinkConfig, SerialTransportConfig
+from swarmtouch.links.glove.config import GloveLinkConfig, SerialTransportConfig
 from swarmtouch.mocap.motioncapture_source import MotionCaptureConfig
 from swarmtouch.mocap.natnet_source import NatNetConfig
 from swarmtouch.mocap.replay_source import ReplayConfig, SyntheticConfig
@@ -176,8 +176,8 @@ def test_parameter_sets_built_in_code_obey_the_same_ranges(build, message):
         build()
 
 
-def test_glove_range_errors_are_glove_config_errors():
-    with pytest.raises(GloveConfigError):
+def test_glove_range_errors_are_value_errors_like_every_parameter_set():
+    with pytest.raises(ValueError, match=r"^max_queued_commands: must be >= 1"):
         GloveLinkConfig(SerialTransportConfig("/dev/null"), max_queued_commands=0)
 
 

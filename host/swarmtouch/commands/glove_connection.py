@@ -14,7 +14,8 @@ from typing import Callable
 
 from swarmtouch import protocol
 from swarmtouch.links.glove.link import GloveConnectError, GloveLink
-from swarmtouch.links.glove.config import GloveConfigError, GloveLinkConfig, parse_glove_config
+from swarmtouch.links.glove.config import GloveLinkConfig, parse_glove_config
+from swarmtouch.paramsets import ConfigError
 
 
 class CommandError(Exception):
@@ -64,7 +65,7 @@ def link_config(args: argparse.Namespace) -> GloveLinkConfig:
         raise CommandError("--xbee needs --remote: the glove XBee's 64-bit address (SH+SL, on its label)", 2)
     try:
         return parse_glove_config(table)
-    except GloveConfigError as exc:
+    except ConfigError as exc:
         raise CommandError(str(exc), 2) from None
 
 

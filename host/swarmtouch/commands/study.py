@@ -16,8 +16,9 @@ from pathlib import Path
 from swarmtouch.commands.glove_connection import CommandError, add_connection_options, link_config
 from swarmtouch.figures import add_figure_options
 from swarmtouch.links.glove.link import GloveConnectError
-from swarmtouch.links.glove.config import GloveConfigError, parse_glove_config
+from swarmtouch.links.glove.config import parse_glove_config
 from swarmtouch.links.glove.patterns import PatternFileError, load_custom_patterns
+from swarmtouch.paramsets import ConfigError
 
 GROUP = "study"
 
@@ -181,7 +182,7 @@ def _glove_config(args: argparse.Namespace, sim_settings: dict | None):
         return link_config(args)
     try:
         return parse_glove_config(sim_settings)
-    except GloveConfigError as exc:
+    except ConfigError as exc:
         raise CommandError(str(exc)) from None
 
 

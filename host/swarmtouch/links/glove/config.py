@@ -13,20 +13,23 @@ The runtime config embeds one ``[glove]`` table::
 
     config = parse_glove_config(table)
 
-Every problem is reported before anything is opened, as a :class:`GloveConfigError` naming
-the key and the fix. Unknown keys are errors: a typo must not silently fall back to a default.
+Built on the one config engine (:func:`swarmtouch.paramsets.from_mapping`): every problem is
+reported before anything is opened, as a :class:`~swarmtouch.paramsets.ConfigError` in its one
+format (``glove.reply_timeout_ms: must be ..., got ... (the fix)``). Unknown keys are errors
+(with the closest valid key): a typo must not silently fall back to a default. The table is flat;
+its ``transport`` picks which transport dataclass its transport keys build.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping, Union
 
 from swarmtouch.links.glove.patterns import CustomPattern, PatternFileError, load_custom_patterns
-from swarmtouch.paramsets import check_ranges, ranged
-from swarmtouch.protocol import HEARTBEAT_PERIOD_MS, UART_BAUD, WATCHDOG_TIMEOUT_MS
+from swarmtouch.paramsets import (ConfigError, check_ranges, from_mapping, key_path, ranged, reject_unknown_keys,
+                                  require_mapping)
+from swarmtouch.protocol import HEARTBEAT_PERIOD_MS, RETRY_WINDOW_MS, UART_BAUD, WATCHDOG_TIMEOUT_MS
 
 MAX_BAUD = 4_000_000
 """Fastest serial line accepted [bit/s] (an FTDI cable does 3 Mbit/s; the glove runs 57600)."""
@@ -35,45 +38,31 @@ MAX_BAUD = 4_000_000
 SUPPLY_WARNING_RANGE_MV = (1800, 5500)
 
 
-class GloveConfigError(ValueError):
-    """A glove link setting is missing, unknown or invalid; the message names the key and the fix."""
-
-
 def _require(condition: bool, message: str) -> None:
+    """Field checks raise ValueError (``key: must be ..., got ...``); from_mapping prefixes the table."""
     if not condition:
-        raise GloveConfigError(message)
+        raise ValueError(message)
 
 
-def _positive_int(value: Any, key: str) -> None:
-    _require(isinstance(value, int) and not isinstance(value, bool) and value > 0,
-             f"{key} = {value!r}: expected a positive integer")
-
-
-def _count(value: Any, key: str, most: int) -> None:
-    _require(isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= most,
-             f"{key} = {value!r}: expected 0..{most}")
-
-
-def parse_xbee_address(text: str, key: str = "remote") -> int:
+def parse_xbee_address(text: Any, key: str = "remote") -> int:
     """Parse a 64-bit XBee address written as 16 hex digits (``0013A20040A1B2C3``).
 
     Spaces, colons and a ``0x`` prefix are accepted, as XCTU and labels print them.
 
     Raises
     ------
-    GloveConfigError
+    ConfigError
         If it is not 16 hex digits, naming ``key``.
     """
-    if not isinstance(text, str):
-        raise GloveConfigError(f"{key} = {text!r}: expected the 64-bit address as a string of 16 hex digits")
-    digits = text.strip().removeprefix("0x").removeprefix("0X").replace(" ", "").replace(":", "")
+    digits = text.strip().removeprefix("0x").removeprefix("0X").replace(" ", "").replace(":", "") \
+        if isinstance(text, str) else ""
     try:
         value = int(digits, 16)
     except ValueError:
         value = -1
-    _require(len(digits) == 16 and value >= 0,
-             f"{key} = {text!r}: expected 16 hex digits, the glove XBee's SH then SL "
-             "(printed on its label, e.g. \"0013A20040A1B2C3\")")
+    if len(digits) != 16 or value < 0:
+        raise ConfigError(f"{key}: must be 16 hex digits as a string, the glove XBee's SH then SL, got {text!r} "
+                          "(printed on its label, e.g. remote = \"0013A20040A1B2C3\")")
     return value
 
 
@@ -96,9 +85,8 @@ class SerialTransportConfig:
 
     def __post_init__(self) -> None:
         _require(isinstance(self.port, str) and self.port.strip() != "",
-                 f"port = {self.port!r}: name the serial port, e.g. port = \"/dev/ttyACM0\"")
-        _positive_int(self.baud, "baud")
-        check_ranges(self, GloveConfigError)
+                 f"port: must name the serial port, got {self.port!r} (e.g. port = \"/dev/ttyACM0\")")
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -132,28 +120,20 @@ class XBeeTransportConfig:
     remote: int
     baud: int = ranged(UART_BAUD, ge=1, le=MAX_BAUD)
     api_mode: int = 2
-    max_payload_bytes: int = 84
+    max_payload_bytes: int = ranged(84, ge=1, le=255, note="an XBee payload is at most 255 bytes")
     status_timeout_ms: int = ranged(500, ge=1, le=60000)
-    delivery_retries: int = 2
-    max_in_flight: int = 32
+    delivery_retries: int = ranged(2, ge=0, le=10)
+    max_in_flight: int = ranged(32, ge=1, le=128, note="frame ids are 1..255 and must not repeat in flight")
 
     def __post_init__(self) -> None:
         _require(isinstance(self.port, str) and self.port.strip() != "",
-                 f"port = {self.port!r}: name the serial port of the host XBee, e.g. port = \"/dev/ttyUSB0\"")
-        _require(isinstance(self.remote, int) and 0 <= self.remote < 1 << 64,
-                 f"remote = {self.remote!r}: expected the glove XBee's 64-bit address")
-        _positive_int(self.baud, "baud")
+                 f"port: must name the serial port of the host XBee, got {self.port!r} (e.g. port = \"/dev/ttyUSB0\")")
+        _require(isinstance(self.remote, int) and not isinstance(self.remote, bool) and 0 <= self.remote < 1 << 64,
+                 f"remote: must be the glove XBee's 64-bit address, got {self.remote!r}")
         _require(self.api_mode in (1, 2) and not isinstance(self.api_mode, bool),
-                 f"api_mode = {self.api_mode!r}: expected 1 or 2 (the host XBee's AP setting; "
+                 f"api_mode: must be 1 or 2, got {self.api_mode!r} (the host XBee's AP setting; "
                  "AP=0 is transparent mode: use transport = \"serial\" for that)")
-        _positive_int(self.max_payload_bytes, "max_payload_bytes")
-        _require(self.max_payload_bytes <= 255, f"max_payload_bytes = {self.max_payload_bytes}: an XBee payload is at most 255 bytes")
-        _positive_int(self.status_timeout_ms, "status_timeout_ms")
-        _count(self.delivery_retries, "delivery_retries", 10)
-        _positive_int(self.max_in_flight, "max_in_flight")
-        _require(self.max_in_flight <= 128,
-                 f"max_in_flight = {self.max_in_flight}: at most 128 (frame ids are 1..255 and must not repeat in flight)")
-        check_ranges(self, GloveConfigError)
+        check_ranges(self)
 
 
 TransportConfig = Union[SerialTransportConfig, XBeeTransportConfig]
@@ -200,11 +180,13 @@ class GloveLinkConfig:
     """
 
     transport: TransportConfig
-    heartbeat_period_ms: int = HEARTBEAT_PERIOD_MS
+    heartbeat_period_ms: int = ranged(HEARTBEAT_PERIOD_MS, ge=1, le=WATCHDOG_TIMEOUT_MS // 2,
+                                      note=f"the glove stops its motors after {WATCHDOG_TIMEOUT_MS} ms without a "
+                                           "frame, so one lost heartbeat must not trip it")
     probe_period_ms: int = ranged(500, ge=1, le=60_000)
     link_timeout_ms: int = ranged(1500, ge=1, le=600_000)
     reply_timeout_ms: int = ranged(300, ge=1, le=60_000)
-    command_retries: int = 2
+    command_retries: int = ranged(2, ge=0, le=10)
     reconnect_period_ms: int = ranged(500, ge=1, le=60_000)
     connect_timeout_ms: int = ranged(3000, ge=1, le=600_000)
     delivery_failures_for_loss: int = ranged(3, ge=1, le=100)
@@ -215,28 +197,26 @@ class GloveLinkConfig:
 
     def __post_init__(self) -> None:
         _require(isinstance(self.transport, (SerialTransportConfig, XBeeTransportConfig)),
-                 f"transport = {self.transport!r}: expected a SerialTransportConfig or XBeeTransportConfig")
-        for name in ("heartbeat_period_ms", "probe_period_ms", "link_timeout_ms", "reply_timeout_ms",
-                     "reconnect_period_ms", "connect_timeout_ms", "delivery_failures_for_loss", "max_queued_commands",
-                     "supply_check_period_ms"):
-            _positive_int(getattr(self, name), name)
+                 f"transport: must be a SerialTransportConfig or XBeeTransportConfig, got {self.transport!r}")
+        check_ranges(self)
         low_mv, high_mv = SUPPLY_WARNING_RANGE_MV
         _require(isinstance(self.supply_warning_mv, int) and not isinstance(self.supply_warning_mv, bool)
                  and (self.supply_warning_mv == 0 or low_mv <= self.supply_warning_mv <= high_mv),
-                 f"supply_warning_mv = {self.supply_warning_mv!r}: expected 0 (no warning) or {low_mv}..{high_mv} "
-                 "millivolts (the glove's UNO runs from 1.8 to 5.5 V; e.g. 4500 for a 5 V supply)")
+                 f"supply_warning_mv: must be 0 (no warning) or {low_mv}..{high_mv}, got {self.supply_warning_mv!r} "
+                 "(millivolts: the glove's UNO runs from 1.8 to 5.5 V; e.g. 4500 for a 5 V supply)")
         _require(isinstance(self.custom_patterns, tuple) and all(isinstance(p, CustomPattern) for p in self.custom_patterns)
                  and len({p.slot for p in self.custom_patterns}) == len(self.custom_patterns),
-                 "patterns: expected custom patterns with one slot each")
-        _count(self.command_retries, "command_retries", 10)
-        check_ranges(self, GloveConfigError)
-        limit_ms = WATCHDOG_TIMEOUT_MS // 2
-        _require(self.heartbeat_period_ms <= limit_ms,
-                 f"heartbeat_period_ms = {self.heartbeat_period_ms}: the glove stops its motors after "
-                 f"{WATCHDOG_TIMEOUT_MS} ms without a frame, so one lost heartbeat must not trip it: use at most {limit_ms}")
+                 "patterns: must be custom patterns with one slot each")
         _require(self.link_timeout_ms > self.probe_period_ms,
-                 f"link_timeout_ms = {self.link_timeout_ms} must exceed probe_period_ms = {self.probe_period_ms}, "
-                 "or the link is declared lost before it was probed")
+                 f"link_timeout_ms: must exceed probe_period_ms = {self.probe_period_ms}, got {self.link_timeout_ms} "
+                 "(or the link is declared lost before it was probed)")
+        attempts_ms = self.reply_timeout_ms * (self.command_retries + 1)
+        # The glove answers a retry without executing it again only inside its retry window
+        # (protocol/swarmtouch.toml): a retry after it would play a command twice.
+        _require(attempts_ms < RETRY_WINDOW_MS,
+                 f"reply_timeout_ms: reply_timeout_ms * (command_retries + 1) must be below the glove's retry window "
+                 f"of {RETRY_WINDOW_MS} ms (retry_window_ms in protocol/swarmtouch.toml), got {self.reply_timeout_ms} * "
+                 f"{self.command_retries + 1} = {attempts_ms}; lower reply_timeout_ms or command_retries")
 
     @property
     def port(self) -> str:
@@ -264,53 +244,40 @@ def parse_glove_config(table: Mapping[str, Any], *, section: str = "glove") -> G
 
     Raises
     ------
-    GloveConfigError
+    ConfigError
         Naming the key and the fix: unknown key (with the closest valid one), a key of the other
         transport, a missing required key, a wrong type or a value out of range.
     """
-    if not isinstance(table, Mapping):
-        raise GloveConfigError(f"[{section}] must be a table of settings, got {table!r}")
+    table = require_mapping(table, section)
     kind = table.get("transport", "serial")
-    if kind not in TRANSPORTS:
-        raise GloveConfigError(f"{section}.transport = {kind!r}: expected one of {', '.join(map(repr, TRANSPORTS))}")
+    if not isinstance(kind, str) or kind not in TRANSPORTS:
+        raise ConfigError(f"{key_path(section, 'transport')}: must be one of {', '.join(map(repr, TRANSPORTS))}, "
+                          f"got {kind!r}")
     transport_cls = TRANSPORTS[kind]
-    transport_keys = [f.name for f in dataclasses.fields(transport_cls)]
-    other_keys = {f.name for c in TRANSPORTS.values() if c is not transport_cls for f in dataclasses.fields(c)}
-    valid = sorted({"transport", _PATTERNS_KEY, *transport_keys, *_LINK_KEYS})
-    transport_args: dict[str, Any] = {}
-    link_args: dict[str, Any] = {}
-    for key, value in table.items():
-        if key == "transport":
-            continue
-        if key == _PATTERNS_KEY:
-            link_args["custom_patterns"] = _load_patterns(value, f"{section}.{key}")
-        elif key in transport_keys:
-            transport_args[key] = value
-        elif key in _LINK_KEYS:
-            link_args[key] = value
-        elif key in other_keys:
-            raise GloveConfigError(f"{section}.{key} is a setting of another transport, not of transport = {kind!r}: "
-                                   f"remove it, or set transport to the one you mean")
-        else:
-            close = difflib.get_close_matches(str(key), valid, n=1)
-            hint = f"did you mean {close[0]!r}? " if close else ""
-            raise GloveConfigError(f"{section}.{key}: unknown setting; {hint}valid settings here are: {', '.join(valid)}")
-    for f in dataclasses.fields(transport_cls):
-        if f.default is dataclasses.MISSING and f.name not in transport_args:
-            raise GloveConfigError(f"{section}.{f.name} is required for transport = {kind!r}: add `{f.name} = ...`")
-    if "remote" in transport_args:
-        transport_args["remote"] = parse_xbee_address(transport_args["remote"], f"{section}.remote")
-    try:
-        return GloveLinkConfig(transport=transport_cls(**transport_args), **link_args)
-    except GloveConfigError as exc:
-        raise GloveConfigError(f"{section}.{exc}") from None
+    transport_keys = {f.name for f in dataclasses.fields(transport_cls)}
+    for key in table:
+        owner = next((k for k, c in TRANSPORTS.items() if k != kind and key in {f.name for f in dataclasses.fields(c)}
+                      and key not in transport_keys), None)
+        if owner is not None:
+            raise ConfigError(f"{key_path(section, key)}: a setting of transport = {owner!r}, not of transport = "
+                              f"{kind!r}; remove it, or set transport = {owner!r}")
+    reject_unknown_keys(table, ["transport", *sorted(transport_keys), *_LINK_KEYS, _PATTERNS_KEY], section)
+    transport_table = {k: v for k, v in table.items() if k in transport_keys}
+    if "remote" in transport_table:
+        transport_table["remote"] = parse_xbee_address(transport_table["remote"], key_path(section, "remote"))
+    transport = from_mapping(transport_cls, transport_table, section)
+    given: dict[str, Any] = {"transport": transport}
+    if _PATTERNS_KEY in table:
+        given["custom_patterns"] = _load_patterns(table[_PATTERNS_KEY], key_path(section, _PATTERNS_KEY))
+    link_table = {k: v for k, v in table.items() if k in _LINK_KEYS}
+    return from_mapping(GloveLinkConfig, link_table, section, given=given)
 
 
 def _load_patterns(value: Any, key: str) -> tuple[CustomPattern, ...]:
     if not isinstance(value, str) or not value.strip():
-        raise GloveConfigError(f"{key} = {value!r}: name a custom pattern TOML file, e.g. {key.split('.')[-1]} = "
-                               "\"patterns.toml\" (see `swarmtouch glove define --help` for its format)")
+        raise ConfigError(f"{key}: must name a custom pattern TOML file, got {value!r} (e.g. patterns = "
+                          "\"patterns.toml\"; see `swarmtouch glove define --help` for its format)")
     try:
         return tuple(load_custom_patterns(value))
     except PatternFileError as exc:
-        raise GloveConfigError(f"{key}: {exc}") from None
+        raise ConfigError(f"{key}: {exc}") from None
