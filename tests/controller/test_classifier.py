@@ -121,7 +121,7 @@ def test_a_holding_state_is_refreshed_periodically_and_only_then():
 
 
 def test_patterns_can_be_remapped_including_regular_states():
-    params = ClassifierParams.from_mapping({"patterns": {"regular_constant": "custom:2", "extended_increasing": "none"}})
+    params = ClassifierParams.from_mapping({"patterns": {"regular_constant": "custom2", "extended_increasing": "none"}})
     states = run_profile([0, 1, 2.5], [0, 0, 30], params)
     sent = [s.pattern for s in states if s.pattern is not None]
     assert sent[0] == 34, "regular and constant at start: custom slot 2"

@@ -218,7 +218,7 @@ def test_obstacles_from_a_config_reach_the_controller():
     controller = FormationController.from_config({
         "formation": {"builtin": "triangle"},
         "controller": {"obstacles": {"margin_m": 0.15}, "classifier": {"operator_facing_deg": 90.0,
-                                                                        "patterns": {"contracted_left": "custom:1"}}},
+                                                                        "patterns": {"contracted_left": "custom1"}}},
         "obstacles": [{"name": "pillar", "center_m": [1.0, 2.0], "radius_m": 0.3, "height_m": 2.0},
                       {"name": "box", "body": "obstacle3", "radius_m": 0.27}],
     })

@@ -70,14 +70,16 @@ def test_bad_controller_config_names_the_key_and_the_fix(mapping, message):
 
 
 def test_pattern_names_map_to_protocol_ids():
-    patterns = PatternMap.from_mapping({"regular_constant": "custom:1", "extended_increasing": "EC"})
+    patterns = PatternMap.from_mapping({"regular_constant": "custom1", "extended_increasing": "EC"})
     from swarmtouch.controller.classifier import Shape, Trend
     assert patterns.pattern(Shape.REGULAR, Trend.CONSTANT) == CUSTOM_PATTERN_BASE + 1
     assert patterns.pattern(Shape.EXTENDED, Trend.INCREASING) == PatternId.EC
     assert patterns.pattern(Shape.CONTRACTED, Trend.DECREASING) == PatternId.CD
     assert patterns.pattern(Shape.REGULAR, Trend.INCREASING) == PatternId.NONE
-    with pytest.raises(ValueError, match="custom:0"):
-        PatternMap(regular_constant="custom:99")
+    with pytest.raises(ValueError, match="regular_constant: custom slot 99: expected 0..3"):
+        PatternMap(regular_constant="custom99")
+    with pytest.raises(ValueError, match="regular_constant: pattern 'custom:1': write 'custom1'"):
+        PatternMap(regular_constant="custom:1")  # the old config spelling, refused with the one spelling
 
 
 def test_a_whole_config_file_builds_a_controller(tmp_path):

@@ -18,10 +18,39 @@ def test_names_and_ids_resolve_both_ways():
     assert pattern_id("ei") == pattern_id("EI") == pattern_id(protocol.PatternId.EI) == pattern_id("5") == 5
     assert pattern_id("custom2") == protocol.CUSTOM_PATTERN_BASE + 2
     assert [pattern_name(i) for i in (0, 1, 34, 255, 99)] == ["none", "CD", "custom2", "test-motor", "#99"]
-    with pytest.raises(ValueError, match="unknown pattern 'EX': use one of CD, CI, CC, ED, EI, EC"):
+    with pytest.raises(ValueError, match="unknown pattern 'EX'; use one of CD, CI, CC, ED, EI, EC"):
         pattern_id("EX")
     with pytest.raises(ValueError, match="custom slot 7"):
         pattern_id("custom7")
+
+
+def test_every_name_the_logs_print_parses_back_to_its_id():
+    """One spelling: what pattern_name writes (logs, status, the CLI) is what configs and play() read."""
+    ids = [0, *(p.id for p in protocol.BUILTIN_PATTERNS.values()),
+           *range(protocol.CUSTOM_PATTERN_BASE, protocol.CUSTOM_PATTERN_BASE + protocol.MAX_CUSTOM_PATTERNS)]
+    assert [pattern_id(pattern_name(i)) for i in ids] == ids
+
+
+@pytest.mark.parametrize("name, message", [
+    ("custom:1", "pattern 'custom:1': write 'custom1' (one spelling in configs, logs and on the command line"),
+    ("custom9", "custom slot 9: expected 0..3"),
+    ("EX", "unknown pattern 'EX'; use one of CD, CI, CC, ED, EI, EC, CL, CR, EL, ER, none, custom0..custom3"),
+    ("XX", "unknown pattern 'XX'"),
+    ("custom", "unknown pattern 'custom'"),
+    ("256", "expected a pattern name or an id 0..255"),
+])
+def test_bad_pattern_names_say_what_to_write(name, message):
+    with pytest.raises(ValueError) as caught:
+        pattern_id(name)
+    assert message in str(caught.value)
+
+
+def test_the_classifier_config_uses_the_same_parser():
+    from swarmtouch.controller.classifier import PatternMap, Shape, Trend
+
+    patterns = PatternMap.from_mapping({"regular_constant": "custom3", "extended_constant": "none"})
+    assert patterns.pattern(Shape.REGULAR, Trend.CONSTANT) == pattern_id("custom3")
+    assert patterns.pattern(Shape.EXTENDED, Trend.CONSTANT) == pattern_id("none") == protocol.PatternId.NONE
 
 
 def test_fingers_and_level_take_the_levels_pulse_and_the_spec_gap_by_default():

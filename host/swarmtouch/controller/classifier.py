@@ -41,8 +41,9 @@ import numpy as np
 from swarmtouch.controller.formation import Formation
 from swarmtouch.controller.kinematic_filter import ConstantVelocityFilter
 from swarmtouch.linear_map import differences, row_norms_sq
+from swarmtouch.links.glove.patterns import pattern_id
 from swarmtouch.paramsets import ConfigError, ParamSet, check_choice, check_ranges, ranged
-from swarmtouch.protocol import BUILTIN_PATTERNS, CUSTOM_PATTERN_BASE, MAX_CUSTOM_PATTERNS, PatternId
+from swarmtouch.protocol import BUILTIN_PATTERNS, PatternId
 
 
 class Shape(enum.StrEnum):
@@ -74,23 +75,14 @@ SPAN_AXES = ("distance", "x", "y", "z")
 
 
 def parse_pattern(name: str) -> int:
-    """Pattern id for a config name: a built-in (``"CD"`` .. ``"EC"``), ``"none"``, or ``"custom:N"``.
+    """Pattern id for a config name (the one parser: :func:`swarmtouch.links.glove.patterns.pattern_id`).
 
     Raises
     ------
     ValueError
         For any other name; the message lists the valid ones.
     """
-    if name == "none":
-        return PatternId.NONE
-    if name in BUILTIN_PATTERNS:
-        return PatternId(BUILTIN_PATTERNS[name].id)
-    if name.startswith("custom:"):
-        slot = name.removeprefix("custom:")
-        if slot.isdigit() and int(slot) < MAX_CUSTOM_PATTERNS:
-            return CUSTOM_PATTERN_BASE + int(slot)
-    raise ValueError(f"unknown pattern {name!r}; use one of {', '.join(BUILTIN_PATTERNS)}, 'none', or "
-                     f"'custom:0' .. 'custom:{MAX_CUSTOM_PATTERNS - 1}' for an uploaded pattern")
+    return pattern_id(name)
 
 
 def _default_pattern(shape: Shape, trend: Trend | None = None, side: Side = Side.NONE) -> str:
@@ -103,7 +95,7 @@ def _default_pattern(shape: Shape, trend: Trend | None = None, side: Side = Side
 @dataclass(frozen=True)
 class PatternMap(ParamSet):
     """Glove pattern per (shape, trend), and per (shape, side) when the obstacles push the
-    formation sideways: a built-in name, ``"none"`` or ``"custom:N"``.
+    formation sideways: a built-in name, ``"none"`` or ``"custom0"`` .. ``"custom3"``.
 
     The defaults come from the protocol spec's built-in patterns (``state``/``trend``/``side`` of
     each); a regular formation has no pattern. A side pattern set to ``"none"`` leaves the trend's.

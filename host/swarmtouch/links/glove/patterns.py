@@ -50,31 +50,42 @@ def custom_pattern_id(slot: int) -> int:
 
 
 def pattern_id(pattern: str | int) -> int:
-    """Resolve a pattern given by name (``"EI"``, ``"custom0"``) or id (``PatternId.EI``, ``5``).
+    """The one parser of pattern names, for configs, the command line and the link.
+
+    A pattern is written as :func:`pattern_name` prints it in logs: a built-in name (``"EI"``;
+    any case), ``"custom0"`` .. ``"custom3"`` for a custom slot, ``"none"``, or an id
+    (``PatternId.EI``, ``5``, ``"5"``). The old config spelling ``"custom:N"`` is refused with the
+    spelling to write instead.
 
     Raises
     ------
     ValueError
-        For a name that is neither built-in nor a custom slot, or an id outside 0..255.
+        Naming the valid names; for ``"custom:N"``, saying to write ``"customN"``.
     """
     if isinstance(pattern, str):
         name = pattern.strip().upper()
+        if name == "NONE":
+            return PatternId.NONE
         if name in BUILTIN_PATTERNS:
-            return BUILTIN_PATTERNS[name].id
-        if name.startswith("CUSTOM") and name[6:].isdigit():
-            return custom_pattern_id(int(name[6:]))
-        if name.isdigit():
-            pattern = int(name)
-        else:
-            raise ValueError(f"unknown pattern {pattern!r}: use one of {', '.join(BUILTIN_PATTERNS)}, "
+            return PatternId(BUILTIN_PATTERNS[name].id)
+        slot = name.removeprefix("CUSTOM")
+        if slot != name and slot.startswith(":") and slot[1:].isdigit():
+            raise ValueError(f"pattern {pattern!r}: write 'custom{slot[1:]}' (one spelling in configs, logs and on "
+                             "the command line; 'custom:N' was the old config spelling)")
+        if slot != name and slot.isdigit():
+            return custom_pattern_id(int(slot))
+        if not name.isdigit():
+            raise ValueError(f"unknown pattern {pattern!r}; use one of {', '.join(BUILTIN_PATTERNS)}, none, "
                              f"custom0..custom{MAX_CUSTOM_PATTERNS - 1} or a pattern id")
+        pattern = int(name)
     if isinstance(pattern, bool) or not isinstance(pattern, int) or not 0 <= pattern <= 255:
         raise ValueError(f"pattern {pattern!r}: expected a pattern name or an id 0..255")
     return int(pattern)
 
 
 def pattern_name(pattern: int) -> str:
-    """A pattern id as people say it ("EI", "custom1", "none", "test-motor")."""
+    """A pattern id as people say it and :func:`pattern_id` reads it ("EI", "custom1", "none",
+    "test-motor"); logs and configs use this one spelling."""
     for p in BUILTIN_PATTERNS.values():
         if p.id == pattern:
             return p.name
