@@ -53,10 +53,18 @@ def test_no_import_cycle_between_the_glove_modules():
 def test_each_glove_module_imports_alone_in_a_fresh_interpreter():
     env = {**os.environ, "PYTHONPATH": str(PACKAGE_DIR.parents[2])}  # this tree's host/
     code = "import importlib, sys\nfor name in sys.argv[1:]:\n    importlib.import_module(name)\n"
-    for module in MODULES:  # one interpreter each: an order that happens to work must not hide a cycle
-        result = subprocess.run([sys.executable, "-c", code, module], capture_output=True, text=True,
-                                timeout=60, env=env)
-        assert result.returncode == 0, f"{module}: {result.stderr[-800:]}"
+    # One interpreter each (an order that happens to work must not hide a cycle), all at once.
+    processes = {module: subprocess.Popen([sys.executable, "-c", code, module], stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.PIPE, text=True, env=env) for module in MODULES}
+    try:
+        for module, process in processes.items():
+            _, stderr = process.communicate(timeout=120)
+            assert process.returncode == 0, f"{module}: {stderr[-800:]}"
+    finally:
+        for process in processes.values():
+            if process.poll() is None:
+                process.kill()
+                process.wait()
 
 
 def test_every_config_kind_has_a_registered_transport():

@@ -135,6 +135,7 @@ def test_play_returns_immediately_while_the_glove_does_not_answer(stepped_glove,
         worst_s = max(worst_s, time.perf_counter() - start)
     assert worst_s < 0.05, f"play() blocked for {worst_s * 1000:.1f} ms"
     assert not handles[0].done()  # waiting for an Ack that cannot come
+    proxy.restore()  # so closing gets its Stop acked instead of waiting a second for it
 
 
 def test_commands_beyond_the_queue_limit_fail_at_once(stepped_glove, make_proxy, make_link):
