@@ -188,12 +188,13 @@ def test_queries_finish_with_their_reply():
 def test_a_quiet_link_gets_heartbeats_and_probes_and_stays_up_while_the_glove_answers():
     shell = connected()
     start = shell.now_s
+    answered = len(shell.sent)
     for _ in range(40):  # 2 s in steps of 50 ms; the glove answers each probe at once
         shell.run_for(0.05)
-        for _, frame in shell.sent:
-            if isinstance(frame.message, Ping) and not getattr(frame, "answered", False):
-                object.__setattr__(frame, "answered", True)
+        for _, frame in shell.sent[answered:]:
+            if isinstance(frame.message, Ping):
                 shell.receive(Pong(frame.message.nonce), frame.seq)
+        answered = len(shell.sent)
     times = [round(t - start, 3) for t, f in shell.sent if isinstance(f.message, (Heartbeat, Ping))]
     assert all(b - a <= 0.25 + 1e-9 for a, b in zip([0.0] + times, times))  # never 250 ms silent
     assert shell.sent_messages(Ping), "a silent glove is probed"
