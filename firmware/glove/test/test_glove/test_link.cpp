@@ -229,11 +229,25 @@ TEST_CASE("a retried refused command is refused again with the same reason") {
   CHECK(g.replies.nacks[1].reason == static_cast<uint8_t>(proto::NackReason::LOWER_PRIORITY));
 }
 
+TEST_CASE("a retry late inside the spec's retry window is still answered and not run again") {
+  // The host's last retry comes reply_timeout_ms * command_retries after the first attempt,
+  // which its config keeps below RETRY_WINDOW_MS (protocol/swarmtouch.toml).
+  GloveFixture g;
+  const std::vector<uint8_t> play_ec = g.frame(play(proto::pattern_id::EC, 0, 0), 9);
+  g.bytes(play_ec);
+  g.runFor(proto::RETRY_WINDOW_MS - 250, 250);
+  g.bytes(play_ec);
+  size_t started = 0;
+  for (const proto::Event& e : g.replies.events) started += e.kind == static_cast<uint8_t>(proto::EventKind::STARTED);
+  CHECK(started == 1);
+  CHECK(g.replies.acks.size() == 2);
+}
+
 TEST_CASE("the same sequence number after the retry window is a new command") {
   GloveFixture g;
   const std::vector<uint8_t> play_ec = g.frame(play(proto::pattern_id::EC, 0, 0), 5);
   g.bytes(play_ec);
-  g.runFor(2500, 250);
+  g.runFor(proto::RETRY_WINDOW_MS + 500, 250);
   g.bytes(play_ec);  // 256 frames later the host's sequence numbers come round again
   size_t started = 0;
   for (const proto::Event& e : g.replies.events) started += e.kind == static_cast<uint8_t>(proto::EventKind::STARTED);
