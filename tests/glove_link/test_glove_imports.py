@@ -72,3 +72,15 @@ def test_every_config_kind_has_a_registered_transport():
     assert [transport_class(k).__name__ for k in ("serial", "xbee")] == ["SerialTransport", "XBeeTransport"]
     with pytest.raises(TypeError, match="registered: serial, xbee"):
         transport_class("carrier-pigeon")
+
+
+def test_the_session_core_imports_no_transport_library():
+    """The pure core needs neither pyserial nor digi-xbee (only its shell and transports do).
+
+    (A bare ``digi`` namespace module is there at startup, put by digi-xbee's .pth file.)"""
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE_DIR.parents[2])}
+    code = ("import sys, swarmtouch.links.glove.session\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('serial', 'swarmtouch_sim') or m.startswith('digi.')))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
+    assert result.returncode == 0, result.stderr[-800:]
+    assert result.stdout.strip() == "[]"

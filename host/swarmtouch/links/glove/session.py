@@ -32,6 +32,7 @@ import enum
 import logging
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from swarmtouch import protocol
 from swarmtouch.links.glove.commands import CommandResult, Outcome
@@ -42,7 +43,7 @@ from swarmtouch.links.glove.session_types import (Cancel, CloseTransport, Connec
                                                   LinkRestored, LinkState, Output, ReopenTransport, Send, SupplyLow,
                                                   Upload, mismatch_message)
 from swarmtouch.links.glove.supply import SupplyMonitor
-from swarmtouch.links.glove.transports import DeliveryReport, GloveConnectError
+from swarmtouch.links.glove.errors import GloveConnectError
 from swarmtouch.protocol import (
     SCHEMA_HASH,
     Boot,
@@ -62,6 +63,9 @@ from swarmtouch.protocol import (
     Pong,
     Status,
 )
+
+if TYPE_CHECKING:  # the transports module imports pyserial; the core needs only the type
+    from swarmtouch.links.glove.transports import DeliveryReport
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from swarmtouch.links.glove.commands import CommandResult
 from swarmtouch.links.glove.patterns import CustomPattern
-from swarmtouch.links.glove.transports import GloveConnectError
+from swarmtouch.links.glove.errors import GloveConnectError
 from swarmtouch import protocol
 from swarmtouch.protocol import SCHEMA_HASH, Event, Identity
 

@@ -20,22 +20,14 @@ from typing import Callable, Mapping
 import serial
 
 from swarmtouch.links.glove.config import SerialTransportConfig, TransportConfig
+from swarmtouch.links.glove.errors import GloveConnectError, GloveLinkError, TransportError
 
 log = logging.getLogger(__name__)
 
+__all__ = ["DeliveryReport", "GloveConnectError", "GloveLinkError", "GloveTransport", "Received", "SerialTransport",
+           "TransportError", "TransportFailed", "TRANSPORT_TYPES", "Wake", "create_transport", "transport_class"]
+
 Post = Callable[[object], None]
-
-
-class GloveLinkError(RuntimeError):
-    """Base class of the glove link's errors."""
-
-
-class GloveConnectError(GloveLinkError):
-    """The glove could not be reached; the message says what to check."""
-
-
-class TransportError(GloveLinkError):
-    """A transport failed while in use (port gone, write failed)."""
 
 
 @dataclass(frozen=True)
