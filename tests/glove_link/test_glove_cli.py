@@ -197,10 +197,15 @@ def test_ctrl_c_ends_a_looping_play_and_stops_the_motors(real_glove):
         real_glove.wait_for(lambda events: any(e.duty for e in events), timeout_s=5.0)
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
+        exited_ms = real_glove.now_ms()
     finally:
         if process.poll() is None:  # never leave it holding the pty for the tests that follow
             process.kill()
             process.wait()
         process.stdout.close()
     assert real_glove.duties() == (0,) * protocol.MOTOR_COUNT
-    assert real_glove.counters()["watchdog_stops"] == 0  # stopped by the host's Stop, not by the watchdog
+    # Stopped by the host's Stop, not by the watchdog: the motors went off before the host was
+    # gone. (The watchdog also counts a stop 1 s after the host's last frame, motors off or not,
+    # so its counter read after the exit depends on how loaded the machine is.)
+    off_ms = real_glove.motor_events()[-1].t_ms
+    assert off_ms <= exited_ms, f"motors off at {off_ms} ms, after the host exited at {exited_ms} ms: the watchdog's"
