@@ -132,6 +132,21 @@ def test_a_missing_reply_is_retried_with_the_same_seq_then_times_out():
     assert (counters.retries, counters.reply_timeouts) == (2, 1)
 
 
+def test_a_command_is_never_retried_after_the_gloves_retry_window():
+    """A worker held up past the window (a starved machine) gives up rather than play it twice."""
+    shell = connected(reply_timeout_ms=600, command_retries=2)  # retries at 0.6 and 1.2 s: inside 2 s
+    shell.submit(PLAY)
+    shell.receive(Pong(0), delay_s=1.4)  # the glove is alive, but the worker wakes late:
+    shell.tick()  # a retry now could reach the glove after the window
+    assert len(shell.sent_messages(Play)) == 1
+    assert shell.outcome(PLAY) is Outcome.TIMED_OUT
+    shell.submit(GetStatus(), "query")  # a query may be answered twice: retried however late
+    shell.receive(Pong(0), delay_s=1.4)
+    shell.tick()
+    assert len(shell.sent_messages(GetStatus)) == 2
+    assert shell.session.state is LinkState.UP
+
+
 def test_a_late_reply_to_an_earlier_attempt_still_finishes_the_command():
     shell = connected()
     shell.submit(PLAY)

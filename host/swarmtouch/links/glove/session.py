@@ -17,18 +17,16 @@ restarted, supply low, glove events).
     out = session.submit(Stop(), ticket="mine", now_s=0.02)
     out = session.tick(0.4)                              # a retry, heartbeats, a probe ...
 
-Protocol in brief: commands go out one at a time (stop-and-wait, so a retransmission can never
-overtake a newer command) and are retried after ``reply_timeout_ms`` with the same sequence
-number; which reply answers which request comes from the spec (``protocol.is_reply``).
-Heartbeats keep the glove's watchdog fed, a Ping probes a quiet glove, and silence for
-``link_timeout_ms`` (or a failed transport) loses the link, after which the session asks the
-glove who it is every ``reconnect_period_ms`` until it answers with our protocol.
+Commands go out one at a time (stop-and-wait: a retransmission never overtakes a newer command),
+retried after ``reply_timeout_ms`` with the same seq and only inside the glove's retry window;
+which reply answers which request comes from the spec (``protocol.is_reply``). Heartbeats feed
+the glove's watchdog, a Ping probes a quiet glove; silence for ``link_timeout_ms`` (or a failed
+transport) loses the link, and the session asks the glove who it is every ``reconnect_period_ms``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import logging
 from collections import deque
 from dataclasses import dataclass
@@ -41,7 +39,7 @@ from swarmtouch.links.glove.counters import Stats
 from swarmtouch.links.glove.session_types import (Cancel, CloseTransport, ConnectFailed, Connected, Finished,
                                                   GloveEvent, GloveProtocolMismatch, GloveRestarted, LinkLost,
                                                   LinkRestored, LinkState, Output, ReopenTransport, Send, SupplyLow,
-                                                  Upload, mismatch_message)
+                                                  Upload, enum_name, mismatch_message)
 from swarmtouch.links.glove.supply import SupplyMonitor
 from swarmtouch.links.glove.errors import GloveConnectError
 from swarmtouch.protocol import (
@@ -81,17 +79,11 @@ class _Exchange:
     deadline_s: float = 0.0
     token: int | None = None  # of the last attempt
     tokens: list[int] = dataclasses.field(default_factory=list)  # of every attempt
+    first_sent_s: float = 0.0
 
     def expects(self, frame: Frame) -> bool:
         return protocol.is_reply(self.message, self.seq, frame)
 
-
-def _name(kind: type[enum.IntEnum], value: int) -> str:
-    """An enum value's name, or the number for a value this host does not know."""
-    try:
-        return kind(value).name
-    except ValueError:
-        return str(value)
 
 
 # ---------------------------------------------------------------------------------------- session
@@ -259,7 +251,7 @@ class GloveSession:
             return self._take()
         current = self._current
         if current is not None and now_s >= current.deadline_s:
-            if current.attempts <= cfg.command_retries:
+            if current.attempts <= cfg.command_retries and self._retry_is_safe(current, now_s):
                 self.stats.add("retries")
                 self._send_exchange(current, now_s)
             else:
@@ -328,9 +320,18 @@ class GloveSession:
         if now_s - self._last_tx_s >= cfg.heartbeat_period_ms / 1000.0:
             self._send(Heartbeat(), now_s)
 
+    def _retry_is_safe(self, exchange: _Exchange, now_s: float) -> bool:
+        """A command retried after the glove's retry window would run twice: the config keeps every
+        retry inside it, and a worker held up past it (a starved machine) gives up instead."""
+        if type(exchange.message) not in protocol.COMMANDS:
+            return True  # queries and probes may be answered twice
+        slack_s = self.config.reply_timeout_ms / 1000.0  # for the retry's own way to the glove
+        return now_s - exchange.first_sent_s < protocol.RETRY_WINDOW_MS / 1000.0 - slack_s
+
     def _start_exchange(self, exchange: _Exchange, now_s: float) -> None:
         self._current = exchange
         exchange.seq = self._take_seq()
+        exchange.first_sent_s = now_s
         self._send_exchange(exchange, now_s)
 
     def _send_exchange(self, exchange: _Exchange, now_s: float) -> None:
@@ -378,7 +379,7 @@ class GloveSession:
         if isinstance(message, Status):
             self._check_supply(message)
         if isinstance(message, Event):
-            kind = _name(EventKind, message.kind)
+            kind = enum_name(EventKind, message.kind)
             self.stats.add("events", kind)
             if message.kind == EventKind.WATCHDOG:
                 log.warning("the glove's watchdog stopped its motors: no frame reached it for %d ms",
@@ -391,7 +392,7 @@ class GloveSession:
                 self.stats.add("drops", "unmatched_reply")
             return
         if isinstance(message, Nack):
-            name = _name(NackReason, message.reason)
+            name = enum_name(NackReason, message.reason)
             reason = NackReason[name] if name in NackReason.__members__ else None
             self.stats.add("nacks", name)
             self._finish_exchange(Outcome.NACKED, reply=message, nack_reason=reason,

@@ -45,6 +45,14 @@ class GloveProtocolMismatch(GloveConnectError):
         self.identity = identity
 
 
+def enum_name(kind: type[enum.IntEnum], value: int) -> str:
+    """An enum value's name, or the number for a value this host does not know."""
+    try:
+        return kind(value).name
+    except ValueError:
+        return str(value)
+
+
 def firmware_version(identity: Identity) -> str:
     """The glove's firmware version as ``"1.0.0"``."""
     return f"{identity.fw_major}.{identity.fw_minor}.{identity.fw_patch}"
