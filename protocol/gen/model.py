@@ -1,7 +1,8 @@
-"""Parse and validate the SwarmTouch protocol spec into a model the emitters share.
+"""Parse and validate the SwarmTouch protocol spec into the model the emitters share.
 
-The model is plain frozen dataclasses. Every check raises :class:`SpecError` with the place in
-the spec and what to change, so a bad edit is caught before any code is generated.
+The model is plain frozen dataclasses (:mod:`gen.spec_types`, re-exported here). Every check
+raises :class:`SpecError` with the place in the spec and what to change, so a bad edit is caught
+before any code is generated.
 """
 
 from __future__ import annotations
@@ -10,210 +11,29 @@ import hashlib
 import json
 import re
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
 
-#: Frame layout before COBS: schema hash, sequence number, message id, payload, CRC-16.
-FRAME_HEADER_BYTES = 6
-FRAME_CRC_BYTES = 2
-FRAME_OVERHEAD_BYTES = FRAME_HEADER_BYTES + FRAME_CRC_BYTES
-#: Schema hash carried by the frozen universal messages.
-UNIVERSAL_SCHEMA_HASH = 0
-#: Largest payload we allow: it must fit, with its frame, in one COBS block (254 bytes) and
-#: comfortably in the UNO's 2 KB RAM.
-MAX_PAYLOAD_LIMIT = 200
-
-
-class SpecError(ValueError):
-    """The protocol spec is invalid; the message says where and how to fix it."""
-
-
-@dataclass(frozen=True)
-class Scalar:
-    """A fixed-size number on the wire (little endian)."""
-
-    name: str
-    size: int
-    struct_char: str
-    ctype: str
-    minimum: float
-    maximum: float
-    is_float: bool = False
-
-
-SCALARS: dict[str, Scalar] = {
-    "u8": Scalar("u8", 1, "B", "uint8_t", 0, 0xFF),
-    "u16": Scalar("u16", 2, "H", "uint16_t", 0, 0xFFFF),
-    "u32": Scalar("u32", 4, "I", "uint32_t", 0, 0xFFFFFFFF),
-    "i8": Scalar("i8", 1, "b", "int8_t", -0x80, 0x7F),
-    "i16": Scalar("i16", 2, "h", "int16_t", -0x8000, 0x7FFF),
-    "i32": Scalar("i32", 4, "i", "int32_t", -0x80000000, 0x7FFFFFFF),
-    "f32": Scalar("f32", 4, "f", "float", -3.4028234663852886e38, 3.4028234663852886e38, True),
-}
-
-
-@dataclass(frozen=True)
-class FieldType:
-    """The type of a field: a scalar, a struct, a fixed array or a counted array of either.
-
-    ``kind`` is ``"scalar"``, ``"struct"``, ``"array"`` (``length`` elements) or ``"vararray"``
-    (a u8 count followed by up to ``length`` elements).
-    """
-
-    kind: str
-    element: str  # scalar name or struct name
-    length: int = 1
-
-    @property
-    def is_array(self) -> bool:
-        return self.kind in ("array", "vararray")
-
-    def spelling(self) -> str:
-        """Canonical spelling used for hashing and documentation."""
-        if self.kind == "array":
-            return f"{self.element}[{self.length}]"
-        if self.kind == "vararray":
-            return f"{self.element}[<={self.length}]"
-        return self.element
-
-
-@dataclass(frozen=True)
-class Field:
-    """A named field of a message or struct."""
-
-    name: str
-    type: FieldType
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class StructDef:
-    """A struct used inside messages."""
-
-    name: str
-    fields: tuple[Field, ...]
-    doc: str
-    size: int
-
-
-@dataclass(frozen=True)
-class MessageDef:
-    """A message: its id, direction and fields; ``universal`` ones travel with schema hash 0."""
-
-    name: str
-    id: int
-    direction: str
-    fields: tuple[Field, ...]
-    doc: str
-    universal: bool
-    min_size: int
-    max_size: int
-
-    @property
-    def snake(self) -> str:
-        return re.sub(r"(?<!^)(?=[A-Z])", "_", self.name).lower()
-
-
-@dataclass(frozen=True)
-class EnumValue:
-    name: str
-    value: int
-    doc: str = ""
-
-
-@dataclass(frozen=True)
-class EnumDef:
-    name: str
-    doc: str
-    values: tuple[EnumValue, ...]
-
-
-@dataclass(frozen=True)
-class Finger:
-    number: int
-    name: str
-    pin: int
-
-
-@dataclass(frozen=True)
-class Level:
-    name: str
-    value: int
-    frequency_hz: int
-    default_duty: int
-    pulse_ms: int
-
-
-@dataclass(frozen=True)
-class PatternStep:
-    """A step expanded to what the firmware plays: a level per finger, on-time, silence."""
-
-    levels: tuple[int, ...]
-    duration_ms: int
-    gap_ms: int
-
-
-@dataclass(frozen=True)
-class Pattern:
-    id: int
-    name: str
-    state: str
-    trend: str
-    steps: tuple[PatternStep, ...]
-    side: str = "none"
-
-    @property
-    def describe(self) -> str:
-        """'contracted, decreasing' or 'contracted, left'."""
-        return f"{self.state}, {self.side if self.side != 'none' else self.trend}"
-
-
-@dataclass(frozen=True)
-class Spec:
-    """The whole validated protocol."""
-
-    source: str
-    name: str
-    version: int
-    firmware_version: tuple[int, int, int]
-    constants: dict[str, int]
-    fingers: tuple[Finger, ...]
-    levels: tuple[Level, ...]
-    patterns: tuple[Pattern, ...]
-    enums: tuple[EnumDef, ...]
-    structs: tuple[StructDef, ...]
-    messages: tuple[MessageDef, ...]
-    universal: tuple[MessageDef, ...]
-    schema_hash: int = field(default=0)
-
-    @property
-    def all_messages(self) -> tuple[MessageDef, ...]:
-        return self.universal + self.messages
-
-    @property
-    def max_payload_bytes(self) -> int:
-        return max(m.max_size for m in self.all_messages)
-
-    @property
-    def max_frame_bytes(self) -> int:
-        """Largest frame before COBS encoding."""
-        return FRAME_OVERHEAD_BYTES + self.max_payload_bytes
-
-    @property
-    def max_encoded_frame_bytes(self) -> int:
-        """Largest frame after COBS encoding, without delimiters (one code byte per 254)."""
-        n = self.max_frame_bytes
-        return n + (n + 253) // 254
-
-    def struct(self, name: str) -> StructDef:
-        return next(s for s in self.structs if s.name == name)
-
-    def enum(self, name: str) -> EnumDef:
-        return next(e for e in self.enums if e.name == name)
-
-
-# ---------------------------------------------------------------------------------------------
-
+from .spec_types import (  # noqa: F401  (re-exported: the emitters and tests read the model from here)
+    FRAME_CRC_BYTES,
+    FRAME_HEADER_BYTES,
+    FRAME_OVERHEAD_BYTES,
+    MAX_PAYLOAD_LIMIT,
+    SCALARS,
+    UNIVERSAL_SCHEMA_HASH,
+    EnumDef,
+    EnumValue,
+    Field,
+    FieldType,
+    Finger,
+    Level,
+    MessageDef,
+    Pattern,
+    PatternStep,
+    Scalar,
+    Spec,
+    SpecError,
+    StructDef,
+)
 
 def _require(table: dict, key: str, where: str, kind: type | tuple[type, ...]):
     if key not in table:
@@ -287,10 +107,13 @@ def _parse_fields(raw: list, where: str, constants, structs, allow_vararray: boo
                 raise SpecError(f"{fw} ({name}): counted arrays are allowed in messages only")
             if i != len(raw) - 1:
                 raise SpecError(f"{fw} ({name}): a counted array must be the last field")
-        unknown = set(entry) - {"name", "type", "doc"}
+        unknown = set(entry) - {"name", "type", "doc", "echo"}
         if unknown:
             raise SpecError(f"{fw}: unknown keys {sorted(unknown)}")
-        fields.append(Field(name, ftype, entry.get("doc", "")))
+        echo = entry.get("echo", "")
+        if not isinstance(echo, str) or echo and not re.fullmatch(r"frame\.seq|frame\.msg_id|[a-z][a-z0-9_]*", echo):
+            raise SpecError(f"{fw} ({name}).echo: {echo!r}: use \"frame.seq\", \"frame.msg_id\" or a request field's name")
+        fields.append(Field(name, ftype, entry.get("doc", ""), echo))
     return tuple(fields)
 
 
@@ -328,7 +151,17 @@ def _parse_messages(raw, where, constants, structs, universal: bool) -> tuple[Me
         max_size = sum(s[1] for s in sizes)
         if max_size > MAX_PAYLOAD_LIMIT:
             raise SpecError(f"{mw}: payload up to {max_size} bytes exceeds the limit of {MAX_PAYLOAD_LIMIT}")
-        out.append(MessageDef(name, msg_id, direction, fields, entry.get("doc", ""), universal, min_size, max_size))
+        if direction == "to_host":
+            if "reply" in entry:
+                raise SpecError(f"{mw}.reply: only requests (to_glove) have a reply; remove it")
+            replies: tuple[str, ...] = ()
+        else:
+            if any(f.echo for f in fields):
+                raise SpecError(f"{mw}: echo belongs on the fields of replies (to_host), not of requests")
+            reply = _require(entry, "reply", mw, str)
+            replies = tuple(r.strip() for r in reply.split("|")) if reply.strip() else ()
+        out.append(MessageDef(name, msg_id, direction, fields, entry.get("doc", ""), universal, min_size, max_size,
+                              replies))
     names = [m.name for m in out]
     ids = [m.id for m in out]
     for n in set(names):
@@ -339,6 +172,25 @@ def _parse_messages(raw, where, constants, structs, universal: bool) -> tuple[Me
             dup = [m.name for m in out if m.id == j]
             raise SpecError(f"{where}: duplicate message id 0x{j:02X} ({', '.join(dup)})")
     return tuple(out)
+
+
+def _check_replies(messages: tuple[MessageDef, ...]) -> None:
+    """Every reply names a to_host message, and every echo it carries exists in its request."""
+    by_name = {m.name: m for m in messages}
+    for m in messages:
+        where = f"{'universal' if m.universal else 'messages'} ({m.name}).reply"
+        for name in m.replies:
+            reply = by_name.get(name)
+            if reply is None or reply.direction != "to_host":
+                replies = ", ".join(r.name for r in messages if r.direction == "to_host")
+                raise SpecError(f"{where}: {name!r} is not a to_host message (one of {replies}, joined by |)")
+            if reply.universal != m.universal:
+                raise SpecError(f"{where}: {name!r}: universal requests get universal replies, others not")
+            request_fields = {f.name: f.type for f in m.fields}
+            for f in reply.fields:
+                if f.echo and not f.echo.startswith("frame.") and request_fields.get(f.echo) != f.type:
+                    raise SpecError(f"{where}: {name}.{f.name} echoes {f.echo!r}, which {m.name} lacks "
+                                    f"(or has with another type)")
 
 
 def _parse_patterns(raw, constants, fingers, levels) -> tuple[Pattern, ...]:
@@ -415,7 +267,7 @@ def _parse_enums(raw: dict) -> tuple[EnumDef, ...]:
 
 REQUIRED_CONSTANTS = (
     "uart_baud", "motor_count", "watchdog_timeout_ms", "heartbeat_period_ms", "gap_ms",
-    "max_steps", "max_custom_patterns", "custom_pattern_base", "max_kick_ms",
+    "max_steps", "max_custom_patterns", "custom_pattern_base", "max_kick_ms", "retry_window_ms",
 )
 REQUIRED_ENUMS = ("NackReason", "DropReason", "EventKind", "CalibrationSource")
 UNO_PWM_PINS = (3, 5, 6, 9, 10, 11)
@@ -499,6 +351,8 @@ def parse(raw: dict, source: str = "swarmtouch.toml") -> Spec:
     if clash:
         raise SpecError(f"messages: names {sorted(clash)} are used twice (messages, universal, structs)")
 
+    _check_replies(universal + messages)
+
     unknown = set(raw) - {"protocol", "constants", "fingers", "levels", "patterns", "enums", "structs", "messages", "universal"}
     if unknown:
         raise SpecError(f"spec: unknown top-level tables {sorted(unknown)}")
@@ -526,7 +380,8 @@ def schema_hash(spec: Spec) -> int:
         "patterns": [[p.id, p.name, [[list(s.levels), s.duration_ms, s.gap_ms] for s in p.steps]] for p in spec.patterns],
         "enums": [[e.name, [[v.name, v.value] for v in e.values]] for e in spec.enums],
         "structs": [[s.name, [[f.name, f.type.spelling()] for f in s.fields]] for s in spec.structs],
-        "messages": [[m.name, m.id, m.direction, [[f.name, f.type.spelling()] for f in m.fields]] for m in spec.messages],
+        "messages": [[m.name, m.id, m.direction, [[f.name, f.type.spelling(), f.echo] for f in m.fields], list(m.replies)]
+                     for m in spec.messages],
     }
     digest = hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).digest()
     value = int.from_bytes(digest[:4], "little")

@@ -125,7 +125,7 @@ def test_commands_before_connect_fail_at_once_with_a_hint(stepped_glove):
 
 def test_play_returns_immediately_while_the_glove_does_not_answer(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)
-    link = make_link(serial_settings(proxy.port, reply_timeout_ms=2000))
+    link = make_link(serial_settings(proxy.port, reply_timeout_ms=1900, command_retries=0))
     proxy.cut()
     handles = []
     worst_s = 0.0
@@ -135,11 +135,13 @@ def test_play_returns_immediately_while_the_glove_does_not_answer(stepped_glove,
         worst_s = max(worst_s, time.perf_counter() - start)
     assert worst_s < 0.05, f"play() blocked for {worst_s * 1000:.1f} ms"
     assert not handles[0].done()  # waiting for an Ack that cannot come
+    proxy.restore()  # so closing gets its Stop acked instead of waiting a second for it
 
 
 def test_commands_beyond_the_queue_limit_fail_at_once(stepped_glove, make_proxy, make_link):
     proxy = make_proxy(stepped_glove)
-    link = make_link(serial_settings(proxy.port, reply_timeout_ms=2000, max_queued_commands=4))
+    link = make_link(serial_settings(proxy.port, reply_timeout_ms=1900, command_retries=0,
+                                             max_queued_commands=4))
     proxy.cut()
     handles = [link.play("EI") for _ in range(8)]  # one in flight, four queued, three refused
     wait_until(lambda: sum(h.done() for h in handles) == 3, what="three refusals")
