@@ -188,19 +188,31 @@ class Emulator {
         printError("advance needs --clock stepped; this emulator runs on real time");
         return;
       }
-      advance(static_cast<uint32_t>(ms));
+      advance(static_cast<uint32_t>(ms), false);
+    } else if (sscanf(line.c_str(), "stall %lu %c", &ms, &extra) == 1) {
+      if (options_.clock != ClockMode::STEPPED) {
+        printError("stall needs --clock stepped; this emulator runs on real time");
+        return;
+      }
+      advance(static_cast<uint32_t>(ms), true);
     } else {
-      printError("unknown command '" + line + "': use advance MS, now, counters, supply MV, reset or quit");
+      printError("unknown command '" + line + "': use advance MS, stall MS, now, counters, supply MV, reset or quit");
     }
   }
 
-  void advance(uint32_t ms) {
+  /// Move the clock on by @p ms, ticking every millisecond, or with @p starved only once at the
+  /// end: what the real-time loop does when the OS does not run it for that long (a busy host).
+  void advance(uint32_t ms, bool starved) {
     // What the host wrote before asking is processed at the standing time first.
     setClock(monotonicUs(), now_.glove_ms);
     if (!uart_.readAvailable(now_.mono_us)) fail("the UART fd closed or failed");
     feedDueBytes();
     glove_->tick(now_.glove_ms);
-    for (uint32_t i = 0; i < ms; ++i) {
+    if (starved && ms) {
+      setClock(monotonicUs(), now_.glove_ms + ms);
+      glove_->tick(now_.glove_ms);
+    }
+    for (uint32_t i = 0; i < ms && !starved; ++i) {
       setClock(monotonicUs(), now_.glove_ms + 1);
       glove_->tick(now_.glove_ms);
     }

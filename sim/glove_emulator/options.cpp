@@ -14,6 +14,7 @@ const char USAGE[] =
     "Runs the glove firmware's core with its UART on a new pty (or FD). stdout: one JSON object\n"
     "per line (ready, motor, time, counters, error). stdin: commands, one per line:\n"
     "  advance MS   (stepped clock) process waiting UART bytes, then advance MS milliseconds\n"
+    "  stall MS     (stepped clock) as advance, but one tick at the end: a real-time run starved\n"
     "  now          print the glove clock\n"
     "  counters     print the glove's frame counters\n"
     "  supply MV    set the supply voltage the glove measures (reported in Status)\n"

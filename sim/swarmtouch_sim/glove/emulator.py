@@ -217,6 +217,11 @@ class GloveEmulator:
         """Stepped clock: process waiting UART bytes, then move the glove clock on by ``ms``; returns it."""
         return int(self._control(f"advance {int(ms)}", "time")["t_ms"])
 
+    def stall(self, ms: int) -> int:
+        """Stepped clock: as :meth:`advance`, but the core ticks once, ``ms`` later: what the
+        real-time emulator does when a busy host does not run it for that long; returns the clock."""
+        return int(self._control(f"stall {int(ms)}", "time")["t_ms"])
+
     def now_ms(self) -> int:
         """The glove clock [ms]."""
         return int(self._control("now", "time")["t_ms"])
