@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 
 from swarmtouch import cli
-from swarmtouch.links.glove.patterns import load_custom_patterns
 from swarmtouch.study.design import trial_order
 from swarmtouch.study.patterns import study_patterns
 from swarmtouch_sim.glove import GloveEmulator
@@ -25,45 +24,9 @@ from swarmtouch_sim.glove.line_proxy import SerialLineProxy
 from tests.study.glove_record import presentations, read_motor_log
 from tests.study.pty_driver import PtyCommand
 
-SHORT_PATTERNS = """
-[[patterns]]
-slot = 0
-name = "rise"
-steps = [
-    { fingers = [3], level = "low", duration_ms = 60, gap_ms = 40 },
-    { fingers = [1, 5], level = "high", duration_ms = 60, gap_ms = 40 },
-]
-
-[[patterns]]
-slot = 1
-name = "fall"
-steps = [
-    { fingers = [1, 5], level = "high", duration_ms = 60, gap_ms = 40 },
-    { fingers = [3], level = "low", duration_ms = 60, gap_ms = 40 },
-]
-
-[[patterns]]
-slot = 2
-name = "flat"
-steps = [
-    { fingers = [2, 4], level = "mid", duration_ms = 80, gap_ms = 40 },
-]
-"""
 NAMES = ("rise", "fall", "flat")
 KEY_OF = {"rise": "1", "fall": "2", "flat": "3"}
 PROMPT = r"trial (\d+)/(\d+): which pattern\? "
-
-
-@pytest.fixture
-def pattern_file(tmp_path) -> Path:
-    path = tmp_path / "short.toml"
-    path.write_text(SHORT_PATTERNS)
-    return path
-
-
-@pytest.fixture
-def short_patterns(pattern_file):
-    return study_patterns(None, load_custom_patterns(pattern_file))
 
 
 @pytest.fixture
@@ -117,8 +80,11 @@ def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_
     run = commands("study", "run", "--subject", "S01", "--sim", "--pattern-file", str(pattern_file), "--repeats", "3",
                    "--seed", "11", "--iti-ms", "150", "--data-dir", "data", "--sim-motor-log", str(motor_log))
     run.expect("end training")
-    run.type("2")
-    run.expect(r"feeling fall \(custom slot 1\)")
+    # Flat, cut by "a" (rise first): rise's first motors are never flat's, so its onset shows in the
+    # motor log whenever the key lands. (Fall cut in its second step by rise, whose first step is
+    # that same finger at that level, changes no motor: under load that read as fall, fall.)
+    run.type("3")
+    run.expect(r"feeling flat \(custom slot 2\)")
     run.type("a")
     for name in NAMES:
         run.expect(f"feeling {name}")
@@ -139,7 +105,7 @@ def test_sim_session_records_exactly_what_the_emulator_played(commands, pattern_
     assert all(float(r["rt_ms"]) >= 0 and r["presentations"] == "1" for r in rows)
 
     played = presentations(read_motor_log(motor_log), short_patterns)
-    assert [p.name for p in played] == ["fall", *NAMES, *order]  # training (keys cut it short), then the trials
+    assert [p.name for p in played] == ["flat", *NAMES, *order]  # training (keys cut it short), then the trials
     trials = played[4:]
     assert all(p.complete for p in trials)
     assert [int(r["glove_onset_ms"]) for r in rows] == [p.start_ms for p in trials]  # each row is its own play
