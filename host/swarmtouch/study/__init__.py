@@ -6,6 +6,6 @@
 - :mod:`~swarmtouch.study.stimulus`, :mod:`~swarmtouch.study.runner`, :mod:`~swarmtouch.study.keys`:
   the glove and the participant's keyboard during training and trials.
 - :mod:`~swarmtouch_sim.study_glove`: the glove emulator for dry runs.
-- :mod:`~swarmtouch.study.trials`, :mod:`~swarmtouch.study.analysis`, :mod:`~swarmtouch.study.report`:
+- :mod:`~swarmtouch.study.trials`, :mod:`~swarmtouch.study.analysis` (and its :mod:`~swarmtouch.study.results`), :mod:`~swarmtouch.study.report`:
   reading session CSVs, the statistics, the Markdown report and plots.
 """

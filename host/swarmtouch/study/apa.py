@@ -3,13 +3,13 @@
 APA's number style: statistics that cannot exceed 1 (p, eta squared, epsilon) without the
 leading zero; p to three decimals, "p < .001" below that; test statistics to two decimals with
 their degrees of freedom; confidence intervals in brackets. Every number in the paragraph is
-taken from :class:`~swarmtouch.study.analysis.StudyAnalysis` and
+taken from :class:`~swarmtouch.study.results.StudyAnalysis` and
 :class:`~swarmtouch.study.statistics.StudyStatistics`, so the text cannot drift from the tables.
 """
 
 from __future__ import annotations
 
-from swarmtouch.study.analysis import StudyAnalysis
+from swarmtouch.study.results import StudyAnalysis
 from swarmtouch.study.statistics import ETA_CI_LEVEL, RATE_CI_LEVEL, StudyStatistics
 
 _CORRECTION = {"holm": "Holm", "bonferroni": "Bonferroni", "none": "uncorrected"}

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from swarmtouch.figures import FigureOptions
-from swarmtouch.study.analysis import AnovaResult, StudyAnalysis
+from swarmtouch.study.results import AnovaResult, StudyAnalysis
 from swarmtouch.study.apa import results_paragraph
 from swarmtouch.study.statistics import ETA_CI_LEVEL, StudyStatistics
 

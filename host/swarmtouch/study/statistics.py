@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmtouch.study.analysis import StudyAnalysis, _plain
+from swarmtouch.study.results import StudyAnalysis, _plain
 
 ETA_CI_LEVEL = 0.90
 EFFECT_CI_LEVEL = 0.95
@@ -114,7 +114,7 @@ class PairEffect:
     diff_ci_pct : tuple of float or None
         95 % CI of the mean difference (None when t is undefined).
     t, p, p_adjusted : float or None
-        As in :class:`~swarmtouch.study.analysis.PairedTest`.
+        As in :class:`~swarmtouch.study.results.PairedTest`.
     df : int
     hedges_g : float or None
         Hedges' g_av (positive when a is recognised more often).
@@ -152,7 +152,7 @@ class WilsonRate:
 
 @dataclass(frozen=True)
 class StudyStatistics:
-    """Everything this module adds to a :class:`~swarmtouch.study.analysis.StudyAnalysis`.
+    """Everything this module adds to a :class:`~swarmtouch.study.results.StudyAnalysis`.
 
     Attributes
     ----------
