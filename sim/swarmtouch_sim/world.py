@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmtouch.controller.builtin_spec import builtin_table
-from swarmtouch.controller.formation import formation_from_mapping
+from swarmtouch.controller.formation_config import formation_from_mapping
 from swarmtouch.mocap.trajectory import Looped, Pose, SweepTrajectory, hand_trajectory
 from swarmtouch.obstacle_field import ObstacleField, read_obstacles_csv
 from swarmtouch_sim.mocap.scene import MocapScene, SceneConfig

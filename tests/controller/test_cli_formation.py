@@ -66,7 +66,7 @@ def test_a_broken_config_is_refused_by_the_real_command(tmp_path):
 
 def test_the_short_names_are_the_builtins_and_the_cli_starts_without_the_controller():
     from swarmtouch.controller.builtin_spec import BUILTIN_ARGS
-    from swarmtouch.controller.formation import BUILTINS
+    from swarmtouch.controller.formation_config import BUILTINS
 
     assert list(BUILTIN_ARGS) == list(BUILTINS)
     # `swarmtouch --help` registers every command: the controller (numpy, scipy) must load later.

@@ -12,13 +12,12 @@ from swarmtouch.controller.formation import (
     HAND,
     Formation,
     Link,
-    formation_from_mapping,
     grid,
     line,
-    load_formation,
     rhombus,
     triangle,
 )
+from swarmtouch.controller.formation_config import formation_from_mapping, load_formation
 from swarmtouch.controller.impedance import ImpedanceParams
 from swarmtouch.paramsets import ConfigError
 

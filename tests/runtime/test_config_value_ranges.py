@@ -203,7 +203,7 @@ def test_the_readme_lists_every_declared_range():
     expected.append(f'- `[glove]` with `transport = "xbee"`: {range_summary(XBeeTransportConfig)}')
     expected.append(f"- `[mocap]`: synthetic {range_summary(SyntheticConfig)}; replay {range_summary(ReplayConfig)};"
                     f" natnet {range_summary(NatNetConfig)}; motioncapture {range_summary(MotionCaptureConfig)}")
-    from swarmtouch.controller.formation import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
+    from swarmtouch.controller.formation_config import BUILTIN_COUNT_RANGE, BUILTIN_LENGTH_RANGE, OFFSET_RANGE
 
     lengths, counts, offsets = BUILTIN_LENGTH_RANGE.interval(), BUILTIN_COUNT_RANGE.interval(), OFFSET_RANGE.interval()
     expected.append(f"- `[formation]`: builtin `side_m`, `hand_distance_m`, `spacing_m` {lengths}; `n`, "

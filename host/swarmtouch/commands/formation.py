@@ -32,7 +32,7 @@ def resolve(spec: str) -> tuple[Formation, ControllerParams]:
     """Formation and controller parameters named by ``spec`` (see :data:`SPEC_HELP`)."""
     # The controller (numpy, scipy) is imported here, not when the CLI starts: every
     # `swarmtouch` process registers this command, and the imports cost ~1 s of each start.
-    from swarmtouch.controller.formation import formation_from_mapping
+    from swarmtouch.controller.formation_config import formation_from_mapping
     from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 
     if spec.partition(":")[0] in BUILTIN_ARGS and not Path(spec).suffix:

@@ -4,7 +4,8 @@ Modules, from the hand in to the goals out:
 
 - :mod:`~swarmtouch.controller.hand_velocity`: the hand's pose and its filtered velocity;
 - :mod:`~swarmtouch.controller.kinematic_filter`: the constant-velocity Kalman filter it uses;
-- :mod:`~swarmtouch.controller.formation`: the formation graph (links from the hand to each drone);
+- :mod:`~swarmtouch.controller.formation`: the formation graph (links from the hand to each drone),
+  read from TOML by :mod:`~swarmtouch.controller.formation_config`;
 - :mod:`~swarmtouch.controller.impedance`: the discrete mass-spring-damper per link (eq. 1-4);
 - :mod:`~swarmtouch.controller.goals`: how impedance deflections and offsets make the goals;
 - :mod:`~swarmtouch.controller.safety`: the geofence, separation and step guards on the goals;

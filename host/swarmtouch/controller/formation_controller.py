@@ -25,7 +25,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarmtouch.controller.classifier import ClassifierParams, FormationClassifier, FormationState
-from swarmtouch.controller.formation import Formation, formation_from_mapping
+from swarmtouch.controller.formation import Formation
+from swarmtouch.controller.formation_config import formation_from_mapping
 from swarmtouch.controller.goals import GoalComposer
 from swarmtouch.controller.hand_velocity import HandEstimate, HandPose, HandVelocityEstimator, HandVelocityParams
 from swarmtouch.controller.impedance import ImpedanceBank
