@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
 import matplotlib.image
 import pytest
 
-from tests.runtime.runtime_testkit import demo
 from swarmtouch.runtime.plots import PlotError, main_axis, plot_run
 from swarmtouch.runlog import RunLogWriter, load_run, new_run_dir
 
@@ -18,8 +18,10 @@ FIGURES = ["fig3_velocity_vs_impedance.png", "fig4_hand_goal_actual.png", "fig5_
 
 
 @pytest.fixture(scope="module")
-def short_run(tmp_path_factory):
-    return demo(tmp_path_factory.mktemp("plots"), guidance_s=6.0, glove=False)
+def short_run(nominal_demo):
+    """The session's nominal demo flight (conftest): plotting only reads it, so no flight of its own
+    (a flight costs ~20 s of the suite)."""
+    return nominal_demo
 
 
 def test_plot_draws_every_figure_of_the_paper(short_run, tmp_path):
@@ -32,12 +34,22 @@ def test_plot_draws_every_figure_of_the_paper(short_run, tmp_path):
     assert main_axis(load_run(short_run.result.run_dir)) == "y"  # the sweep is along y, as in the paper
 
 
-def test_plot_command_writes_into_the_run_directory(short_run):
-    result = subprocess.run([sys.executable, "-m", "swarmtouch", "plot", str(short_run.result.run_dir), "--axis", "y"],
-                            capture_output=True, text=True, timeout=120,
+@pytest.fixture(scope="module")
+def plotted_by_the_command(short_run, tmp_path_factory):
+    """``swarmtouch plot RUN --axis y --style paper --dpi 100`` on a copy of the flight (the shared
+    flight stays as it was), run once: its result and the run directory."""
+    run_dir = tmp_path_factory.mktemp("plot_command") / short_run.result.run_dir.name
+    shutil.copytree(short_run.result.run_dir, run_dir, ignore=shutil.ignore_patterns("plots"))
+    result = subprocess.run([sys.executable, "-m", "swarmtouch", "plot", str(run_dir), "--axis", "y",
+                             "--style", "paper", "--dpi", "100"], capture_output=True, text=True, timeout=120,
                             env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    return result, run_dir
+
+
+def test_plot_command_writes_into_the_run_directory(plotted_by_the_command):
+    result, run_dir = plotted_by_the_command
     assert result.returncode == 0, result.stdout + result.stderr
-    assert sorted(p.name for p in (short_run.result.run_dir / "plots").iterdir()) == sorted(FIGURES)
+    assert sorted(p.name for p in (run_dir / "plots").iterdir()) == sorted(FIGURES)
 
 
 def test_a_run_without_guidance_cannot_be_plotted_and_says_why(tmp_path):
@@ -65,9 +77,16 @@ from swarmtouch.runtime import compare_plots, plots  # noqa: E402
 STEMS = [name[:-len(".png")] for name in FIGURES]
 
 
-def test_paper_style_writes_every_figure_in_three_formats_at_ieee_sizes(short_run, tmp_path):
+@pytest.fixture(scope="module")
+def paper_figures(short_run, tmp_path_factory):
+    """Every figure in paper style, PNG, PDF and SVG at 300 dpi, drawn once for the tests that read them."""
+    out = tmp_path_factory.mktemp("paper_figures")
     options = FigureOptions(("png", "pdf", "svg"), dpi=300, style="paper")
-    paths = plot_run(short_run.result.run_dir, tmp_path, options=options)
+    return out, plot_run(short_run.result.run_dir, out, options=options)
+
+
+def test_paper_style_writes_every_figure_in_three_formats_at_ieee_sizes(paper_figures):
+    tmp_path, paths = paper_figures
     assert sorted(p.name for p in paths) == sorted(f"{s}.{f}" for s in STEMS for f in ("png", "pdf", "svg"))
     for stem in STEMS:
         two_columns = stem in ("fig5_formation_snapshots", "patterns")
@@ -95,12 +114,12 @@ def test_the_pdf_check_sees_a_raster_image(tmp_path):
     assert len(pdf_vector_facts(tmp_path / "raster.pdf")["images"]) == 1
 
 
-def test_png_resolution_follows_dpi(short_run, tmp_path):
-    plot_run(short_run.result.run_dir, tmp_path / "a", options=FigureOptions(dpi=100, style="paper"))
-    plot_run(short_run.result.run_dir, tmp_path / "b", options=FigureOptions(dpi=200, style="paper"))
-    small = matplotlib.image.imread(tmp_path / "a" / "fig4_hand_goal_actual.png")
-    large = matplotlib.image.imread(tmp_path / "b" / "fig4_hand_goal_actual.png")
-    assert (small.shape[1], large.shape[1]) == (350, 700)
+def test_png_resolution_follows_dpi(plotted_by_the_command, paper_figures):
+    result, run_dir = plotted_by_the_command
+    assert result.returncode == 0, result.stdout + result.stderr
+    small = matplotlib.image.imread(run_dir / "plots" / "fig4_hand_goal_actual.png")  # --dpi 100
+    large = matplotlib.image.imread(paper_figures[0] / "fig4_hand_goal_actual.png")  # the same figure at 300 dpi
+    assert (small.shape[1], large.shape[1]) == (350, 1050)
 
 
 @pytest.mark.parametrize("bad", [dict(formats=("jpg",)), dict(formats=()), dict(dpi=10), dict(style="poster"),
@@ -170,7 +189,8 @@ def test_default_window_is_guidance_without_the_still_tail(short_run):
     t = run.column("t_s")
     phases = run.column("phase")
     assert set(phases[w.mask]) == {"guidance"}
-    moving = (phases == "guidance") & (np.abs(run.column("hand_vy_mps")) > plots.HAND_STILL_MPS)
+    speed = np.sqrt(sum(np.nan_to_num(run.column(f"hand_v{a}_mps")) ** 2 for a in "xyz"))
+    moving = (phases == "guidance") & (speed > plots.HAND_STILL_MPS)
     assert t[w.mask][-1] <= t[moving][-1] + plots.SETTLE_S + 0.05
     assert t[w.mask][0] == w.t0_s == t[phases == "guidance"][0]
 
@@ -210,8 +230,6 @@ def test_every_marker_of_the_pattern_timeline_is_in_its_legend(short_run):
 
 
 def test_compare_overlays_several_runs(short_run, tmp_path):
-    import shutil
-
     first = tmp_path / "20260101-000000-glove"
     second = tmp_path / "20260101-000100-no-glove"
     for target in (first, second):
