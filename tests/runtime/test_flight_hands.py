@@ -39,7 +39,7 @@ def test_a_topic_that_is_not_in_the_bag_is_named():
 def test_demo_flies_the_hand_of_a_real_flight_bag(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     bag = flights_dir() / BAG_FLIGHT / "recording.bag"
-    process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", "5", "--no-glove",
+    process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", "3", "--no-glove",
                                 "--hand", str(bag), "--hand-topic", "/vicon/glove/glove", "--runs", str(tmp_path)],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     try:
@@ -52,4 +52,6 @@ def test_demo_flies_the_hand_of_a_real_flight_bag(tmp_path):
     guidance = run.column("phase") == "guidance"
     hand = np.stack([run.column(f"hand_{a}_m") for a in "xyz"], axis=1)[guidance]
     assert np.allclose(hand[0], _hand_csv()[0, 1:4], atol=0.01)  # the bag's hand, held until guidance
-    assert np.ptp(hand[:, 0]) > 0.1  # and then it moves as recorded
+    # and then it moves as recorded (this bag's hand moves 0.28 m along x in its first 3 s, so a
+    # 3-s guidance is enough to see it)
+    assert np.ptp(hand[:, 0]) > 0.1
