@@ -23,6 +23,9 @@ from swarmtouch_sim.demo import run_demo
 DRONES = ("cf1", "cf2", "cf3", "cf4")
 #: Guidance of the shared nominal demo flight (conftest.nominal_demo) [s].
 NOMINAL_GUIDANCE_S = 12.0
+#: ``[flight]`` overrides for tests whose assertions are about guidance, not the way up: take off
+#: and reach the formation quicker than the demo's 2.0 s + 2.5 s (the fault matrix flies the same).
+QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
 
 
 @dataclass

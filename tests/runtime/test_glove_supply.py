@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from tests.runtime.runtime_testkit import after_guidance_starts, demo
+from tests.runtime.runtime_testkit import QUICK_FLIGHT, after_guidance_starts, demo
 
 
 def test_a_low_glove_supply_is_logged_in_the_events_and_the_flight_goes_on(tmp_path):
-    run = demo(tmp_path, guidance_s=8.0,
+    run = demo(tmp_path, guidance_s=8.0, flight=QUICK_FLIGHT,
                actions=after_guidance_starts(0.5, lambda runtime, world: world.command("glove-supply 4120")))
     low = run.run.events_of("glove_supply_low")
     assert [(e["supply_mv"], e["threshold_mv"]) for e in low] == [(4120, 4500)], low

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.runtime.runtime_testkit import DRONES, demo
+from tests.runtime.runtime_testkit import DRONES, QUICK_FLIGHT, demo
 from swarmtouch_sim.data import hand_trajectory_paths
 
 RECORDINGS = hand_trajectory_paths()
@@ -18,7 +18,7 @@ def test_all_three_recordings_ship_with_the_simulators():
 
 @pytest.mark.parametrize("recording", RECORDINGS, ids=[p.stem.split("-20")[0] for p in RECORDINGS])
 def test_a_recorded_hand_guides_the_swarm_safely(tmp_path, recording):
-    run = demo(tmp_path, hand=str(recording), guidance_s=6.0)
+    run = demo(tmp_path, hand=str(recording), guidance_s=6.0, flight=QUICK_FLIGHT)
     summary = run.summary()
     assert summary["phases"] == ["preflight", "takeoff", "guidance", "landing", "done"], summary["faults"]
     assert summary["faults"] == []
