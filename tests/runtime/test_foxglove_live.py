@@ -125,7 +125,7 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
 
 
 def test_the_emergency_stop_service_cuts_the_motors(tmp_path):
-    from tests.runtime.runtime_testkit import demo
+    from tests.runtime.runtime_testkit import QUICK_FLIGHT, demo
     from swarmtouch.runtime.outcome import ExitCode
     from swarmtouch.runtime.runner import Phase
 
@@ -143,7 +143,7 @@ def test_the_emergency_stop_service_cuts_the_motors(tmp_path):
 
         threading.Thread(target=client, daemon=True).start()
 
-    run = demo(tmp_path, guidance_s=20.0, actions=stop_from_foxglove, foxglove=("127.0.0.1", 0))
+    run = demo(tmp_path, guidance_s=20.0, actions=stop_from_foxglove, foxglove=("127.0.0.1", 0), flight=QUICK_FLIGHT)
     assert replies and replies[0]["ok"] and "motors cut" in replies[0]["message"]
     assert run.result.exit_code == ExitCode.EMERGENCY_STOP
     commands = run.run.events_of("command")
