@@ -32,8 +32,8 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from tests.runtime.runtime_testkit import (DRONES, check_run_files, demo, demo_process, fastest_descent_mps, only_run_dir,
-                             read_truth, wait_for_line)
+from tests.runtime.runtime_testkit import (QUICK_FLIGHT, DRONES, check_run_files, demo, demo_process,
+                                           fastest_descent_mps, only_run_dir, read_truth, wait_for_line)
 from swarmtouch.runlog import mcap_messages
 from swarmtouch.runlog.writer import TICK_TOPIC
 from swarmtouch.runtime.outcome import ExitCode
@@ -44,9 +44,6 @@ GUIDANCE_S = 3.0
 INJECT_S = 1.0
 #: The run must end within this of its end condition [s] (issue 11).
 END_WITHIN_S = 10.0
-#: In-process rows take off and reach the formation quicker than the demo (2.0 s + 2.5 s).
-QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
-
 LANDED, CUT, DOWN = "landed", "cut", "down"  # gently (< 1 m/s), falling (> 2 m/s), on the ground either way
 
 
