@@ -6,7 +6,10 @@ Sections (see ``swarmtouch/configs/paper_lab.toml`` for a complete example):
 - ``[loop]``: control rate and fault timings (:class:`LoopParams`);
 - ``[flight]``: takeoff, approach and landing (:class:`FlightParams`);
 - ``[mocap]``: the motion-capture source (``swarmtouch.mocap``) plus ``hand_body``;
-- ``[[drones]]``: ``name`` (as in the formation), ``uri``, ``body`` (mocap rigid body);
+- ``[[drones]]``: ``name`` (as in the formation), ``uri``, ``body`` (mocap rigid body),
+  ``enabled``, ``initial_position_m``, ``type``; or ``[drones] crazyflies_yaml = "FILE"``
+  (Crazyswarm2's file, :mod:`swarmtouch.runtime.fleet`);
+- ``[drone_types.NAME]``: battery thresholds, firmware parameters, arming (:class:`~swarmtouch.runtime.fleet.DroneType`);
 - ``[formation]``, ``[controller]``: the impedance formation controller;
 - ``[swarm_link]``: how the Crazyflie links connect and watch (``SwarmLinkConfig``);
 - ``[glove]``: the glove link (``swarmtouch.links.glove.config``), ``required``, ``priority``;
@@ -25,12 +28,14 @@ from typing import Any, ClassVar, Mapping
 from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
 from swarmtouch.controller.formation import Formation
+from swarmtouch.runtime.fleet import DEFAULT_TYPE, DroneType, parse_drone_types, read_crazyflies_yaml  # noqa: F401
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
 from swarmtouch.mocap import parse_source_config
 from swarmtouch.paramsets import (ConfigError, ParamSet, check_ranges, from_mapping,
                                   parse_toml, ranged, read_text, reject_unknown_keys, require_mapping)
 
-SECTIONS = ("run", "loop", "flight", "mocap", "drones", "formation", "controller", "swarm_link", "glove", "obstacles")
+SECTIONS = ("run", "loop", "flight", "mocap", "drones", "drone_types", "formation", "controller", "swarm_link", "glove",
+            "obstacles")
 
 
 @dataclass(frozen=True)
@@ -115,11 +120,37 @@ class FlightParams(ParamSet):
 
 @dataclass(frozen=True)
 class DroneConfig:
-    """One drone: its formation name, its link URI and its motion-capture rigid body."""
+    """One drone (``[[drones]]``).
+
+    Attributes
+    ----------
+    name : str
+        Its name in the formation.
+    uri : str
+        Its cflib link URI.
+    body : str
+        Its motion-capture rigid body (the name by default).
+    enabled : bool
+        False: listed, but not flown (as Crazyswarm2's ``enabled``).
+    initial_position_m : (x, y, z) or None
+        Where it stands before takeoff [m; world]: preflight refuses it more than
+        ``INITIAL_POSITION_TOLERANCE_M`` from there, and ``run --sim`` starts it there.
+    type : str
+        Its ``[drone_types.NAME]`` (battery thresholds, firmware parameters, arming).
+    """
 
     name: str
     uri: str
-    body: str
+    body: str | None = None
+    enabled: bool = True
+    initial_position_m: tuple[float, float, float] | None = None
+    type: str = "default"
+
+    def __post_init__(self) -> None:
+        if not self.name or not self.uri:
+            raise ValueError("name: missing; every drone needs a name (as in the formation) and a uri")
+        if self.body is None:
+            object.__setattr__(self, "body", self.name)
 
 
 @dataclass(frozen=True)
@@ -148,6 +179,11 @@ class RuntimeConfig:
     glove: GloveSettings | None
     text: str = field(default="", repr=False)
     obstacles: tuple[ObstacleSpec, ...] = ()
+    drone_types: Mapping[str, DroneType] = field(default_factory=lambda: {DEFAULT_TYPE: DroneType()})
+
+    def drone_type(self, i: int) -> DroneType:
+        """The :class:`~swarmtouch.runtime.fleet.DroneType` of drone row ``i``."""
+        return self.drone_types[self.drones[i].type]
 
     @property
     def uris(self) -> list[str]:
@@ -163,35 +199,70 @@ def _as_config_error(exc: Exception, section: str) -> ConfigError:
     return ConfigError(message if message.startswith(section) else f"{section}: {message}")
 
 
-def _drones(raw: Any, formation: Formation) -> tuple[DroneConfig, ...]:
+def _drones(raw: Any, formation: Formation, types: Mapping[str, DroneType],
+            rename: bool = False) -> tuple[tuple[DroneConfig, ...], Formation]:
+    """The enabled drones, in the formation's row order (and the formation, renamed when asked)."""
     if not isinstance(raw, list) or not raw:
         raise ConfigError('drones: missing; add one [[drones]] table per drone with name = "cf1", uri = "radio://..." '
                           "and body = <its motion-capture rigid body>")
     drones = []
     for i, table in enumerate(raw):
-        where = f"drones[{i}]"
-        table = require_mapping(table, where)
-        reject_unknown_keys(table, ("name", "uri", "body"), where)
-        for key in ("name", "uri"):
-            if not isinstance(table.get(key), str) or not table[key]:
-                raise ConfigError(f"{where}.{key}: missing; every drone needs a name (as in the formation) and a uri")
-        name = table["name"]
-        if name not in formation.index:
-            raise ConfigError(f"{where}.name: '{name}' is not a drone of formation '{formation.name}' "
+        drone = from_mapping(DroneConfig, table, f"drones[{i}]")
+        if drone.type not in types:
+            raise ConfigError(f"drones[{i}].type: '{drone.type}' is not defined; add a [drone_types.{drone.type}] "
+                              f"table or use one of: {', '.join(types)}")
+        if drone.enabled:
+            drones.append((i, drone))
+    if not drones:
+        raise ConfigError("drones: every drone has enabled = false; enable the ones that fly")
+    if rename and any(d.name not in formation.index for _, d in drones):
+        # Crazyswarm2's robots keep their names: they take the formation's places in file order.
+        if len(drones) != formation.n_drones:
+            raise ConfigError(f"drones: {len(drones)} enabled robots for formation '{formation.name}' of "
+                              f"{formation.n_drones} drones; enable exactly {formation.n_drones} or choose another formation")
+        formation = renamed(formation, [d.name for _, d in drones])
+    for i, drone in drones:
+        if drone.name not in formation.index:
+            raise ConfigError(f"drones[{i}].name: '{drone.name}' is not a drone of formation '{formation.name}' "
                               f"(its drones: {', '.join(formation.drones)})")
-        drones.append(DroneConfig(name, table["uri"], str(table.get("body", name))))
+    drones = [d for _, d in drones]
     names = [d.name for d in drones]
     missing = [n for n in formation.drones if n not in names]
     if missing:
-        raise ConfigError(f"drones: formation '{formation.name}' needs {', '.join(missing)} too; add a [[drones]] "
-                          "table for each")
+        raise ConfigError(f"drones: formation '{formation.name}' needs {', '.join(missing)} too; add (or enable) a "
+                          "[[drones]] table for each")
     for attr in ("name", "uri", "body"):
         values = [getattr(d, attr) for d in drones]
         dup = sorted({v for v in values if values.count(v) > 1})
         if dup:
             raise ConfigError(f"drones: {attr} {', '.join(dup)} is used twice; every drone needs its own")
     # Rows follow the formation's order, whatever order the file lists them in.
-    return tuple(sorted(drones, key=lambda d: formation.index[d.name]))
+    return tuple(sorted(drones, key=lambda d: formation.index[d.name])), formation
+
+
+def renamed(formation: Formation, names: list[str]) -> Formation:
+    """``formation`` with its drones (in row order) called ``names``."""
+    mapping = dict(zip(formation.drones, names))
+    links = tuple(dataclasses.replace(link, child=mapping[link.child], parent=mapping.get(link.parent, link.parent))
+                  for link in formation.links)
+    return dataclasses.replace(formation, drones=tuple(names), links=links)
+
+
+def _fleet(document: Mapping[str, Any], base_dir: Path | None, crazyflies: str | Path | None) -> tuple[Any, Any, bool]:
+    """The ``drones`` list and ``drone_types`` tables, from the config or a crazyflies.yaml."""
+    raw, types = document.get("drones"), document.get("drone_types")
+    if crazyflies is None and isinstance(raw, Mapping):
+        reject_unknown_keys(raw, ("crazyflies_yaml",), "drones")
+        crazyflies = raw.get("crazyflies_yaml")
+        if not isinstance(crazyflies, str) or not crazyflies:
+            raise ConfigError('drones.crazyflies_yaml: must be the path of a crazyflies.yaml in quotes, '
+                              'like crazyflies_yaml = "crazyflies.yaml"')
+        if base_dir is not None and not Path(crazyflies).is_absolute():
+            crazyflies = base_dir / crazyflies  # relative to the config file, as a lab copies both
+    if crazyflies is None:
+        return raw, types, False
+    fleet = read_crazyflies_yaml(crazyflies)
+    return fleet["drones"], {**fleet["drone_types"], **(types or {})}, True
 
 
 def _glove(raw: Any) -> GloveSettings | None:
@@ -213,7 +284,8 @@ def _glove(raw: Any) -> GloveSettings | None:
     return GloveSettings(link, required, priority)
 
 
-def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | None = None) -> RuntimeConfig:
+def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | None = None,
+                        crazyflies: str | Path | None = None) -> RuntimeConfig:
     """Parse and validate a runtime config.
 
     Parameters
@@ -222,15 +294,20 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         A TOML file, or an already parsed document.
     text : str, optional
         The document's text (stored in the run directory); read from the file when a path is given.
+    crazyflies : path, optional
+        A Crazyswarm2 ``crazyflies.yaml`` whose enabled robots are the drones (``run --crazyflies``);
+        it replaces the config's ``[[drones]]``.
 
     Raises
     ------
     ConfigError
         The first problem found, with its dotted key and the fix.
     """
+    base_dir = None
     if isinstance(source, (str, Path)):
         text = read_text(source, "config")
         document = parse_toml(text, source)
+        base_dir = Path(source).parent
     else:
         document = dict(source)
     reject_unknown_keys(document, SECTIONS, "")
@@ -260,7 +337,9 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         controller, tick_s=loop.period_s,
         safety=dataclasses.replace(controller.safety, max_goal_step_m=min(controller.safety.max_goal_step_m, max_step_m)),
     )
-    drones = _drones(document.get("drones"), formation)
+    raw_drones, raw_types, from_yaml = _fleet(document, base_dir, crazyflies)
+    drone_types = parse_drone_types(raw_types)
+    drones, formation = _drones(raw_drones, formation, drone_types, rename=from_yaml)
     if hand_body in {d.body for d in drones}:
         raise ConfigError(f"mocap.hand_body: '{hand_body}' is also a drone's body; the hand needs its own rigid body")
 
@@ -285,4 +364,5 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         hand_body=str(hand_body), drones=drones, formation=formation, controller=controller,
         swarm_link=swarm_link, glove=_glove(document.get("glove")), text=text or "",
         obstacles=obstacles_from_config(document.get("obstacles")),
+        drone_types=drone_types,
     )
