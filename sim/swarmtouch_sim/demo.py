@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Callable
 
 from swarmtouch.runtime.config import load_runtime_config
-from swarmtouch.runtime.runner import Phase, RunResult, Runtime
+from swarmtouch.runtime.runner import RunResult
 
 
 def _toml_value(value) -> str:
@@ -107,41 +107,21 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
     runtime runs, its run directory holds the world's record too, and ``summary.json`` says
     how the run ended (``completed``, ``ended_by``, ``exit_code``).
     """
+    from swarmtouch_sim.rehearsal import fly_in_world
     from swarmtouch_sim.world_process import WorldProcess
 
     out_dir = run_root / ".world"
-    result: RunResult | None = None
     try:
         world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove="xbee" if glove else "none",
                              formation=formation, **({"obstacles": obstacles} if obstacles else {}))
     except BaseException:
         shutil.rmtree(out_dir, ignore_errors=True)  # what a world that died starting wrote
         raise
-    stderr = ""
-    try:
-        cache = run_root / ".toc-cache"  # the drones' TOCs are cached here (faster connects)
-        cache.mkdir(mode=0o700, parents=True, exist_ok=True)  # the link refuses a group-writable one
-        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
-        config = load_runtime_config(__import__("tomllib").loads(text), text=text)
-        runtime: Runtime | None = None
 
-        def on_phase(phase: Phase) -> None:
-            if phase == Phase.GUIDANCE:
-                world.command("hand")
-            if world_actions is not None:
-                world_actions(runtime, world, phase)
+    def make_config(info: dict, cache: Path):
+        text = demo_config_text({**info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
+        return load_runtime_config(__import__("tomllib").loads(text), text=text)
 
-        from swarmtouch.console import session
-
-        runtime = Runtime(config, console=console, on_phase=on_phase, run_root=run_root, foxglove=foxglove,
-                          publishers=session.publishers(console_server))
-        session.attach(console_server, runtime)
-        result = runtime.run()
-    finally:
-        stderr = world.close()
-        # The world's own record (truth, glove motors) belongs with the run; without a run, nowhere.
-        if out_dir.exists() and result is not None:
-            for item in out_dir.iterdir():
-                item.rename(result.run_dir / f"world_{item.name}")
-        shutil.rmtree(out_dir, ignore_errors=True)
-    return result, stderr
+    result = fly_in_world(world, make_config, run_root, out_dir, console=console, world_actions=world_actions,
+                          foxglove=foxglove, console_server=console_server)
+    return result, world.close()  # closed already: this is its stderr

@@ -16,7 +16,14 @@ line saying how to reach everything, then takes commands on stdin, one per line:
 - ``restart-glove``: the glove power-cycles (a brown-out): its core starts again and sends Boot;
 - ``glove-noise N``: N bytes of radio noise, foreign-schema frames among them, reach the glove;
 - ``glove-status-delay SECONDS``: every XBee Transmit Status comes that much later (a slow route);
+- ``battery I CHARGE``: drone I's battery state of charge becomes CHARGE (0..1; battery tests);
 - ``quit``: write ``truth.csv`` (and ``glove_motors.jsonl``) into ``--out`` and exit.
+
+With ``--layout FILE.json`` (``swarmtouch run --sim``: :mod:`swarmtouch_sim.rehearsal`) the
+world is a lab's: ``{"drones": [{"body", "start_m" (or null), "arming_required", "charge"}],
+"hand_body", "hand_start_m", "nominal_m"}`` -- drones named by their rigid bodies, standing where
+the lab's config says (or under the hand's start in formation), the hand streamed under its
+body name.
 
 With ``--obstacles FILE.csv`` (``name,x_m,y_m[,z_m,radius_m,height_m]``, e.g. a shared flight's
 ``obstacles.csv``) the fake Motive also streams every obstacle as a rigid body of its name, and
@@ -74,17 +81,18 @@ def _obstacle_marker_z(spec) -> float:
     return 1.0 if spec.height_m is None else spec.height_m / 2.0
 
 
-def demo_sweep(peak_speed_mps: float = 1.5) -> Looped:
+def demo_sweep(peak_speed_mps: float = 1.5, start_m: tuple[float, float, float] = HAND_START_M) -> Looped:
     """The demo's hand, over and over: the paper's right-to-left sweep at ``peak_speed_mps`` and
     back slower (the formation stretches: extended patterns), then a push into the formation
-    and a pull back out (it compresses: contracted patterns)."""
-    x, y, z = HAND_START_M
-    left = (x, -y, z)
+    and a pull back out (it compresses: contracted patterns); it starts at ``start_m``."""
+    x, y, z = start_m
+    start_m = tuple(start_m)
+    left = (x, y - 2 * HAND_START_M[1], z)  # 1.2 m to the right
     pushed = (x - 0.6, y, z)
-    out = SweepTrajectory(HAND_START_M, left, peak_speed_mps=peak_speed_mps, hold_start_s=1.0, hold_end_s=3.0)
-    back = SweepTrajectory(left, HAND_START_M, peak_speed_mps=0.6 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
-    push = SweepTrajectory(HAND_START_M, pushed, peak_speed_mps=0.8 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
-    pull = SweepTrajectory(pushed, HAND_START_M, peak_speed_mps=0.5 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    out = SweepTrajectory(start_m, left, peak_speed_mps=peak_speed_mps, hold_start_s=1.0, hold_end_s=3.0)
+    back = SweepTrajectory(left, start_m, peak_speed_mps=0.6 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    push = SweepTrajectory(start_m, pushed, peak_speed_mps=0.8 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
+    pull = SweepTrajectory(pushed, start_m, peak_speed_mps=0.5 * peak_speed_mps, hold_start_s=0.0, hold_end_s=3.0)
     return Looped(_Sequence((out, back, push, pull)))
 
 
@@ -221,26 +229,40 @@ class SimWorld:
         Motion-capture position noise (standard deviation) [m].
     obstacles : str or Path, optional
         An obstacle CSV: streamed as rigid bodies, and drones inside a cylinder flagged as collisions.
+    layout : dict, optional
+        A lab's drones and hand (see the module's ``--layout``) instead of ``formation``'s.
     """
 
     def __init__(self, *, formation: str = "rhombus", hand: str = "sweep", peak_speed_mps: float = 1.5,
                  mocap_rate_hz: float = 80.0, natnet_version: tuple[int, int] = (4, 1), glove: str | None = "xbee",
-                 noise_m: float = 0.0, obstacles: str | Path | None = None) -> None:
+                 noise_m: float = 0.0, obstacles: str | Path | None = None, layout: dict | None = None) -> None:
         self.formation = formation_from_mapping(formation_table(formation), "formation")
-        inner = demo_sweep(peak_speed_mps) if hand == "sweep" else hand_trajectory(
-            hand, peak_speed_mps=peak_speed_mps, center_m=HAND_START_M, loop=True)
+        layout = layout or {}
+        hand_start = tuple(layout.get("hand_start_m", HAND_START_M))
+        inner = demo_sweep(peak_speed_mps, hand_start) if hand == "sweep" else hand_trajectory(
+            hand, peak_speed_mps=peak_speed_mps, center_m=hand_start, loop=True)
         self.hand = TriggeredTrajectory(inner)
         self.formation_spec = formation
-        start = np.asarray(self.hand.pose(0.0).pos_m) + self.formation.nominal_m
+        nominal = np.asarray(layout.get("nominal_m", self.formation.nominal_m), float)
+        start = np.asarray(self.hand.pose(0.0).pos_m) + nominal
         start[:, 2] = 0.0
-        self.swarm = SimulatedSwarm(SwarmConfig(n_drones=self.formation.n_drones, base_port=0,
-                                                initial_positions_m=tuple(map(tuple, start.tolist()))))
+        drones = layout.get("drones", ())
+        self.names = tuple(d["body"] for d in drones) or self.formation.drones
+        for k, drone in enumerate(drones):
+            if drone.get("start_m") is not None:
+                start[k] = drone["start_m"]
+        self.swarm = SimulatedSwarm(SwarmConfig(
+            n_drones=len(self.names), base_port=0, initial_positions_m=tuple(map(tuple, start.tolist())),
+            arming_required=tuple(bool(d.get("arming_required")) for d in drones) or None))
+        for k, drone in enumerate(drones):
+            if drone.get("charge") is not None:
+                self.swarm.set_battery_charge(k, float(drone["charge"]))
         self.obstacles = ObstacleField(read_obstacles_csv(obstacles) if obstacles else (), 0.0)
         self._obstacle_bodies = {o.name: ((*o.center_m, _obstacle_marker_z(o)), (0.0, 0.0, 0.0, 1.0))
                                  for o in self.obstacles.specs}
         self.collisions = 0
         self.scene = MocapScene(self.hand, extra_bodies=self._bodies,
-                                config=SceneConfig(position_noise_m=noise_m) if noise_m else None)
+                                config=SceneConfig(position_noise_m=noise_m, hand_name=layout.get("hand_body", "hand")))
         # No marker stream: the runtime reads rigid bodies only, and (as the README advises for
         # Motive) markers would quadruple the natnet decode cost of a large swarm.
         self.server = PausableMotiveServer(self.scene, FakeMotiveConfig(natnet_version=natnet_version, rate_hz=mocap_rate_hz,
@@ -251,7 +273,7 @@ class SimWorld:
         self._truth_lock = threading.Lock()
 
     def _bodies(self) -> dict:
-        poses = self.swarm.body_poses()
+        poses = self.swarm.body_poses(self.names)
         if self._obstacle_bodies:
             poses.update(self._obstacle_bodies)
         return poses
@@ -262,7 +284,7 @@ class SimWorld:
         self.swarm.add_state_listener(self._record_truth, 0.02)
         self.server.start()
         info = {"uris": list(self.swarm.uris), "mocap": self.server.natnet_source_settings(),
-                "drones": list(self.formation.drones), "formation": self.formation_spec, "glove": None}
+                "drones": list(self.names), "formation": self.formation_spec, "glove": None}
         info["obstacles"] = [{"name": o.name, "radius_m": o.radius_m, "height_m": o.height_m}
                              for o in self.obstacles.specs]
         if self.glove_kind is not None:
@@ -290,6 +312,8 @@ class SimWorld:
             self.hand.trigger()
         elif words[0] == "lose-hand":
             self.hand.lose(float(words[1]))
+        elif words[0] == "battery":
+            self.swarm.set_battery_charge(int(words[1]), float(words[2]))
         elif words[0] == "kill-drone":
             self.swarm.set_responding(int(words[1]), False)
         elif words[0] == "kill-glove" and self.glove is not None:
@@ -316,7 +340,7 @@ class SimWorld:
         """Stop everything; with ``out``, write the true states (and glove motor events) there."""
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-            names = self.formation.drones
+            names = self.names
             header = (["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
                       + [f"{n}_collision" for n in names])
             with self._truth_lock:
@@ -342,12 +366,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="where to write truth.csv and the glove's motor events on quit")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m,...): streamed as bodies, "
                         "drones inside flagged as collisions")
+    parser.add_argument("--layout", type=Path, help="a lab's drones and hand as JSON (swarmtouch run --sim)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the world ends on "quit" (or its stdin closing)
     major, minor = (int(p) for p in args.natnet.split("."))
     world = SimWorld(formation=args.formation, hand=args.hand, peak_speed_mps=args.peak_speed,
                      mocap_rate_hz=args.mocap_rate, natnet_version=(major, minor),
-                     glove=None if args.glove == "none" else args.glove, noise_m=args.noise, obstacles=args.obstacles)
+                     glove=None if args.glove == "none" else args.glove, noise_m=args.noise, obstacles=args.obstacles,
+                     layout=json.loads(args.layout.read_text()) if args.layout else None)
     try:
         print(json.dumps(world.start()), flush=True)
         for line in sys.stdin:

@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--hand-topic", help="the hand's topic in a --hand ROS bag (default /vicon/glove/glove)")
     parser.add_argument("--peak-speed", type=float, default=1.5, help="peak speed of synthetic hands [m/s]")
     parser.add_argument("--no-glove", action="store_true", help="fly without the glove emulator")
+    parser.add_argument("--formation", default="rhombus",
+                        help="rhombus (the paper's four drones), triangle, line:N or grid:RxC")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
     from swarmtouch.foxglove.cli_options import add_options
@@ -58,6 +60,12 @@ def usage_problem(args: argparse.Namespace) -> str | None:
     for option, value, rule in checks:
         if not rule.contains(value):
             return rule.message(option, value)
+    from swarmtouch_sim.world import formation_table
+
+    try:
+        formation_table(getattr(args, "formation", "rhombus"))
+    except ValueError as exc:
+        return f"--formation: {exc}"
     if args.hand not in HAND_PROFILES and not Path(args.hand).exists():
         return (f"--hand {args.hand!r}: neither a hand profile ({', '.join(HAND_PROFILES)}) nor an existing file; "
                 "give one of those or the path of a recorded hand CSV, flight folder or ROS bag")
@@ -80,15 +88,22 @@ def console_problem(args: argparse.Namespace) -> str | None:
 
 def check_inputs(args: argparse.Namespace) -> None:
     """Refuse an unreadable hand recording or run directory (ConfigError) before anything starts."""
-    from swarmtouch.mocap.trajectory import HAND_PROFILES, load_hand_recording
-    from swarmtouch.paramsets import ConfigError, check_output_dir
+    from swarmtouch.paramsets import check_output_dir
 
-    if args.hand not in HAND_PROFILES:
+    check_hand(args.hand, args.hand_topic)
+    check_output_dir(args.runs, "--runs")
+
+
+def check_hand(hand: str, topic: str | None) -> None:
+    """Refuse a ``--hand`` that is neither a profile nor a readable recording (ConfigError)."""
+    from swarmtouch.mocap.trajectory import HAND_PROFILES, load_hand_recording
+    from swarmtouch.paramsets import ConfigError
+
+    if hand not in HAND_PROFILES:
         try:  # a hand CSV, a flight folder, or a ROS bag (with --hand-topic)
-            load_hand_recording(f"{args.hand}#{args.hand_topic}" if args.hand_topic else args.hand)
+            load_hand_recording(f"{hand}#{topic}" if topic else hand)
         except ValueError as exc:  # RecordingError is one
             raise ConfigError(f"--hand: {exc}") from None
-    check_output_dir(args.runs, "--runs")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     with open_console(args.console, args.console_host) as console_server:
         result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
                              glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles,
+                             formation=args.formation,
                              foxglove=live_address(args), console_server=console_server)
     print()
     print(describe(result.summary))

@@ -109,7 +109,8 @@ class FilteringNatNetClient(natnet.NatNetClient):
                 raise MocapConnectError(
                     f"cannot join multicast group {group} on local_ip = {local!r}: no network interface of "
                     f"this machine has that address; set mocap.local_ip to this machine's address on "
-                    f"Motive's network (see 'ip -4 addr'), or connect to that network"
+                    f"Motive's network (see 'ip -4 addr'), or connect to that network; to rehearse "
+                    f"without the lab: swarmtouch run --config FILE --sim"
                 ) from None
             raise MocapConnectError(
                 f"cannot join multicast group {group} on local_ip = {local!r}: {exc.strerror} "

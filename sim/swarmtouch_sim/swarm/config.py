@@ -229,6 +229,11 @@ class SwarmConfig:
         Standard deviation of a random force on each drone (gusts, wake), per axis.
     seed
         Seed of every random draw, so runs repeat exactly.
+    arming_required
+        Per drone, or None for none: the firmware is built with ``CONFIG_MOTORS_REQUIRE_ARMING``
+        (the Crazyflie 2.1 Brushless): it boots disarmed, runs no motor until a client's arming
+        request (supervisor ``CMD_ARM_SYSTEM``, or the legacy platform command), reports
+        "auto armed" clear in ``supervisor.info``, and disarms itself after landing.
     """
 
     n_drones: int = 4
@@ -240,6 +245,7 @@ class SwarmConfig:
     collision_distance_m: float = 0.10
     disturbance_force_std_n: float = 0.0
     seed: int = 0
+    arming_required: tuple[bool, ...] | None = None
     airframe: AirframeParams = field(default_factory=AirframeParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     commander: CommanderTiming = field(default_factory=CommanderTiming)
@@ -268,6 +274,8 @@ class SwarmConfig:
         if self.initial_positions_m is not None and len(self.initial_positions_m) != self.n_drones:
             raise ValueError(f"initial_positions_m has {len(self.initial_positions_m)} rows for "
                              f"{self.n_drones} drones")
+        if self.arming_required is not None and len(self.arming_required) != self.n_drones:
+            raise ValueError(f"arming_required has {len(self.arming_required)} entries for {self.n_drones} drones")
         if not 0 <= self.base_port <= 65535 - self.n_drones:
             raise ValueError(f"base_port {self.base_port} leaves no room for {self.n_drones} ports")
 

@@ -65,7 +65,11 @@ class SwarmModel:
         self.batteries = Batteries(n, config.battery)
         self.estimator = Estimators(self.body.pos_m, config.estimator, self.rng, self.dt_control_s)
 
-        self.armed = np.full(n, config.supervisor.auto_arm)
+        # Auto-armed unless the firmware needs an arming request (Crazyflie 2.1 Brushless).
+        self.auto_armed = np.full(n, config.supervisor.auto_arm)
+        if config.arming_required is not None:
+            self.auto_armed &= ~np.asarray(config.arming_required, dtype=bool)
+        self.armed = self.auto_armed.copy()
         self.locked = np.zeros(n, dtype=bool)
         self.crashed = np.zeros(n, dtype=bool)
         self.tumbled = np.zeros(n, dtype=bool)
@@ -174,9 +178,9 @@ class SwarmModel:
         hl_state = int(self.planner.state[i])
         hl_active = hl_state in (FLYING, LANDING) and self.commander.priority[i] == PRIORITY_HIGHLEVEL
         bits = {
-            BIT_CAN_BE_ARMED: not self.locked[i],
             BIT_IS_ARMED: self.armed[i],
-            BIT_AUTO_ARMED: self.config.supervisor.auto_arm,
+            BIT_CAN_BE_ARMED: not self.locked[i] and not self.armed[i],
+            BIT_AUTO_ARMED: self.auto_armed[i],
             BIT_CAN_FLY: self.can_fly(i),
             BIT_IS_FLYING: self.flying[i],
             BIT_TUMBLED: self.tumbled[i],
@@ -294,7 +298,7 @@ class SwarmModel:
         self.commander.timestamp_s[i] = self.t_s
         self.planner.stop(i)
         self.planner.group_mask[i] = 0
-        self.armed[i] = self.config.supervisor.auto_arm
+        self.armed[i] = self.auto_armed[i]
         self.locked[i] = self.crashed[i] = self.tumbled[i] = self.stabilizer_stopped[i] = False
         self.emergency_watchdog_deadline_s[i] = np.inf
         self.estimator.reset(i, self.body.pos_m[i])
