@@ -28,7 +28,9 @@ body name.
 With ``--obstacles FILE.csv`` (``name,x_m,y_m[,z_m,radius_m,height_m]``, e.g. a shared flight's
 ``obstacles.csv``) the fake Motive also streams every obstacle as a rigid body of its name, and
 ``truth.csv`` flags, per drone and sample, a *collision*: the drone's true position inside an
-obstacle's cylinder (``<drone>_collision``, the obstacle's index + 1, 0 for none).
+obstacle's cylinder (``<drone>_collision``, the obstacle's index + 1, 0 for none). Every
+``truth.csv`` also flags drones closer to another than the simulator's collision distance
+(``<drone>_drone_collision``) and has each battery's terminal voltage (``<drone>_vbat_v``).
 """
 
 from __future__ import annotations
@@ -301,7 +303,8 @@ class SimWorld:
         with self._truth_lock:
             self.collisions += int(np.count_nonzero(collision))
             self._truth.append([state.t_s, *pos.ravel().tolist(), *np.asarray(state.crashed, float).tolist(),
-                                *np.asarray(collision, float).tolist()])
+                                *np.asarray(collision, float).tolist(), *np.asarray(state.in_collision, float).tolist(),
+                                *np.asarray(state.vbat_v, float).tolist()])
 
     def command(self, line: str) -> str:
         """Carry out one stdin command; returns a reply line."""
@@ -342,7 +345,8 @@ class SimWorld:
             out.mkdir(parents=True, exist_ok=True)
             names = self.names
             header = (["t_s"] + [f"{n}_{a}_m" for n in names for a in "xyz"] + [f"{n}_crashed" for n in names]
-                      + [f"{n}_collision" for n in names])
+                      + [f"{n}_collision" for n in names] + [f"{n}_drone_collision" for n in names]
+                      + [f"{n}_vbat_v" for n in names])
             with self._truth_lock:
                 rows = list(self._truth)
             with open(out / "truth.csv", "w") as f:

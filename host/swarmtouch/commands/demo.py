@@ -155,4 +155,5 @@ def _obstacle_collisions(truth_csv: Path) -> int:
         return 0  # the world died without its record
     with open(truth_csv, newline="") as handle:
         rows = csv.DictReader(handle)
-        return sum(1 for row in rows for key, value in row.items() if key.endswith("_collision") and float(value))
+        return sum(1 for row in rows for key, value in row.items() if key.endswith("_collision")
+                   and not key.endswith("_drone_collision") and float(value))

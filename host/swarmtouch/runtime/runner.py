@@ -196,6 +196,8 @@ class Runtime:
         self._preflight_thread: threading.Thread | None = None
         self._preflight_error: BaseException | None = None
         self._formation_goals: np.ndarray | None = None
+        self._approach = None  # flightday: the approach plan (runtime/approach.py) and its next leg
+        self._approach_leg, self._approach_leg_due_s = 0, 0.0
         self._guidance_started_s = math.inf
         self._last_received = None
         self._last_arrival_s: float | None = None
@@ -514,6 +516,7 @@ class Runtime:
                                         "are visible, then run again")
                 return
             self._event("preflight", step="all bodies tracked")
+            self._check_positions()  # flightday hook: geofence and initial positions
             self._preflight_thread = threading.Thread(target=self._run_preflight, name="preflight", daemon=True)
             self._preflight_thread.start()
             return
@@ -530,34 +533,68 @@ class Runtime:
             self._enter(Phase.TAKEOFF)
             self.swarm.takeoff(self.config.flight.takeoff_height_m, self.config.flight.takeoff_s, wait=False)
 
+    # --- flightday hook (issue 12 parts 1 and 4): where everything stands before takeoff -------
+    def _check_positions(self) -> None:
+        from swarmtouch.runtime.approach import preflight_position_problems
+
+        cfg, safety = self.config, self.config.controller.safety
+        problems = preflight_position_problems(
+            [d.name for d in cfg.drones], self._drone_pos, cfg.hand_body,
+            self._hand_pose.pos_m if self._hand_pose is not None else None,
+            safety.geofence_min_m, safety.geofence_max_m, [d.initial_position_m for d in cfg.drones])
+        if problems:
+            raise RunAborted("preflight: " + "; ".join(problems))
+    # --- end flightday hook ------------------------------------------------------------------
+
     def _run_preflight(self) -> None:
         try:
             self.swarm.preflight()
         except BaseException as exc:  # reported by the loop thread
             self._preflight_error = exc
 
-    def _formation_places(self) -> np.ndarray:
-        """Where the formation wants the drones, from the hand's position, inside the geofence."""
-        safety = self.config.controller.safety
-        places = np.asarray(self._hand_pose.pos_m, float) + self.config.formation.nominal_m
-        return np.clip(places, safety.geofence_min_m, safety.geofence_max_m)
+    # --- flightday hook (issue 12 part 1): the approach plan, from runtime/approach.py ---------
+    def _plan_approach(self):
+        """The approach from where the drones hover to the formation around the hand (pure core)."""
+        from swarmtouch.runtime.approach import plan_approach
+
+        cfg, safety = self.config, self.config.controller.safety
+        plan = plan_approach(self._hand_pose.pos_m, cfg.formation.nominal_m, self._drone_pos, safety.geofence_min_m,
+                             safety.geofence_max_m, min_separation_m=safety.min_separation_m,
+                             approach_s=cfg.flight.approach_s, names=tuple(d.name for d in cfg.drones))
+        self._event("approach", goals_m=plan.goals_m.round(3).tolist(), shift_m=plan.shift_m.round(3).tolist(),
+                    layered=plan.layered, legs_s=[round(v, 3) for v in plan.legs_s],
+                    closest_m=round(plan.closest_m, 3), advice=plan.advice)
+        if plan.advice:
+            self._say(f"[{self._now():6.2f} s] approach: {plan.advice}"
+                      + ("; flying in layers" if plan.layered else ""))
+        return plan
+    # --- end flightday hook ------------------------------------------------------------------
 
     def _takeoff_tick(self, in_phase: float) -> None:
         flight = self.config.flight
         if self._formation_goals is None:
             if in_phase >= flight.takeoff_s:
-                self._formation_goals = self._formation_places()
-                self.swarm.go_to(self._formation_goals, flight.approach_s, wait=False)
-                self._event("approach", goals_m=self._formation_goals.round(3).tolist())
+                # flightday hook: legs of the approach plan, each sent when the one before is flown
+                self._approach = self._plan_approach()
+                self._formation_goals = self._approach.goals_m
+                self._approach_leg, self._approach_leg_due_s = 0, in_phase
+            else:
+                return
+        plan = self._approach
+        if self._approach_leg < len(plan.legs_m) and in_phase >= self._approach_leg_due_s:
+            k = self._approach_leg
+            self.swarm.go_to(plan.legs_m[k], plan.legs_s[k], wait=False)
+            self._approach_leg, self._approach_leg_due_s = k + 1, in_phase + plan.legs_s[k]
+        if self._approach_leg < len(plan.legs_m):
             return
         error = np.linalg.norm(self._drone_pos - self._formation_goals, axis=1)
         arrived = np.all(error[self._active] <= flight.arrive_tolerance_m)
-        if arrived and in_phase >= flight.takeoff_s + flight.approach_s:
+        if arrived and in_phase >= flight.takeoff_s + plan.duration_s:
             # The controller's goals start where the drones are, and move on from there.
             self._goals = self._formation_goals.copy()
             self._guidance_started_s = self._now()
             self._enter(Phase.GUIDANCE)
-        elif in_phase > flight.takeoff_s + flight.approach_s + flight.arrive_timeout_s:
+        elif in_phase > flight.takeoff_s + plan.duration_s + flight.arrive_timeout_s:
             worst = self.config.drones[int(np.nanargmax(error))].name
             self._fault(f"formation not reached after {flight.arrive_timeout_s} s (worst {worst}, "
                         f"{np.nanmax(error):.2f} m off): landing")
