@@ -102,6 +102,11 @@ class FlightParams(ParamSet):
         Longest wait for every drone to land [s].
     max_speed_mps : float
         Fastest a goal may move [m/s]; becomes the controller's per-tick goal step.
+    on_battery_critical : str
+        A drone whose battery turns critical in flight lands; ``"hold"``: the others hold their
+        places (as after a lost drone) until the operator lands them; ``"land_all"``: they land
+        too. (Guidance cannot simply go on: the formation's children would follow a drone on
+        its way to the floor.)
     """
 
     config_path: ClassVar[str] = "flight"
@@ -113,9 +118,12 @@ class FlightParams(ParamSet):
     landed_height_m: float = ranged(0.1, gt=0, le=1)
     land_timeout_s: float = ranged(8.0, gt=0, le=600)
     max_speed_mps: float = ranged(2.0, gt=0, le=10, note="a Crazyflie flies safely well below 3 m/s")
+    on_battery_critical: str = "hold"
 
     def __post_init__(self) -> None:
         check_ranges(self)
+        if self.on_battery_critical not in ("hold", "land_all"):
+            raise ValueError(f"on_battery_critical: must be \"hold\" or \"land_all\", got {self.on_battery_critical!r}")
 
 
 @dataclass(frozen=True)

@@ -55,8 +55,12 @@ class DroneType(ParamSet):
         In flight, a drone whose voltage stays below this for ``battery_hold_s`` lands [V]
         (Crazyswarm2's ``voltage_critical``).
     battery_hold_s : float
-        How long the voltage must stay below a threshold before it counts [s]: under load
-        ``pm.vbat`` sags for a moment with every burst of thrust.
+        How long the voltage must stay below a threshold in flight before it counts [s]: under
+        load ``pm.vbat`` sags for a moment with every burst of thrust.
+    battery_flight_sag_v : float
+        In flight both thresholds are lowered by this [V]: they are resting voltages (Crazyswarm's
+        battery check is made on the ground), and the motors' current pulls ``pm.vbat`` down (the
+        simulated 250 mAh cell: 0.31 V at hover, 0.15 ohm at 2.1 A).
     arming_required : bool
         The firmware needs an arming request before its motors run (built with
         ``CONFIG_MOTORS_REQUIRE_ARMING``, as the Crazyflie 2.1 Brushless is): preflight sends
@@ -70,6 +74,7 @@ class DroneType(ParamSet):
     battery_warning_v: float = ranged(3.8, gt=0, le=5, note="one LiPo cell: 3.0-4.2 V")
     battery_critical_v: float = ranged(3.7, gt=0, le=5, note="one LiPo cell: 3.0-4.2 V")
     battery_hold_s: float = ranged(1.0, ge=0, le=60)
+    battery_flight_sag_v: float = ranged(0.35, ge=0, le=1)
     arming_required: bool = False
     firmware_params: dict[str, dict[str, float]] = field(default_factory=dict)
 

@@ -9,7 +9,9 @@ Column names carry their units (``_m``, ``_mps``, ``_ms``) so a CSV is readable 
   (safety bits), ``obstacle_<name>`` (the obstacle that moved its goal, or empty) and
   ``obstacle_push_<name>_m`` (by how much);
 - ``metric_m``, ``deviation_pct``, ``shape``, ``trend``, ``side``, ``pattern`` (sent this tick, by name);
-- ``latency_ms`` (mocap arrival to last setpoint sent), ``period_ms``, ``overrun``.
+- ``latency_ms`` (mocap arrival to last setpoint sent), ``period_ms``, ``overrun``;
+- per drone ``vbat_<name>_v`` (``pm.vbat``, read at 10 Hz) and ``supervisor_<name>`` (the
+  ``supervisor.info`` bits, empty before the first reading).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ def columns(formation: Formation) -> list[str]:
     cols += [f"obstacle_{name}" for name in formation.drones]
     cols += [f"obstacle_push_{name}_m" for name in formation.drones]
     cols += ["metric_m", "deviation_pct", "shape", "trend", "side", "pattern", "latency_ms", "period_ms", "overrun"]
+    cols += [f"vbat_{name}_v" for name in formation.drones] + [f"supervisor_{name}" for name in formation.drones]
     return cols
 
 
@@ -61,6 +64,8 @@ class TickState:
     latency_ms: float
     period_ms: float
     overrun: bool
+    vbat_v: np.ndarray | None = None
+    supervisor_bits: list | None = None
 
 
 def row(state: TickState, formation: Formation) -> list:
@@ -91,4 +96,7 @@ def row(state: TickState, formation: Formation) -> list:
         values += [""] * n + [0.0] * n
         values += [math.nan, math.nan, "", "", ""]
     values += [state.pattern_sent, round(state.latency_ms, 4), round(state.period_ms, 4), int(state.overrun)]
+    values += np.round(state.vbat_v, 3).tolist() if state.vbat_v is not None else [math.nan] * n
+    values += ["" if b is None else int(b) for b in state.supervisor_bits] if state.supervisor_bits is not None \
+        else [""] * n
     return values

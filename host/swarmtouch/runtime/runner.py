@@ -45,6 +45,7 @@ from swarmtouch.links.glove.patterns import pattern_name
 from swarmtouch.foxglove.publisher import FoxglovePublisher, resolved_config, scene_for
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
+from swarmtouch.runtime.battery import BatteryWatch
 from swarmtouch.runtime.config import RuntimeConfig
 from swarmtouch.runtime.outcome import EndedBy, ExitCode, exit_code
 from swarmtouch.runtime.summary import summarize
@@ -61,6 +62,8 @@ LANDING_MARGIN_S = 0.5
 #: How long the run waits for its links to close [s] (a healthy close of the demo's links takes
 #: 0.3-1.6 s).
 CLOSE_WAIT_S = 4.0
+#: Battery and supervisor telemetry is read every this many ticks (10 Hz at 80 Hz; it arrives at 20 Hz).
+TELEMETRY_EVERY_TICKS = 8
 #: Who cut the motors, by the origin of the emergency stop (the fault line names it).
 STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove"}
 
@@ -209,6 +212,13 @@ class Runtime:
         self._link_lost = np.zeros(n, dtype=bool)  # it cannot hear us: nothing to wait for
         self._faults: list[str] = []
         self._patterns_sent: list[tuple[float, str]] = []
+        # flightday: batteries and supervisor state per drone (runtime/battery.py is the pure core)
+        self._battery = BatteryWatch([d.name for d in config.drones], [config.drone_type(i) for i in range(n)])
+        self._vbat_v = np.full(n, np.nan)
+        self._supervisor_bits: list[int | None] = [None] * n
+        self._pm_state: list[int | None] = [None] * n
+        self._telemetry_ticks = 0
+        self._hold_requested: bool | None = None  # flightday: hold (True) / resume (False) from the keys
         self.mocap = self.swarm = self.glove = None
         self.log: RunLogWriter | None = None
 
@@ -299,7 +309,12 @@ class Runtime:
         self._say(f"SwarmTouch run '{cfg.name}': {len(cfg.drones)} drones in formation '{cfg.formation.name}'")
         self.mocap = self._factories["mocap"](cfg.mocap).start()
         self._say(f"  motion capture: {self.mocap.describe()}")
-        self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost)
+        # flightday hook: each drone type's firmware params and arming go to the link's preflight
+        from swarmtouch.links.crazyflie.setup import DroneSetup
+
+        setups = [DroneSetup(cfg.drone_type(i).arming_required, cfg.drone_type(i).params) for i in range(len(cfg.drones))]
+        self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost,
+                                              **({"setups": setups} if any(setups) else {}))
         report = self.swarm.connect()
         self._say(f"  drones: {report.summary()}")
         provenance.add_to_json(self.log.path / "versions.json", {"drones": provenance.swarm_firmware(self.swarm)})
@@ -525,6 +540,7 @@ class Runtime:
         if self._preflight_error is not None:
             raise RunAborted(f"preflight failed: {self._preflight_error}")
         self._event("preflight", step="estimators settled")
+        self._check_batteries()  # flightday hook
         if self.dry_run:
             self._say("dry run: preflight passed; not taking off")
             self._end(EndedBy.PLAN)
@@ -544,6 +560,63 @@ class Runtime:
             safety.geofence_min_m, safety.geofence_max_m, [d.initial_position_m for d in cfg.drones])
         if problems:
             raise RunAborted("preflight: " + "; ".join(problems))
+    # --- end flightday hook ------------------------------------------------------------------
+
+    # --- flightday hook (issue 12 part 2): batteries --------------------------------------------
+    def _read_telemetry(self) -> None:
+        """The drones' newest battery and supervisor telemetry (read at 10 Hz: it comes at 20 Hz)."""
+        telemetry = getattr(self.swarm, "telemetry", None)
+        if not callable(telemetry):
+            return
+        for i, sample in telemetry().items():
+            if 0 <= i < len(self._vbat_v):
+                self._vbat_v[i] = sample.vbat_v
+                self._supervisor_bits[i] = sample.supervisor_bits
+                self._pm_state[i] = getattr(sample, "pm_state", None)
+
+    def _check_batteries(self) -> None:
+        self._read_telemetry()
+        problems = self._battery.preflight(self._vbat_v)
+        self._event("preflight", step="batteries", vbat_v=[None if math.isnan(v) else round(float(v), 3)
+                                                           for v in self._vbat_v])
+        if problems:
+            raise RunAborted("preflight: " + "; ".join(problems))
+        unread = self._battery.unread(self._vbat_v)
+        if unread and callable(getattr(self.swarm, "telemetry", None)):
+            self._fault(f"no battery reading from {', '.join(unread)} (telemetry off?): batteries not checked")
+
+    def _battery_tick(self) -> None:
+        flying = self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD)
+        for action in self._battery.step(self._now(), self._vbat_v, self._pm_state, self._active if flying else
+                                         np.zeros(len(self._active), dtype=bool)):
+            if action.kind == "warn":
+                self._event("battery_warning", drone=self.config.drones[action.index].name,
+                            vbat_v=round(action.vbat_v, 3))
+                self._say(f"[{self._now():6.2f} s] warning: {action.text}")
+            else:
+                self.land_drone(action.index, action.text)
+
+    def land_drone(self, i: int, reason: str) -> None:
+        """Land drone row ``i`` for ``reason`` (loop thread); the others hold, or land, per
+        ``flight.on_battery_critical``. A minimal "land one drone" input for the phase core."""
+        if not self._active[i] or self._phase not in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD):
+            return
+        name = self.config.drones[i].name
+        self._active[i] = False
+        self._drones_lost += 1  # it left the formation: the run did not complete as planned
+        land_all = self.config.flight.on_battery_critical == "land_all" or self._phase == Phase.TAKEOFF \
+            or not self._active.any()
+        self._fault(f"{reason}: landing {name}; " + ("landing every drone" if land_all else "the others hold"),
+                    drone=name)
+        try:
+            self._landed_by(self.swarm.land(indices=[i], wait=False), [i])
+        except Exception as exc:
+            self._say(f"  could not land {name}: {exc}")
+        if land_all:
+            self._end(EndedBy.FAULT)
+            self._land()
+        elif self._phase == Phase.GUIDANCE:
+            self._enter(Phase.HOLD)
     # --- end flightday hook ------------------------------------------------------------------
 
     def _run_preflight(self) -> None:
@@ -792,6 +865,10 @@ class Runtime:
                 if self._last_arrival_s is not None and arrival - self._last_arrival_s > MOCAP_SILENCE_S:
                     self._event("mocap_silence", gap_ms=round((arrival - self._last_arrival_s) * 1e3, 1))
                 self._last_arrival_s = arrival
+            self._telemetry_ticks += 1
+            if self._telemetry_ticks % TELEMETRY_EVERY_TICKS == 0 and self.swarm is not None:  # flightday hook
+                self._read_telemetry()
+                self._battery_tick()
             pattern = self._step_phase()
             flying = self._phase in (Phase.GUIDANCE, Phase.HOLD) and self._goals is not None
             if flying:
@@ -809,6 +886,7 @@ class Runtime:
                 drone_pos_m=self._drone_pos, goals_m=self._goals if flying else None,
                 controller=self._last_tick if self._phase == Phase.GUIDANCE else None,
                 pattern_sent=pattern, latency_ms=latency_ms, period_ms=period_ms, overrun=overrun,
+                vbat_v=self._vbat_v, supervisor_bits=self._supervisor_bits,
             ), cfg.formation), self.foxglove.extra(self.swarm, self._drone_quat, self._hand_pose, self._obstacle_pos,
                                                    self._link_lost))
             for publisher in self._publishers:

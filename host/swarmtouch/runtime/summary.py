@@ -25,8 +25,8 @@ def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *
     Returns a JSON-ready dict: ``tracking_error_m`` (goal vs measured, RMS and max over guidance
     ticks, per drone), ``max_stretch_pct`` and ``min_stretch_pct`` (formation metric vs nominal),
     ``patterns`` (time and name of every pattern sent), ``glove_events``, ``timing`` (with the
-    motion capture's silences), ``faults``, ``phases``, ``completed`` (flew the plan and landed
-    every drone on command), ``ended_by`` and ``exit_code`` (:mod:`swarmtouch.runtime.outcome`).
+    motion capture's silences), ``faults``, ``phases``, ``battery_min_v`` (lowest ``pm.vbat`` per
+    drone), ``completed`` (flew the plan and landed every drone on command), ``ended_by`` and ``exit_code`` (:mod:`swarmtouch.runtime.outcome`).
     """
     run = load_run(run_dir)
     phase = run.ticks.get("phase", np.array([], dtype=object))
@@ -40,6 +40,10 @@ def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *
         tracking[drone] = {"rms": round(float(np.sqrt(np.mean(err ** 2))), 4) if err.size else None,
                            "max": round(float(err.max()), 4) if err.size else None}
     deviation = _finite(run.ticks.get("deviation_pct", np.array([]))[guidance]) if guidance.any() else np.array([])
+    battery = {}
+    for drone in config.formation.drones:  # the lowest pm.vbat over the run (None: no reading)
+        vbat = _finite(np.asarray(run.ticks.get(f"vbat_{drone}_v", np.array([])), dtype=float))
+        battery[drone] = round(float(vbat.min()), 3) if vbat.size else None
     return {
         "run": config.name,
         "completed": completed,
@@ -57,6 +61,7 @@ def summarize(run_dir: Path, config, timing: TimingSummary, faults: list[str], *
         "timing": {k: (None if isinstance(v, float) and math.isnan(v) else (round(v, 4) if isinstance(v, float) else v))
                    for k, v in asdict(timing).items()},
         "faults": list(faults),
+        "battery_min_v": battery,
     }
 
 
@@ -81,6 +86,9 @@ def describe(summary: dict[str, Any]) -> str:
     if t.get("mocap_silences"):
         lines.append(f"  motion capture silent {t['mocap_silences']} time(s), {t['mocap_silent_s']} s in all "
                      f"(longest gap {t['mocap_longest_gap_ms']:.0f} ms)")
+    lows = {k: v for k, v in summary.get("battery_min_v", {}).items() if v is not None}
+    if lows:
+        lines.append("  batteries: lowest " + ", ".join(f"{k} {v:.2f} V" for k, v in lows.items()))
     for fault in summary["faults"]:
         lines.append(f"  fault: {fault}")
     return "\n".join(lines)

@@ -29,7 +29,7 @@ CLOSED = "closed"
 
 _TELEMETRY_VARIABLES = (("stateEstimate.x", "float"), ("stateEstimate.y", "float"),
                         ("stateEstimate.z", "float"), ("pm.vbat", "float"),
-                        ("supervisor.info", "uint16_t"))
+                        ("supervisor.info", "uint16_t"), ("pm.state", "int8_t"))
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,7 @@ class Telemetry:
     vbat_v: float
     supervisor_bits: int | None
     age_s: float
+    pm_state: int | None = None  # pm.state: 0 battery, 1 charging, 2 charged, 3 low power, 4 shut down
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,7 @@ class DroneLink:
         self._telemetry_pos = (math.nan, math.nan, math.nan)
         self._telemetry_vbat = math.nan
         self._telemetry_bits: int | None = None
+        self._telemetry_pm_state: int | None = None
         self._telemetry_time_s = -math.inf
         self._telemetry_config: LogConfig | None = None
         self.connection_lost = threading.Event()
@@ -144,13 +146,15 @@ class DroneLink:
             self._telemetry_vbat = data.get("pm.vbat", math.nan)
             bits = data.get("supervisor.info")
             self._telemetry_bits = int(bits) if bits is not None else None
+            state = data.get("pm.state")
+            self._telemetry_pm_state = int(state) if state is not None else None
             self._telemetry_time_s = time.monotonic()
 
     def telemetry(self) -> Telemetry:
         """The latest telemetry sample."""
         with self._lock:
             return Telemetry(self._telemetry_pos, self._telemetry_vbat, self._telemetry_bits,
-                             time.monotonic() - self._telemetry_time_s)
+                             time.monotonic() - self._telemetry_time_s, self._telemetry_pm_state)
 
     def counters(self) -> DroneCounters:
         """A snapshot of this drone's counters."""

@@ -8,6 +8,7 @@ parameter write by its echo.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -53,7 +54,7 @@ def set_param_confirmed(cf: Crazyflie, name: str, value: float, timeout_s: float
                                   "(the write or its answer was lost); retry preflight")
     finally:
         cf.param.remove_update_callback(group=group, name=short, cb=on_update)
-    if float(echoed[-1]) != float(value):
+    if not math.isclose(float(echoed[-1]), float(value), rel_tol=1e-6, abs_tol=1e-9):  # floats travel as float32
         raise PreflightFailed(f"parameter {name} echoed {echoed[-1]} instead of {value}")
 
 
@@ -91,9 +92,20 @@ def wait_for_estimator(cf: Crazyflie, config: SwarmLinkConfig, deadline_s: float
         log.delete()
 
 
-def preflight_drone(cf: Crazyflie, config: SwarmLinkConfig, *, reset_estimator: bool) -> None:
-    """Run every preflight check on one connected drone; raises :class:`PreflightFailed`."""
+def preflight_drone(cf: Crazyflie, config: SwarmLinkConfig, *, reset_estimator: bool, setup=None) -> None:
+    """Run every preflight check on one connected drone; raises :class:`PreflightFailed`.
+
+    ``setup`` (a :class:`~swarmtouch.links.crazyflie.setup.DroneSetup`): its firmware parameters
+    are written first, and it is armed last.
+    """
+    from swarmtouch.links.crazyflie import setup as drone_setup  # flightday hook: the drone type's setup
+
     deadline = time.monotonic() + config.estimator_settle_timeout_s
+    try:
+        if setup is not None and setup.firmware_params:
+            drone_setup.apply_params(cf, setup.firmware_params, config.param_timeout_s)
+    except drone_setup.SetupFailed as exc:
+        raise PreflightFailed(str(exc)) from None
     for name in ("stabilizer.estimator", "kalman.resetEstimation"):
         if not has_param(cf, name):
             raise PreflightFailed(f"parameter {name} is missing from the drone's TOC; this "
@@ -111,3 +123,8 @@ def preflight_drone(cf: Crazyflie, config: SwarmLinkConfig, *, reset_estimator: 
         time.sleep(0.1)
         set_param_confirmed(cf, "kalman.resetEstimation", 0, config.param_timeout_s)
         wait_for_estimator(cf, config, deadline)
+    if setup is not None and setup.arming_required:  # flightday hook: arm last (idle thrust on brushless)
+        try:
+            drone_setup.arm(cf, config.param_timeout_s)
+        except drone_setup.SetupFailed as exc:
+            raise PreflightFailed(str(exc)) from None

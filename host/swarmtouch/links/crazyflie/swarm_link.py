@@ -84,6 +84,9 @@ class CrazyflieSwarmLink:
         Timeouts and safety policy.
     on_link_lost
         Called (on a helper thread) with a :class:`LinkLostEvent` when a drone goes silent.
+    setups
+        One :class:`~swarmtouch.links.crazyflie.setup.DroneSetup` (or None) per URI: firmware
+        parameters written at the start of :meth:`preflight`, and the arming request at its end.
 
     Examples
     --------
@@ -98,7 +101,7 @@ class CrazyflieSwarmLink:
     """
 
     def __init__(self, uris: Sequence[str], config: SwarmLinkConfig | None = None, *,
-                 on_link_lost: Callable[[LinkLostEvent], None] | None = None) -> None:
+                 on_link_lost: Callable[[LinkLostEvent], None] | None = None, setups: Sequence | None = None) -> None:
         if not uris:
             raise ValueError("give at least one URI")
         if len(set(uris)) != len(uris):
@@ -106,6 +109,8 @@ class CrazyflieSwarmLink:
         self.uris: tuple[str, ...] = tuple(uris)
         self.config = config or SwarmLinkConfig()
         self._on_link_lost = on_link_lost
+        # flightday hook: per-drone setup (firmware params, arming) from the drone types, run by preflight
+        self.setups = tuple(setups) if setups is not None else (None,) * len(self.uris)
         self._drones: list[DroneLink | None] = [None] * len(self.uris)
         self._workers: dict[str, SendWorker] = {}
         self._lock = threading.RLock()
@@ -224,7 +229,8 @@ class CrazyflieSwarmLink:
 
         def check(drone: DroneLink) -> None:
             try:
-                preflight_drone(drone.cf, self.config, reset_estimator=reset_estimator)
+                preflight_drone(drone.cf, self.config, reset_estimator=reset_estimator,
+                                setup=self.setups[drone.index])
             except PreflightFailed as exc:
                 failures[drone.index] = str(exc)
             except Exception as exc:  # noqa: BLE001 - report, never leave a thread dying silently
