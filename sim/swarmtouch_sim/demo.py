@@ -65,7 +65,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None, flight: dict | None = None,
-             foxglove: tuple[str, int] | None = None, console_server=None) -> tuple[RunResult, str]:
+             foxglove: tuple[str, int] | None = None, console_server=None, keys: bool = False) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -96,6 +96,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
     console_server : swarmtouch.console.server.ConsoleServer, optional
         A running operator console to feed and take commands from.
+    keys : bool
+        Read single keys from the terminal (:mod:`swarmtouch.runtime.keys`).
 
     Returns
     -------
@@ -123,5 +125,5 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         return load_runtime_config(__import__("tomllib").loads(text), text=text)
 
     result = fly_in_world(world, make_config, run_root, out_dir, console=console, world_actions=world_actions,
-                          foxglove=foxglove, console_server=console_server)
+                          foxglove=foxglove, console_server=console_server, keys=keys)
     return result, world.close()  # closed already: this is its stderr

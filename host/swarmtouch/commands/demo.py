@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     with open_console(args.console, args.console_host) as console_server:
         result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
                              glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles,
-                             formation=args.formation,
+                             formation=args.formation, keys=True,
                              foxglove=live_address(args), console_server=console_server)
     print()
     print(describe(result.summary))

@@ -66,10 +66,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"swarmtouch run --sim: rehearsing {args.config} with a simulated swarm of its "
                   f"{len(config.drones)} drones, a fake Motive and the glove emulator\n")
             result = rehearse(config, hand=args.hand, guidance_s=args.guidance, dry_run=args.dry_run,
-                              foxglove=live_address(args), console_server=console_server)
+                              foxglove=live_address(args), console_server=console_server, keys=True)
         else:
             runtime = Runtime(config, dry_run=args.dry_run, foxglove=live_address(args),
-                              publishers=session.publishers(console_server))
+                              publishers=session.publishers(console_server), keys=True)
             session.attach(console_server, runtime)
             result = runtime.run()
     print(describe(result.summary))

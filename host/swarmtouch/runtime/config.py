@@ -47,7 +47,7 @@ class LoopParams(ParamSet):
     rate_hz : float
         Control rate [Hz] (paper 80); setpoints and extpos go out once per tick.
     guidance_s : float
-        Length of the guidance phase [s]; 0 = until Ctrl-C (or the e-stop key).
+        Length of the guidance phase [s]; 0 = until Ctrl-C (or the ``l`` key: :mod:`swarmtouch.runtime.keys`).
     hand_lost_hold_s : float
         Hand not tracked for longer than this [s] -> the formation holds position until it is back.
     drone_lost_s : float

@@ -8,7 +8,8 @@ Each tick: newest mocap frame -> extpos to every tracked drone -> the phase's wo
 GUIDANCE: hand velocity -> impedance -> goals -> safety, then setpoints to every drone and the
 pattern to the glove when the formation state changes) -> the tick's row in the run log.
 
-Faults: Ctrl-C (or SIGTERM) lands everything, a second Ctrl-C cuts the motors; the hand lost for
+Faults: Ctrl-C (or SIGTERM) lands everything, a second Ctrl-C cuts the motors (in a terminal,
+single keys do the same and more: :mod:`swarmtouch.runtime.keys`); the hand lost for
 longer than ``loop.hand_lost_hold_s`` holds the formation where it is until the hand is back; a
 drone lost in the motion capture or on its link is landed (if it can still hear us) and the
 others hold (during takeoff, every drone lands); once every drone is lost the run ends; a lost
@@ -65,7 +66,8 @@ CLOSE_WAIT_S = 4.0
 #: Battery and supervisor telemetry is read every this many ticks (10 Hz at 80 Hz; it arrives at 20 Hz).
 TELEMETRY_EVERY_TICKS = 8
 #: Who cut the motors, by the origin of the emergency stop (the fault line names it).
-STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove"}
+STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove",
+              "keys": "the e key pressed twice"}
 
 
 class Phase(str, enum.Enum):
@@ -156,6 +158,9 @@ class Runtime:
         ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
     foxglove : (host, port), optional
         Serve the run live to Foxglove there (:mod:`swarmtouch.foxglove`).
+    keys : bool
+        Read single keys from the terminal on stdin while flying (land, emergency stop, hold,
+        resume: :mod:`swarmtouch.runtime.keys`); without a terminal it says so once.
     publishers : sequence, optional
         Objects whose ``publish(runtime, t_s)`` the loop calls once per tick, after the tick's
         log row (and once more with ``force=True`` when the loop ends); each must return at
@@ -165,8 +170,11 @@ class Runtime:
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
                  on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
                  factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None,
-                 publishers: tuple = ()) -> None:
+                 publishers: tuple = (), keys: bool = False) -> None:
         self.config = config
+        self._keys = keys  # flightday: read single keys from the terminal (runtime/keys.py)
+        self._key_shell = None
+        self._operator_hold = False
         self.foxglove = FoxglovePublisher(len(config.drones), live=foxglove)
         self.dry_run = dry_run
         self._console = console
@@ -421,6 +429,7 @@ class Runtime:
             raise RunAborted(f"drone {name} lost before takeoff ({why}); check it and run again")
         self._active[i] = False
         self._drones_lost += 1
+        self._operator_hold = False  # flightday: a hold for a lost drone is not the operator's to resume
         flying = self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD)
         if not flying:
             self._fault(f"drone {name} lost ({why}) while {self._phase.value}: landing it", drone=name)
@@ -494,6 +503,9 @@ class Runtime:
             self._end(EndedBy.INTERRUPT)
             self._land()
             return ""
+        if self._hold_requested is not None:  # flightday hook: hold / resume from the keys
+            self._operator_hold_tick()
+            now, in_phase = self._now(), 0.0
         if self._phase in (Phase.TAKEOFF, Phase.GUIDANCE, Phase.HOLD):
             for i in np.flatnonzero(self._active & ~self._tracked()):
                 if self._phase not in (Phase.LANDING, Phase.DONE):
@@ -504,7 +516,7 @@ class Runtime:
             self._takeoff_tick(in_phase)
         elif self._phase == Phase.GUIDANCE:
             pattern = self._guidance()
-            if cfg.loop.guidance_s and in_phase >= cfg.loop.guidance_s:
+            if cfg.loop.guidance_s and now - self._guidance_started_s >= cfg.loop.guidance_s:  # a hold counts too
                 self._event("stop_requested", by="guidance_s")
                 self._end(EndedBy.PLAN)
                 self._land()
@@ -604,6 +616,7 @@ class Runtime:
         name = self.config.drones[i].name
         self._active[i] = False
         self._drones_lost += 1  # it left the formation: the run did not complete as planned
+        self._operator_hold = False
         land_all = self.config.flight.on_battery_critical == "land_all" or self._phase == Phase.TAKEOFF \
             or not self._active.any()
         self._fault(f"{reason}: landing {name}; " + ("landing every drone" if land_all else "the others hold"),
@@ -725,6 +738,38 @@ class Runtime:
         self.request_stop(origin)
         return "landing every drone"
 
+    # --- flightday hook (issue 12 part 3): hold and resume, minimal inputs for the phase core -----
+    def request_hold(self, origin: str = "terminal") -> str | None:
+        """Hold the formation where it is (callable from any thread); returns a refusal or None."""
+        if self._phase != Phase.GUIDANCE:
+            return f"hold: only during guidance (now {self._phase.value})"
+        self._hold_requested = True
+        self._hold_origin = origin
+        return None
+
+    def request_resume(self, origin: str = "terminal") -> str | None:
+        """Resume guidance after :meth:`request_hold` (callable from any thread); returns a refusal or None."""
+        if self._phase != Phase.HOLD or not self._operator_hold:
+            return ("resume: the formation holds because a drone left it; land (l)" if self._phase == Phase.HOLD
+                    else f"resume: nothing is held (now {self._phase.value})")
+        self._hold_requested = False
+        self._hold_origin = origin
+        return None
+
+    def _operator_hold_tick(self) -> None:
+        """Carry out a hold or resume request (loop thread)."""
+        want, self._hold_requested = self._hold_requested, None
+        origin = getattr(self, "_hold_origin", "terminal")
+        if want and self._phase == Phase.GUIDANCE:
+            self._operator_hold = True
+            self._event("command", command="hold", origin=origin)
+            self._enter(Phase.HOLD)
+        elif want is False and self._phase == Phase.HOLD and self._operator_hold:
+            self._operator_hold = False
+            self._event("command", command="resume", origin=origin)
+            self._enter(Phase.GUIDANCE)
+    # --- end flightday hook ------------------------------------------------------------------
+
     def request_stop(self, origin: str = "terminal") -> None:
         """Land and end the run, as the first Ctrl-C does (callable from any thread).
 
@@ -780,6 +825,10 @@ class Runtime:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 previous[sig] = signal.signal(sig, self._interrupt)
         switch_interval = sys.getswitchinterval()
+        if self._keys:  # flightday hook: single keys from the terminal
+            from swarmtouch.runtime.keys import KeyShell
+
+            self._key_shell = KeyShell(self, say=self._say).start()
         try:
             self._open()
             self._prepare_controller()
@@ -810,7 +859,9 @@ class Runtime:
                 sys.setswitchinterval(switch_interval)
                 gc.unfreeze()
                 self._close()
-            finally:  # whatever failed above, the caller gets its own handlers back
+            finally:  # whatever failed above, the caller gets its own handlers back (and terminal modes)
+                if self._key_shell is not None:
+                    self._key_shell.close()
                 for sig, handler in previous.items():
                     signal.signal(sig, handler)
             completed = self._completed()
@@ -906,4 +957,8 @@ class Runtime:
             parts.append(f"last pattern {self._patterns_sent[-1][1]}")
         tracked = int(self._tracked().sum())
         parts.append(f"tracked {tracked}/{len(self.config.drones)}")
+        if self._key_shell is not None and self._key_shell.active:
+            from swarmtouch.runtime.keys import KEYS_HINT
+
+            parts.append(f"[{KEYS_HINT}]")
         self._say("  ".join(parts))
