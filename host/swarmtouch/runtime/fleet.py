@@ -160,7 +160,10 @@ def read_crazyflies_yaml(path: str | Path) -> dict[str, Any]:
     try:
         document = yaml.safe_load(read_text(path, "crazyflies.yaml"))
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{where}: not valid YAML ({str(exc).splitlines()[0]}); fix the syntax") from None
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{where}: not valid YAML ({line}{problem}); fix the syntax") from None
     document = require_mapping(document, where)
     _known(document, ("robots", "robot_types", "all"), "top", where)
     all_table = require_mapping(document.get("all") or {}, f"{where}: all")
