@@ -48,3 +48,15 @@ def test_sim_options_without_sim_are_a_usage_error(tmp_path):
     done = run_cli(tmp_path, "run", "--config", str(EXAMPLE), "--hand", "figure8", timeout_s=60.0)
     assert done.returncode == 2
     assert done.stderr.strip().count("\n") == 0 and "go with --sim" in done.stderr
+
+
+def test_demo_flies_another_formation_by_name(tmp_path):
+    done = run_cli(tmp_path, "demo", "--formation", "triangle", "--guidance", "2", "--no-glove", "--runs", str(tmp_path))
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert "3 drones in formation 'triangle'" in done.stdout
+
+
+def test_demo_refuses_an_unknown_formation_in_one_line(tmp_path):
+    done = run_cli(tmp_path, "demo", "--formation", "star:5", timeout_s=60.0)
+    assert done.returncode == 2 and "--formation: formation 'star:5': use rhombus, triangle, line:N or grid:RxC" \
+        in done.stderr and done.stderr.strip().count("\n") == 0
