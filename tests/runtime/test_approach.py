@@ -82,3 +82,17 @@ def test_preflight_names_a_drone_away_from_its_initial_position():
     problems = preflight_position_problems(["cf1", "cf2"], [[0, 0, 0], [1.0, 0, 0]], "hand", None, LO, HI,
                                            initial_m=[(0, 0, 0), (0.5, 0, 0)])
     assert len(problems) == 1 and "cf2 is 0.50 m from its initial_position (0.5, 0, 0)" in problems[0]
+
+
+def test_a_config_whose_formation_cannot_fit_the_geofence_is_refused(tmp_path):
+    from pathlib import Path
+
+    from swarmtouch.paramsets import ConfigError
+    from swarmtouch.runtime.config import load_runtime_config
+
+    lab = Path(__file__).resolve().parents[2] / "host" / "swarmtouch" / "configs" / "paper_lab.toml"
+    text = lab.read_text().replace("geofence_min_m = [-2.0, -2.0, 0.2]", "geofence_min_m = [-2.0, 1.8, 0.2]")
+    (tmp_path / "lab.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"controller.safety.geofence_min_m: formation 'rhombus' spans 0.71 m along y, "
+                                          r"more than the geofence's 0.20 m"):
+        load_runtime_config(tmp_path / "lab.toml")

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
+import numpy as np
+
 from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
 from swarmtouch.controller.formation import Formation
@@ -364,6 +366,13 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         raise ConfigError(f"flight.takeoff_height_m: {flight.takeoff_height_m} m is outside the geofence's height "
                           f"{lo[2]}..{hi[2]} m (controller.safety); raise it or widen the geofence")
 
+    span = np.ptp(np.asarray(formation.nominal_m, float), axis=0)
+    room = np.asarray(hi, float) - np.asarray(lo, float)
+    if np.any(span > room + 1e-9):  # no translation fits it inside (runtime/approach.py moves it whole)
+        axis = int(np.argmax(span - room))
+        raise ConfigError(f"controller.safety.geofence_min_m: formation '{formation.name}' spans {span[axis]:.2f} m along "
+                          f"{'xyz'[axis]}, more than the geofence's {room[axis]:.2f} m; widen the geofence or choose a "
+                          "smaller formation")
     log_dir = run.get("log_dir", "runs")
     if not isinstance(log_dir, str) or not log_dir.strip():
         raise ConfigError(f'run.log_dir: must be a directory path in quotes, like log_dir = "runs", got {log_dir!r}')
