@@ -40,13 +40,16 @@ def hand_start_m(config: RuntimeConfig) -> tuple[float, float, float]:
     return float(centre[0]), float(centre[1]) + 0.6, float(np.clip(1.0, lo[2], hi[2]))
 
 
-def world_layout(config: RuntimeConfig, *, charges: dict[str, float] | None = None) -> dict:
+def world_layout(config: RuntimeConfig, *, charges: dict[str, float] | None = None,
+                 starts: dict[str, tuple[float, float, float]] | None = None) -> dict:
     """The ``--layout`` of :mod:`swarmtouch_sim.world` for ``config``'s drones and hand.
 
-    ``charges`` sets a drone's starting battery charge (0..1) by name (battery tests).
+    ``charges`` sets a drone's starting battery charge (0..1) by name; ``starts`` puts a drone
+    somewhere else than its ``initial_position_m`` (a drone set down in the wrong place).
     """
-    charges = charges or {}
-    drones = [{"body": d.body, "start_m": list(d.initial_position_m) if d.initial_position_m is not None else None,
+    charges, starts = charges or {}, starts or {}
+    where = {d.name: starts.get(d.name, d.initial_position_m) for d in config.drones}
+    drones = [{"body": d.body, "start_m": list(where[d.name]) if where[d.name] is not None else None,
                "arming_required": config.drone_type(i).arming_required, "charge": charges.get(d.name)}
               for i, d in enumerate(config.drones)]
     return {"drones": drones, "hand_body": config.hand_body, "hand_start_m": list(hand_start_m(config)),
@@ -116,7 +119,8 @@ def fly_in_world(world, make_config: Callable[[dict, Path], RuntimeConfig], run_
 def rehearse(config: RuntimeConfig, *, hand: str = "sweep", peak_speed_mps: float = 1.5,
              guidance_s: float | None = None, run_root: Path | None = None,
              console: Callable[[str], None] | None = print, world_actions: Callable | None = None,
-             charges: dict[str, float] | None = None, foxglove: tuple[str, int] | None = None,
+             charges: dict[str, float] | None = None, starts: dict | None = None,
+             foxglove: tuple[str, int] | None = None,
              console_server=None, **runtime_options) -> RunResult:
     """Fly ``config`` (a lab's, validated) against a simulated world made for it.
 
@@ -132,6 +136,8 @@ def rehearse(config: RuntimeConfig, *, hand: str = "sweep", peak_speed_mps: floa
         Where the run directory goes (the config's ``run.log_dir`` by default).
     charges : dict, optional
         Starting battery charge (0..1) per drone name.
+    starts : dict, optional
+        Where a drone really stands ``(x, y, z)`` by name, if not at its ``initial_position_m``.
     **runtime_options
         Passed to :class:`~swarmtouch.runtime.runner.Runtime` (``dry_run``...).
 
@@ -152,7 +158,7 @@ def rehearse(config: RuntimeConfig, *, hand: str = "sweep", peak_speed_mps: floa
     run_root.mkdir(parents=True, exist_ok=True)
     out_dir = run_root / ".world"
     layout_file = run_root / ".world-layout.json"
-    layout_file.write_text(json.dumps(world_layout(config, charges=charges)))
+    layout_file.write_text(json.dumps(world_layout(config, charges=charges, starts=starts)))
     try:
         world = WorldProcess(out=out_dir, hand=hand, peak_speed=peak_speed_mps, glove=glove, layout=layout_file)
     except BaseException:

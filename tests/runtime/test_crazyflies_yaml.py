@@ -98,3 +98,17 @@ def test_our_own_drones_tables_have_the_same_fields(tmp_path):
     with pytest.raises(ConfigError, match=r"drones\[3\]\.type: 'brushless' is not defined; add a "
                                           r"\[drone_types\.brushless\] table or use one of: default, bl"):
         load_runtime_config(tmp_path / "bad.toml")
+
+
+def test_a_drone_set_down_away_from_its_initial_position_is_named_at_preflight(tmp_path):
+    import dataclasses
+
+    from swarmtouch.runtime.outcome import ExitCode
+    from swarmtouch_sim.rehearsal import rehearse
+
+    config = dataclasses.replace(load_runtime_config(LAB, crazyflies=YAML), glove=None)
+    result = rehearse(config, starts={"cf4": (0.6, -0.5, 0.0)}, run_root=tmp_path / "runs", console=None)
+    assert result.exit_code == ExitCode.REFUSED and "takeoff" not in result.summary["phases"]
+    fault = "\n".join(result.summary["faults"])
+    assert "cf4 is 0.50 m from its initial_position (0.6, -1, 0) (more than 0.3 m)" in fault
+    assert "cf1 is" not in fault and "check that the URIs and rigid bodies are not swapped" in fault
