@@ -8,13 +8,15 @@ import pytest
 
 from swarmtouch.links.crazyflie import CrazyflieSwarmLink, SwarmLinkConfig
 from swarmtouch.links.crazyflie.config import PreflightError
-from swarmtouch.links.crazyflie.setup import BIT_IS_ARMED, BIT_IS_AUTO_ARMED, DroneSetup
+from swarmtouch.links.crazyflie.setup import BIT_IS_ARMED, BIT_IS_AUTO_ARMED, DroneSetup, read_supervisor_bits
 
 FAST = SwarmLinkConfig(connect_timeout_s=10.0, estimator_settle_timeout_s=5.0)
 
 
 def bits(link, i: int) -> int:
-    return int(link.drone(i).cf.supervisor.read_bitfield())
+    value = read_supervisor_bits(link.drone(i).cf, 5.0)
+    assert value is not None, "the supervisor did not answer"
+    return value
 
 
 def test_arming_is_requested_and_confirmed_only_where_the_firmware_needs_it(make_swarm):
@@ -32,11 +34,13 @@ def test_arming_is_requested_and_confirmed_only_where_the_firmware_needs_it(make
         link.land(wait=True)
 
 
-def test_an_unarmed_brushless_drone_does_not_take_off(make_swarm):
+def test_a_brushless_drone_nobody_will_arm_is_refused_at_preflight(make_swarm):
     swarm = make_swarm(1, arming_required=(True,))
-    with CrazyflieSwarmLink(swarm.uris, FAST) as link:   # no setup: nobody asks to arm
-        link.preflight(reset_estimator=False)
-        link.takeoff(0.4, 1.0)
+    with CrazyflieSwarmLink(swarm.uris, FAST) as link:   # its type does not say arming_required
+        with pytest.raises(PreflightError, match=r"not armed and its firmware does not arm itself .*set "
+                                                 r"arming_required = true in its drone type"):
+            link.preflight(reset_estimator=False)
+        link.takeoff(0.4, 1.0)                              # and indeed: it would not fly
         assert swarm.state(0).pos_m[2] < 0.05 and not swarm.state(0).motors_on
 
 

@@ -27,6 +27,6 @@ def test_dry_run_connects_checks_everything_and_does_not_take_off(tmp_path):
     (run_dir,) = (tmp_path / "runs").iterdir()
     run = load_run(run_dir)
     assert run.summary["phases"] == ["preflight", "done"]
-    assert [e["step"] for e in run.events_of("preflight")] == ["all bodies tracked", "estimators settled"]
+    assert [e["step"] for e in run.events_of("preflight")] == ["all bodies tracked", "estimators settled", "batteries"]
     truth = np.genfromtxt(tmp_path / "world" / "truth.csv", delimiter=",", names=True)
     assert max(truth[f"cf{i}_z_m"].max() for i in range(1, 5)) < 0.01  # nothing left the ground

@@ -123,8 +123,10 @@ def preflight_drone(cf: Crazyflie, config: SwarmLinkConfig, *, reset_estimator: 
         time.sleep(0.1)
         set_param_confirmed(cf, "kalman.resetEstimation", 0, config.param_timeout_s)
         wait_for_estimator(cf, config, deadline)
-    if setup is not None and setup.arming_required:  # flightday hook: arm last (idle thrust on brushless)
-        try:
+    try:  # flightday hook: arm last (an armed brushless drone spins its motors at idle)
+        if setup is not None and setup.arming_required:
             drone_setup.arm(cf, config.param_timeout_s)
-        except drone_setup.SetupFailed as exc:
-            raise PreflightFailed(str(exc)) from None
+        else:
+            drone_setup.check_not_waiting_for_arming(cf, config.param_timeout_s)
+    except drone_setup.SetupFailed as exc:
+        raise PreflightFailed(str(exc)) from None
