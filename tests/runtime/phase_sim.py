@@ -4,7 +4,10 @@
 carries out its orders on point-mass drones (take off, go to, follow setpoints with a lag, land
 at 0.4 m/s, fall when cut or when their link dies), feeds it motion-capture frames of the drones
 and of a sweeping hand, and records what the world saw (``truth``) and what the machine said
-(events, faults, orders). Faults are injected by time (``at(t_s, action)``).
+(events, faults, orders). Faults are injected by time (``at(t_s, action)``). With ``vbat_v`` set
+(one voltage per drone, changed by an action to drain a battery) the machine gets telemetry every
+``TELEMETRY_EVERY_TICKS`` ticks and on the tick the preflight ends, as the shell hands it in;
+``hand_before_m`` puts the hand somewhere else until guidance starts.
 
 The drones' fate is judged the way the end-to-end fault matrix judges the simulated world's
 record: landed (never faster than 1 m/s down), cut (faster than 2 m/s), down (on the ground).
@@ -24,7 +27,8 @@ from swarmtouch.mocap.frame import BodyPose, MocapFrame
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch.runtime.core import (CutMotors, GoTo, Land, Phase, PhaseMachine, PlayPattern, StartPreflight,
                                      StopGlove, TakeOff, TickInputs)
-from swarmtouch.runtime.core.io import GloveNote, LinkLost, MocapInput
+from swarmtouch.runtime.core import TELEMETRY_EVERY_TICKS
+from swarmtouch.runtime.core.io import DroneTelemetry, GloveNote, LinkLost, MocapInput
 from swarmtouch.runtime.outcome import exit_code
 from swarmtouch.runtime.timing import TickTimer
 
@@ -79,6 +83,8 @@ class SimFlight:
     preflight_error: str | None = None
     max_s: float = 60.0
     actions: list[tuple[float, Callable]] = field(default_factory=list)
+    vbat_v: list[float] | None = None
+    hand_before_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -131,14 +137,18 @@ class SimFlight:
         m = self.machine
         self._record(m.prepare(0.0))
         self._record(m.start(0.0))
+        ticks = 0
         while not m.finished and self.now < self.max_s:
             while self.actions and self.actions[0][0] <= self.now:
                 self.actions.pop(0)[1](self)
             self._mocap_frame()
             done = self.preflight_started_s is not None and self.now - self.preflight_started_s >= self.preflight_s
+            ticks += 1
+            read = self.vbat_v is not None and (ticks % TELEMETRY_EVERY_TICKS == 0 or (done and m.phase == Phase.PREFLIGHT))
             inputs = TickInputs(self.now, self.frame, tuple(self.notes_lost), tuple(self.notes_glove),
                                 tuple(self.commands), preflight_done=done,
-                                preflight_error=self.preflight_error if done else None)
+                                preflight_error=self.preflight_error if done else None,
+                                telemetry=tuple(DroneTelemetry(i, v) for i, v in enumerate(self.vbat_v)) if read else None)
             self.notes_lost, self.notes_glove, self.commands = [], [], []
             out = m.step(inputs)
             if out.frame_arrival_s is not None:
@@ -239,7 +249,10 @@ class SimFlight:
         if self.mocap != "on":
             return
         cfg = self.config
-        bodies = {cfg.hand_body: BodyPose(tuple(hand_at(self.now, self.guidance_from_s)))}
+        hand = hand_at(self.now, self.guidance_from_s)
+        if self.hand_before_m is not None and self.guidance_from_s is None:
+            hand = np.asarray(self.hand_before_m, float)
+        bodies = {cfg.hand_body: BodyPose(tuple(hand))}
         for d, drone in zip(self.drones, cfg.drones):
             bodies[drone.body] = BodyPose(tuple(d.pos))
         bodies.update({name: BodyPose(pos) for name, pos in self.extra_bodies.items()})

@@ -191,7 +191,7 @@ def test_a_nominal_flight_completes_with_patterns_and_every_phase():
     flight = SimFlight(sim_config(guidance_s=3.0)).run()
     assert flight.exit_code == ExitCode.COMPLETED and flight.machine.completed
     assert flight.phases() == ["preflight", "takeoff", "guidance", "landing", "done"]
-    assert [e["step"] for e in flight.events_of("preflight")] == ["all bodies tracked", "estimators settled"]
+    assert [e["step"] for e in flight.events_of("preflight")] == ["all bodies tracked", "estimators settled", "batteries"]
     assert any(isinstance(o, PlayPattern) for _, o in flight.orders), "no pattern sent"
     assert [type(o) for _, o in flight.orders if isinstance(o, (TakeOff, Land, StopGlove))] == [TakeOff, Land, StopGlove]
     _check_drones(Row("nominal", None, 0, ""), flight)
@@ -232,7 +232,7 @@ def test_hold_outside_guidance_and_resume_after_a_fault_are_ignored():
     assert flight.exit_code == ExitCode.FAULT
 
 
-@pytest.mark.parametrize("policy", ["continue", "land_all"])
+@pytest.mark.parametrize("policy", ["hold", "continue", "land_all"])
 def test_land_one_drone_then_the_others_follow_the_config(policy):
     flight = SimFlight(sim_config(guidance_s=4.0, flight={"on_drone_land": policy}))
     flight.in_phase(Phase.GUIDANCE, 1.0, _command(LandDrone(1, "battery 3.05 V")))
@@ -251,9 +251,27 @@ def test_land_one_drone_then_the_others_follow_the_config(policy):
         # The others were guided on while cf2 went down, and cf2 got no more setpoints.
         moving = [g for t, phase, g, _ in flight.rows if phase == "guidance" and t > landed]
         assert np.ptp(np.stack(moving)[:, 0], axis=0).max() > 0.1
+    elif policy == "hold":
+        # The default: the others hold their places (the formation's children would follow cf2 to
+        # the floor), and the operator cannot resume that hold; they land at the plan's end.
+        assert "the others hold" in fault and m.ended_by == EndedBy.PLAN
+        assert flight.phases() == ["preflight", "takeoff", "guidance", "hold", "landing", "done"]
+        held = [g for t, phase, g, _ in flight.rows if phase == "hold"]
+        assert np.ptp(np.stack(held), axis=0).max() < 1e-9
+        assert not m.operator_hold
     else:
         assert "landing every drone" in fault and m.ended_by == EndedBy.FAULT
         assert [type(o) for o in lands] == [Land, Land] and lands[1].indices is None
+
+
+def test_a_hold_for_a_drone_landed_on_command_cannot_be_resumed():
+    flight = SimFlight(sim_config(guidance_s=4.0))
+    flight.in_phase(Phase.GUIDANCE, 1.0, _command(LandDrone(2, "battery 3.05 V")))
+    flight.in_phase(Phase.HOLD, 0.5, _command(ResumeGuidance("keys")))
+    flight.run()
+    (resume,) = [e for e in flight.events_of("command") if e["command"] == "resume"]
+    assert resume["origin"] == "keys" and resume["ignored"] == "a fault holds the drones"
+    assert flight.phases() == ["preflight", "takeoff", "guidance", "hold", "landing", "done"]
 
 
 def test_land_drone_before_takeoff_refuses_the_run():
@@ -432,7 +450,7 @@ def test_land_drone_during_takeoff_lands_every_drone_and_a_repeat_or_a_wrong_ind
 
 
 def test_the_last_drone_landed_on_command_ends_the_run_even_with_continue():
-    flight = SimFlight(sim_config(guidance_s=5.0))
+    flight = SimFlight(sim_config(guidance_s=5.0, flight={"on_drone_land": "continue"}))
     flight.in_phase(Phase.GUIDANCE, 1.0, _command(*(LandDrone(i, "battery") for i in range(4))))
     flight.run()
     m = flight.machine

@@ -72,3 +72,21 @@ class LiveState:
     recent_faults: tuple
     ended_by: str | None
     completed: bool
+
+
+def machine_state(m, now_s: float) -> LiveState:
+    """The phase machine ``m`` (:class:`~swarmtouch.runtime.core.PhaseMachine`) at ``now_s``, copied."""
+    tick, pose = m.last_tick, m.hand_pose
+    f = tick.formation if tick is not None else None
+    return LiveState(
+        t_s=now_s, phase=m.phase.value, phase_started_s=m.phase_started_s,
+        guidance_started_s=m.guidance_started_s, drone_pos_m=m.drone_pos.copy(),
+        goals_m=None if m.goals is None else m.goals.copy(), tracked=m.tracked(now_s),
+        active=m.active.copy(), link_lost=m.link_lost.copy(),
+        hand_pos_m=None if pose is None else tuple(float(v) for v in pose.pos_m),
+        hand_tracked=m.hand_tracked(now_s),  # the runtime's one hand rule (core/hand.py)
+        hand_vel_mps=tuple(tick.hand.vel_mps.tolist()) if tick is not None else None,
+        formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
+        obstacles_m=dict(m.obstacle_pos), recent_patterns=tuple(m.patterns_sent[-RECENT:]),
+        recent_faults=tuple(m.faults[-RECENT:]),
+        ended_by=m.ended_by.value if m.ended_by is not None else None, completed=m.completed)
