@@ -47,6 +47,20 @@ def test_commands_from_any_thread_reach_the_machine_in_order(runtime):
                         LandDrone(2, "battery 3.0 V"))
 
 
+def test_the_keys_hold_and_resume_queue_commands_or_answer_why_not(runtime):
+    from swarmtouch.runtime.core import Phase
+
+    assert runtime.request_hold("keys") == "hold: only during guidance (now preflight)"
+    assert runtime.request_resume("keys") == "resume: nothing is held (now preflight)"
+    runtime.core.phase = Phase.GUIDANCE
+    assert runtime.request_hold("keys") is None
+    runtime.core.phase, runtime.core._hold_origin = Phase.HOLD, "keys"
+    assert runtime.request_resume("keys") is None
+    runtime.core._hold_origin = None  # a fault's hold (a drone lost or landed): not the operator's
+    assert runtime.request_resume("keys") == "resume: the formation holds because a drone left it; land (l)"
+    assert runtime._take_notes()[2] == (HoldGuidance("keys"), ResumeGuidance("keys"))
+
+
 def test_the_console_reads_the_machine_state_through_the_runtime(runtime):
     runtime._phase_started_s = 12.5
     assert runtime.core.phase_started_s == 12.5 and runtime._active is runtime.core.active
