@@ -14,7 +14,8 @@ this module only translates, and owns the threads, sockets, signals and files.
 Faults (the machine's docstring and the README's fault table): Ctrl-C (or SIGTERM) lands
 everything, a second Ctrl-C cuts the motors (at once, from the signal handler: a cut does not
 wait for the tick); the hand lost holds the formation; a lost drone is landed and the others
-hold; a lost glove is reported and the flight goes on.
+hold; a lost glove is reported and the flight goes on. Keys in the terminal, per-type setup and
+telemetry: :mod:`swarmtouch.runtime.flight_day`.
 
 Callbacks from the links' threads and commands from other threads only queue notes; the loop
 thread alone steps the machine and writes the log, so nothing needs a lock and nothing is lost.
@@ -41,8 +42,9 @@ from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runtime import record
 from swarmtouch.runtime.closing import CLOSE_WAIT_S, close_parts, glove_counters
 from swarmtouch.runtime.config import RuntimeConfig
-from swarmtouch.runtime.live_state import RECENT, LiveState
-from swarmtouch.runtime.core import (STOPPED_BY, Command, CutMotors, EmergencyStop, GloveNote, GoTo, Land, LandAll,
+from swarmtouch.runtime.flight_day import FlightDayShell, swarm_setups, telemetry_input
+from swarmtouch.runtime.live_state import LiveState, machine_state
+from swarmtouch.runtime.core import (STOPPED_BY, TELEMETRY_EVERY_TICKS, Command, CutMotors, EmergencyStop, GloveNote, GoTo, Land, LandAll,
                                      LinkLost, MocapInput, Phase, PhaseMachine, PlayPattern, StartPreflight, StopGlove,
                                      TakeOff, TickInputs, TickOutput)
 from swarmtouch.runtime.outcome import EndedBy, ExitCode, exit_code
@@ -94,7 +96,7 @@ def _machine_state(name: str) -> property:
     return property(lambda self: getattr(self.core, name), lambda self, value: setattr(self.core, name, value))
 
 
-class Runtime:
+class Runtime(FlightDayShell):
     """One run of the system.
 
     Parameters
@@ -113,6 +115,9 @@ class Runtime:
         ``{"mocap": ..., "swarm": ..., "glove": ...}`` constructors, for tests.
     foxglove : (host, port), optional
         Serve the run live to Foxglove there (:mod:`swarmtouch.foxglove`).
+    keys : bool
+        Read single keys from the terminal on stdin while flying (land, emergency stop, hold,
+        resume: :mod:`swarmtouch.runtime.keys`); without a terminal it says so once.
     publishers : sequence, optional
         Objects whose ``publish(runtime, t_s)`` the loop calls once per tick, after the tick's
         log row (and once more with ``force=True`` when the loop ends); each must return at
@@ -127,8 +132,9 @@ class Runtime:
     def __init__(self, config: RuntimeConfig, *, dry_run: bool = False, console: Callable[[str], None] | None = print,
                  on_phase: Callable[[Phase], None] | None = None, run_root: Path | None = None,
                  factories: dict[str, Callable] | None = None, foxglove: tuple[str, int] | None = None,
-                 publishers: tuple = ()) -> None:
+                 publishers: tuple = (), keys: bool = False) -> None:
         self.config = config
+        self._keys = keys
         self.core = PhaseMachine(config, dry_run=dry_run)
         self.foxglove = FoxglovePublisher(len(config.drones), live=foxglove)
         self.dry_run = dry_run
@@ -143,6 +149,7 @@ class Runtime:
         self._preflight_thread: threading.Thread | None = None
         self._preflight_error: BaseException | None = None
         self._last_received = None
+        self._ticks = 0
         self.mocap = self.swarm = self.glove = None
         self.log: RunLogWriter | None = None
 
@@ -268,7 +275,8 @@ class Runtime:
         self._say(f"SwarmTouch run '{cfg.name}': {len(cfg.drones)} drones in formation '{cfg.formation.name}'")
         self.mocap = self._factories["mocap"](cfg.mocap).start()
         self._say(f"  motion capture: {self.mocap.describe()}")
-        self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost)
+        self.swarm = self._factories["swarm"](cfg.uris, cfg.swarm_link, on_link_lost=self._on_drone_link_lost,
+                                              **swarm_setups(cfg))
         report = self.swarm.connect()
         self._say(f"  drones: {report.summary()}")
         provenance.add_to_json(self.log.path / "versions.json", {"drones": provenance.swarm_firmware(self.swarm)})
@@ -292,7 +300,6 @@ class Runtime:
         if self.glove is not None:  # what the glove link rode through (retries, noise, restarts)
             self._event("glove_link", **glove_counters(self.glove))
         close_parts({"glove": self.glove, "swarm": self.swarm, "mocap": self.mocap}, self._event, self._say)
-
 
     # ------------------------------------------------------------------ commands (any thread)
 
@@ -352,22 +359,7 @@ class Runtime:
     def live_state(self, t_s: float | None = None) -> LiveState:
         """The run now, copied for a live view (call on the loop thread, e.g. from a publisher);
         ``t_s`` stamps it with a tick's run time [s] instead of now."""
-        m = self.core
-        tick, pose = m.last_tick, m.hand_pose
-        f = tick.formation if tick is not None else None
-        now = self._now() if t_s is None else t_s
-        return LiveState(
-            t_s=now, phase=m.phase.value, phase_started_s=m.phase_started_s,
-            guidance_started_s=m.guidance_started_s, drone_pos_m=m.drone_pos.copy(),
-            goals_m=None if m.goals is None else m.goals.copy(), tracked=m.tracked(now),
-            active=m.active.copy(), link_lost=m.link_lost.copy(),
-            hand_pos_m=None if pose is None else tuple(float(v) for v in pose.pos_m),
-            hand_tracked=m.hand_tracked(now),  # the runtime's one hand rule (core/hand.py)
-            hand_vel_mps=tuple(tick.hand.vel_mps.tolist()) if tick is not None else None,
-            formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
-            obstacles_m=dict(m.obstacle_pos), recent_patterns=tuple(m.patterns_sent[-RECENT:]),
-            recent_faults=tuple(m.faults[-RECENT:]),
-            ended_by=m.ended_by.value if m.ended_by is not None else None, completed=m.completed)
+        return machine_state(self.core, self._now() if t_s is None else t_s)
 
     # ------------------------------------------------------------------ the loop
 
@@ -397,6 +389,7 @@ class Runtime:
         switch_interval = sys.getswitchinterval()
         with Interrupts(self._interrupt):
             try:
+                self._start_keys()
                 self._open()
                 self._carry_out(self.core.prepare(self._now()))
                 # The loop shares the GIL with cflib's, natnet's and the glove link's threads: a 1 ms
@@ -416,7 +409,10 @@ class Runtime:
                     publisher.publish(self, self._now(), force=True)
                 sys.setswitchinterval(switch_interval)
                 gc.unfreeze()
-                self._close()
+                try:
+                    self._close()
+                finally:
+                    self._close_keys()  # the terminal's modes back, whatever failed
         core = self.core
         completed = core.completed
         code = exit_code(core.ended_by, completed)
@@ -455,11 +451,14 @@ class Runtime:
         thread = self._preflight_thread
         done = thread is not None and not thread.is_alive()
         error = self._preflight_error
+        self._ticks += 1
+        read = self._ticks % TELEMETRY_EVERY_TICKS == 0 or (done and self.core.phase == Phase.PREFLIGHT)
         return TickInputs(
             now_s=start - self._t0,
             mocap=None if received is None else MocapInput(received.frame, received.arrival_s - self._t0),
             link_lost=lost, glove=glove, commands=commands, preflight_done=done,
-            preflight_error=None if error is None or not done else str(error))
+            preflight_error=None if error is None or not done else str(error),
+            telemetry=telemetry_input(self.swarm) if read and self.swarm is not None else None)
 
     def _loop(self, timer: TickTimer) -> None:
         cfg, core = self.config, self.core
@@ -496,17 +495,3 @@ class Runtime:
             if cfg.loop.status_period_s and start - self._t0 >= next_status:
                 next_status = start - self._t0 + cfg.loop.status_period_s
                 self._status_line()
-
-    def _status_line(self) -> None:
-        core = self.core
-        tick = core.last_tick
-        parts = [f"[{self._now():6.2f} s] {core.phase.value:9s}"]
-        if tick is not None:
-            speed = float(np.linalg.norm(tick.hand.vel_mps))
-            f = tick.formation
-            parts.append(f"hand {speed:4.2f} m/s  stretch {f.deviation_pct:+5.1f} %  {f.shape.value}/{f.trend.value}")
-        if core.patterns_sent:
-            parts.append(f"last pattern {core.patterns_sent[-1][1]}")
-        tracked = int(self._tracked().sum())
-        parts.append(f"tracked {tracked}/{len(self.config.drones)}")
-        self._say("  ".join(parts))

@@ -10,7 +10,7 @@ from swarmtouch.runtime.core.io import GloveNote, Land, LandDrone, Phase
 from swarmtouch.runtime.outcome import EndedBy
 
 #: ``flight.on_drone_land``: what the other drones do when one is landed on command.
-ON_DRONE_LAND = ("continue", "land_all")
+ON_DRONE_LAND = ("hold", "continue", "land_all")
 
 
 class FaultsMixin:
@@ -43,7 +43,9 @@ class FaultsMixin:
             self._hold_origin = None
 
     def _land_drone(self, command: LandDrone) -> None:
-        """A drone landed on command: it lands; the others go on or land (``flight.on_drone_land``)."""
+        """A drone landed on command: it lands; the others hold, go on or land (``flight.on_drone_land``;
+        ``hold``, the default, because the formation's children would follow a drone on its way
+        to the floor; a hold the operator cannot resume, as after a lost drone)."""
         i = command.index
         if not 0 <= i < len(self.config.drones):
             self._event("command", command="land_drone", origin=command.origin, index=i,
@@ -58,15 +60,19 @@ class FaultsMixin:
             return  # already landing (or lost)
         self.active[i] = False
         self.drones_landed += 1
-        every = (self.phase == Phase.TAKEOFF or not self.active.any()
-                 or self.config.flight.on_drone_land == "land_all")
-        then = "landing every drone" if every else "the others go on"
+        policy = self.config.flight.on_drone_land
+        every = self.phase == Phase.TAKEOFF or not self.active.any() or policy == "land_all"
+        then = "landing every drone" if every else "the others hold" if policy == "hold" else "the others go on"
         self._fault(f"drone {name} landed ({command.reason}, from {command.origin}): {then}", drone=name,
                     origin=command.origin)
         self._order(Land((i,), reason=command.reason))
         if every:
             self._end(EndedBy.FAULT)
             self._land()
+        elif policy == "hold":
+            self._hold_origin = None  # a fault's hold: no resume
+            if self.phase == Phase.GUIDANCE:
+                self._enter(Phase.HOLD)
 
     def _glove_note(self, note: GloveNote) -> None:
         f = note.fields

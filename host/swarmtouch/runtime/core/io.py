@@ -1,7 +1,7 @@
 """What the runtime's phase machine takes each tick and what it gives back: plain data only.
 
 Inputs (:class:`TickInputs`): the run clock, the newest motion-capture frame, what the links
-reported since the last tick (:class:`LinkLost`, :class:`GloveNote`), the preflight's state and the
+reported since the last tick (:class:`LinkLost`, :class:`GloveNote`, :class:`DroneTelemetry`), the preflight's state and the
 commands received (:data:`Command`: :class:`LandAll`, :class:`EmergencyStop`,
 :class:`HoldGuidance`, :class:`ResumeGuidance`, :class:`LandDrone`, each naming its origin).
 
@@ -91,7 +91,8 @@ class ResumeGuidance:
 class LandDrone:
     """Land one drone (``index`` in the config's drone order) for ``reason``, e.g. a critical battery.
 
-    The others go on or land by ``flight.on_drone_land`` (``continue``: guidance goes on with the
+    The others hold, go on or land by ``flight.on_drone_land`` (``hold``: they keep their places
+    until the plan's end, not resumable by the operator; ``continue``: guidance goes on with the
     rest; ``land_all``: every drone lands and the run ends). During takeoff every drone lands;
     before takeoff the run is refused. A drone taken out of the flight makes the run a fault (exit 3).
     """
@@ -127,6 +128,17 @@ class GloveNote:
 
 
 @dataclass(frozen=True)
+class DroneTelemetry:
+    """One drone's newest telemetry: ``pm.vbat`` [V] (NaN: none yet), ``pm.state`` and the
+    ``supervisor.info`` bits (None: not read yet)."""
+
+    index: int
+    vbat_v: float
+    pm_state: int | None = None
+    supervisor_bits: int | None = None
+
+
+@dataclass(frozen=True)
 class MocapInput:
     """The newest motion-capture frame and its arrival on the run clock [s] (it may repeat)."""
 
@@ -154,6 +166,10 @@ class TickInputs:
         The links' preflight (started by :class:`StartPreflight`) has finished.
     preflight_error : str or None
         Why it failed, if it did.
+    telemetry : tuple of DroneTelemetry, or None
+        The drones' batteries and supervisor bits, when read this tick (the shell reads them every
+        ``TELEMETRY_EVERY_TICKS`` ticks and on the tick the preflight ends; ``()``: the link has
+        telemetry but nothing came in yet). None: not read this tick.
     """
 
     now_s: float
@@ -163,6 +179,7 @@ class TickInputs:
     commands: tuple[Command, ...] = ()
     preflight_done: bool = False
     preflight_error: str | None = None
+    telemetry: tuple[DroneTelemetry, ...] | None = None
 
 
 # ---------------------------------------------------------------------- orders (outputs)

@@ -14,8 +14,10 @@ Faults, as the README's fault table says: a land request lands everything; an em
 the loop (the shell has cut the motors); the hand lost (:mod:`~swarmtouch.runtime.core.hand`)
 holds the formation until it is back; a drone lost in the motion capture or on its link is landed
 and the others hold (during takeoff every drone lands; once every drone is lost the run ends); a
-drone landed on command (:class:`~swarmtouch.runtime.core.io.LandDrone`) lands while the others
-go on or land (``flight.on_drone_land``); a lost glove is reported and the flight goes on; a
+drone landed on command (:class:`~swarmtouch.runtime.core.io.LandDrone`, a critical battery) lands
+while the others hold, go on or land (``flight.on_drone_land``); preflight refuses a drone or the
+hand outside the geofence, a drone away from its ``initial_position_m`` and a low battery, and the
+approach flies the plan of :mod:`swarmtouch.runtime.approach` (:mod:`~swarmtouch.runtime.core.flight_day`); a lost glove is reported and the flight goes on; a
 landing that takes longer than ``flight.land_timeout_s`` ends the run. How the run ended
 (:mod:`swarmtouch.runtime.outcome`) gives ``completed`` and the exit code.
 """
@@ -30,6 +32,7 @@ from swarmtouch.controller.formation_controller import ControllerTick, Formation
 from swarmtouch.controller.hand_velocity import HandPose
 from swarmtouch.links.glove.patterns import pattern_name
 from swarmtouch.runtime.core.faults import FaultsMixin
+from swarmtouch.runtime.core.flight_day import FlightDayMixin
 from swarmtouch.runtime.core.hand import HandRule
 from swarmtouch.runtime.core.io import (CutMotors, EmergencyStop, GoTo, HoldGuidance, Land, LandAll, LandDrone, MocapInput,
                                         Phase, PlayPattern, ResumeGuidance, StartPreflight, StopGlove, TakeOff,
@@ -43,10 +46,11 @@ from swarmtouch.runtime.timing import MOCAP_SILENCE_S
 LANDING_MARGIN_S = 0.5
 
 #: Who cut the motors, by the origin of the emergency stop (the fault line names it).
-STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove"}
+STOPPED_BY = {"terminal": "a second Ctrl-C", "console": "the console", "foxglove": "Foxglove",
+              "keys": "the e key pressed twice"}
 
 
-class PhaseMachine(FaultsMixin):
+class PhaseMachine(FaultsMixin, FlightDayMixin):
     """One run's phases and faults.
 
     Parameters
@@ -106,6 +110,7 @@ class PhaseMachine(FaultsMixin):
         self._obstacles_warned = False
         self._out = TickOutput()
         self._now = 0.0
+        self._init_flight_day()
 
     # ------------------------------------------------------------------ state others read
 
@@ -122,6 +127,11 @@ class PhaseMachine(FaultsMixin):
     def tracked(self, now_s: float) -> np.ndarray:
         """Which drones the motion capture tracks at ``now_s`` (seen within ``loop.drone_lost_s``)."""
         return (now_s - self.drone_seen_s) <= self.config.loop.drone_lost_s
+
+    @property
+    def operator_hold(self) -> bool:
+        """Held by a command (resumable), not by a fault."""
+        return self.phase == Phase.HOLD and self._hold_origin is not None
 
     def hand_tracked(self, now_s: float) -> bool:
         return not self.hand_rule.lost(now_s - self.hand_seen_s)
@@ -166,6 +176,9 @@ class PhaseMachine(FaultsMixin):
             self._command(command)
             if self.finished:
                 return out
+        self._take_telemetry(inputs)
+        if self.finished:
+            return out
         out.frame_arrival_s = self._measure(inputs.mocap)
         pattern = self._step_phase(inputs)
         if self.aborted:
@@ -179,7 +192,8 @@ class PhaseMachine(FaultsMixin):
             out.extpos = (rows.tolist(), self.drone_pos[rows])
         out.row = TickState(self._now, self.phase.value, self.hand_pose.pos_m if self.hand_pose is not None else None,
                             self.drone_pos, self.goals if flying else None,
-                            self.last_tick if self.phase == Phase.GUIDANCE else None, pattern)
+                            self.last_tick if self.phase == Phase.GUIDANCE else None, pattern,
+                            vbat_v=self.vbat_v.copy(), supervisor_bits=list(self.supervisor_bits))
         return out
 
     def command(self, now_s: float, command) -> TickOutput:
@@ -390,6 +404,8 @@ class PhaseMachine(FaultsMixin):
                                 "are visible, then run again")
                 return
             self._event("preflight", step="all bodies tracked")
+            if not self._check_positions():  # the geofence and each drone's initial_position_m
+                return
             self._preflight_started = True
             self._order(StartPreflight())
             return
@@ -399,6 +415,8 @@ class PhaseMachine(FaultsMixin):
             self._abort(f"preflight failed: {inputs.preflight_error}")
             return
         self._event("preflight", step="estimators settled")
+        if not self._check_batteries():
+            return
         if self.dry_run:
             self._say("dry run: preflight passed; not taking off", stamp=False)
             self._end(EndedBy.PLAN)
@@ -406,34 +424,6 @@ class PhaseMachine(FaultsMixin):
         else:
             self._enter(Phase.TAKEOFF)
             self._order(TakeOff(cfg.flight.takeoff_height_m, cfg.flight.takeoff_s))
-
-    def _formation_places(self) -> np.ndarray:
-        """Where the formation wants the drones, from the hand's position, inside the geofence."""
-        safety = self.config.controller.safety
-        places = np.asarray(self.hand_pose.pos_m, float) + self.config.formation.nominal_m
-        return np.clip(places, safety.geofence_min_m, safety.geofence_max_m)
-
-    def _takeoff_tick(self, in_phase: float) -> None:
-        flight = self.config.flight
-        if self._formation_goals is None:
-            if in_phase >= flight.takeoff_s:
-                self._formation_goals = self._formation_places()
-                self._order(GoTo(self._formation_goals.copy(), flight.approach_s))
-                self._event("approach", goals_m=self._formation_goals.round(3).tolist())
-            return
-        error = np.linalg.norm(self.drone_pos - self._formation_goals, axis=1)
-        arrived = np.all(error[self.active] <= flight.arrive_tolerance_m)
-        if arrived and in_phase >= flight.takeoff_s + flight.approach_s:
-            # The controller's goals start where the drones are, and move on from there.
-            self.goals = self._formation_goals.copy()
-            self.guidance_started_s = self._now
-            self._enter(Phase.GUIDANCE)
-        elif in_phase > flight.takeoff_s + flight.approach_s + flight.arrive_timeout_s:
-            worst = self.config.drones[int(np.nanargmax(error))].name
-            self._fault(f"formation not reached after {flight.arrive_timeout_s} s (worst {worst}, "
-                        f"{np.nanmax(error):.2f} m off): landing")
-            self._end(EndedBy.FAULT)
-            self._land()
 
     def _guidance(self) -> str:
         """One guidance tick: the controller's goals, or the held ones while the hand is lost."""
