@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "swarmtouch.commands.run",
     "swarmtouch.commands.plot",
     "swarmtouch.commands.study",
+    "swarmtouch.commands.link_host",
 )
 
 GROUP_HELP = {

@@ -25,7 +25,7 @@ from typing import Any, ClassVar, Mapping
 from swarmtouch.controller.formation_controller import ControllerParams, load_controller_config
 from swarmtouch.obstacle_field import ObstacleSpec, obstacles_from_config
 from swarmtouch.controller.formation import Formation
-from swarmtouch.links.crazyflie.config import SwarmLinkConfig
+from swarmtouch.links.crazyflie.config import SwarmLinkConfig, resolve_hosts
 from swarmtouch.mocap import parse_source_config
 from swarmtouch.paramsets import (ConfigError, ParamSet, check_ranges, from_mapping,
                                   parse_toml, ranged, read_text, reject_unknown_keys, require_mapping)
@@ -271,6 +271,8 @@ def load_runtime_config(source: str | Path | Mapping[str, Any], *, text: str | N
         swarm_link = from_mapping(SwarmLinkConfig, swarm_table, "swarm_link")
     except ValueError as exc:
         raise _as_config_error(exc, "swarm_link") from None
+    # Link hosts name their drones; checked (and turned into indices) here, at load.
+    swarm_link = resolve_hosts(swarm_link, [d.name for d in drones], [d.uri for d in drones])
 
     lo, hi = controller.safety.geofence_min_m, controller.safety.geofence_max_m
     if not lo[2] <= flight.takeoff_height_m <= hi[2]:

@@ -128,10 +128,10 @@ def _glove_link(*args, **kwargs):
 
 
 def _default_factories() -> dict[str, Callable]:
-    from swarmtouch.links.crazyflie import CrazyflieSwarmLink
+    from swarmtouch.links.crazyflie import open_swarm_link
     from swarmtouch.mocap import create_source
 
-    return {"mocap": create_source, "swarm": CrazyflieSwarmLink, "glove": _glove_link}
+    return {"mocap": create_source, "swarm": open_swarm_link, "glove": _glove_link}
 
 
 class Runtime:

@@ -13,6 +13,8 @@ from swarmtouch.links.crazyflie.swarm_link import (CrazyflieSwarmLink, LinkLostE
                                                    init_cflib_drivers)
 from swarmtouch.links.crazyflie.toc_cache import TocCacheRefused
 
-__all__ = ["ConnectReport", "CrazyflieSwarmLink", "DroneConnectResult", "DroneCounters",
+from swarmtouch.links.crazyflie.hosts.remote import HostedSwarmLink, open_swarm_link
+
+__all__ = ["ConnectReport", "CrazyflieSwarmLink", "HostedSwarmLink", "DroneConnectResult", "DroneCounters",
            "LinkLostEvent", "PreflightError", "SwarmConnectError", "SwarmLinkConfig",
-           "SwarmLinkError", "Telemetry", "TocCacheRefused", "init_cflib_drivers", "termination_signals_interrupt"]
+           "SwarmLinkError", "Telemetry", "TocCacheRefused", "init_cflib_drivers", "open_swarm_link", "termination_signals_interrupt"]

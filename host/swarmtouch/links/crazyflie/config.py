@@ -2,12 +2,33 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Sequence
 
-from swarmtouch.paramsets import check_ranges, ranged
+from swarmtouch.paramsets import ConfigError, check_ranges, ranged
 
 ON_MISSING_CHOICES = ("abort", "continue")
 ON_LOST_CHOICES = ("land_all", "continue")
+
+
+@dataclass(frozen=True)
+class LinkHostSpec:
+    """One ``[[swarm_link.host]]`` table: a link host and the drones it owns.
+
+    Attributes
+    ----------
+    name
+        The host's name; a host on another machine joins with ``swarmtouch link-host --name NAME``.
+    drones
+        Its drones: names from ``[[drones]]``, 0-based indices, or URIs.
+    remote
+        True: a person starts it on another machine (``swarmtouch link-host --connect ...``);
+        False: the runtime starts it on this machine.
+    """
+
+    name: str
+    drones: tuple[int | str, ...]
+    remote: bool = False
 
 
 @dataclass(frozen=True)
@@ -52,6 +73,22 @@ class SwarmLinkConfig:
         Emergency stops are sent this many times (a radio may drop one).
     watchdog_period_s
         How often link health is checked.
+    hosts
+        0: every drone's link runs in this process. N > 0: N link-host processes on this machine,
+        drones spread evenly (cflib's threads leave the runtime's GIL). Or name the hosts and
+        their drones in ``host`` (``[[swarm_link.host]]``), not both.
+    host
+        Explicit link hosts, each with its drones; every drone in exactly one.
+    listen
+        Zenoh endpoint the runtime listens on for link hosts on other machines
+        (``swarmtouch link-host --connect tcp/THIS-IP:7447``); hosts on this machine use a free
+        loopback port instead.
+    lost_runtime_timeout_s
+        A link host that hears nothing from the runtime for this long lands its drones itself.
+    lost_host_timeout_s
+        The runtime declares a link host's drones lost when it has heard nothing from it for this long.
+    host_start_timeout_s
+        How long the runtime waits for every link host to join before it gives up on the missing ones.
     """
 
     connect_timeout_s: float = ranged(10.0, gt=0, le=300)
@@ -71,9 +108,20 @@ class SwarmLinkConfig:
     notify_stop_remain_valid_ms: int = ranged(200, ge=0, le=5000)
     emergency_stop_repeats: int = ranged(3, ge=1, le=100)
     watchdog_period_s: float = ranged(0.05, gt=0, le=1)
+    hosts: int = ranged(0, ge=0, le=64, note="0 keeps every link in the runtime's process")
+    host: tuple[LinkHostSpec, ...] = ()
+    listen: str = "tcp/0.0.0.0:7447"
+    lost_runtime_timeout_s: float = ranged(0.5, gt=0.1, le=10, note="above the runtime's 0.1 s heartbeat")
+    lost_host_timeout_s: float = ranged(0.5, gt=0.1, le=10, note="above the link host's 0.05 s state period")
+    host_start_timeout_s: float = ranged(20.0, gt=0, le=600)
 
     def __post_init__(self) -> None:
         check_ranges(self)
+        if self.hosts and self.host:
+            raise ValueError("hosts: give either hosts = N or [[swarm_link.host]] tables, not both")
+        names = [h.name for h in self.host]
+        if len(set(names)) != len(names) or any(not n.strip() or "/" in n or "*" in n for n in names):
+            raise ValueError(f"host: names must be distinct and free of '/' and '*', got {names}")
         if self.on_missing not in ON_MISSING_CHOICES:
             raise ValueError(f"on_missing must be one of {ON_MISSING_CHOICES}, got {self.on_missing!r}")
         if self.on_link_lost not in ON_LOST_CHOICES:
@@ -84,6 +132,11 @@ class SwarmLinkConfig:
         if self.estimator_log_period_ms % 10:
             raise ValueError(f"estimator_log_period_ms: must be a multiple of 10 (cflib logs in 10 ms steps), got "
                              f"{self.estimator_log_period_ms}")
+
+    @property
+    def uses_hosts(self) -> bool:
+        """The drones' links run in link-host processes (``hosts`` or ``host`` is set)."""
+        return bool(self.hosts or self.host)
 
 
 class SwarmLinkError(RuntimeError):
@@ -104,3 +157,56 @@ class PreflightError(SwarmLinkError):
     def __init__(self, message: str, failures: dict[int, str]) -> None:
         super().__init__(message)
         self.failures = failures
+
+
+def host_assignment(config: SwarmLinkConfig, names: Sequence[str], uris: Sequence[str]) -> list[tuple[str, bool, list[int]]]:
+    """Which drones each link host owns: ``[(host name, remote, [drone indices])]``.
+
+    ``hosts = N`` spreads the drones evenly over ``local0..local{N-1}`` (contiguous blocks);
+    ``[[swarm_link.host]]`` tables name theirs by drone name, index or URI.
+
+    Raises
+    ------
+    ConfigError
+        A drone named twice, not at all, or unknown (the message names the key and the fix).
+    """
+    n = len(uris)
+    if config.hosts:
+        count = min(config.hosts, n)
+        return [(f"local{k}", False, list(range(k * n // count, (k + 1) * n // count))) for k in range(count)]
+    owner: dict[int, str] = {}
+    out = []
+    for h, spec in enumerate(config.host):
+        key = f"swarm_link.host[{h}].drones"
+        indices = []
+        for ref in spec.drones:
+            if isinstance(ref, int) and 0 <= ref < n:
+                i = ref
+            elif isinstance(ref, str) and ref in names:
+                i = list(names).index(ref)
+            elif isinstance(ref, str) and ref in uris:
+                i = list(uris).index(ref)
+            else:
+                raise ConfigError(f"{key}: {ref!r} is no drone; use a name from [[drones]], an index "
+                                  f"0..{n - 1} or a URI")
+            if i in owner:
+                raise ConfigError(f"{key}: drone {ref!r} is already on host '{owner[i]}'; give each drone one host")
+            owner[i] = spec.name
+            indices.append(i)
+        out.append((spec.name, spec.remote, indices))
+    if config.host:
+        left = [names[i] if i < len(names) else str(i) for i in range(n) if i not in owner]
+        if left:
+            raise ConfigError(f"swarm_link.host: drones {left} are on no host; add them to a [[swarm_link.host]] "
+                              "table's drones")
+    return out
+
+
+def resolve_hosts(config: SwarmLinkConfig, names: Sequence[str], uris: Sequence[str]) -> SwarmLinkConfig:
+    """``config`` with every host's drones as indices (checked); see :func:`host_assignment`."""
+    if not config.host:
+        if config.hosts:
+            host_assignment(config, names, uris)
+        return config
+    resolved = host_assignment(config, names, uris)
+    return replace(config, host=tuple(LinkHostSpec(name, tuple(ix), remote) for name, remote, ix in resolved))
