@@ -30,9 +30,10 @@ def _table(name: str, values: dict) -> str:
     return f"[{name}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items() if v is not None)
 
 
-def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None) -> str:
+def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None,
+                     swarm_link: dict | None = None) -> str:
     """The runtime config (TOML) that reaches the simulated world described by ``info``;
-    ``flight`` overrides keys of its ``[flight]`` table."""
+    ``flight`` and ``swarm_link`` override keys of those tables."""
     parts = [
         "# Written by `swarmtouch demo` for the simulated world it started.\n",
         _table("run", {"name": name}),
@@ -45,7 +46,8 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", fligh
     from swarmtouch_sim.world import formation_table
 
     parts.append(_table("formation", formation_table(info.get("formation", "rhombus"))))
-    parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}))
+    parts.append(_table("swarm_link", {"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir"),
+                                       **(swarm_link or {})}))
     if info.get("glove"):
         parts.append(_table("glove", info["glove"]))
     if info.get("obstacles"):
@@ -65,7 +67,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None, flight: dict | None = None,
-             foxglove: tuple[str, int] | None = None, console_server=None) -> tuple[RunResult, str]:
+             foxglove: tuple[str, int] | None = None, console_server=None,
+             swarm_link: dict | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -94,6 +97,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Serve the flight live to Foxglove (``swarmtouch demo --foxglove``).
     flight : dict, optional
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
+    swarm_link : dict, optional
+        Overrides of its ``[swarm_link]`` table (e.g. ``{"hosts": 4}``: the links in link hosts).
     console_server : swarmtouch.console.server.ConsoleServer, optional
         A running operator console to feed and take commands from.
 
@@ -121,7 +126,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
     try:
         cache = run_root / ".toc-cache"  # the drones' TOCs are cached here (faster connects)
         cache.mkdir(mode=0o700, parents=True, exist_ok=True)  # the link refuses a group-writable one
-        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
+        text = demo_config_text({**world.info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight,
+                                swarm_link=swarm_link)
         config = load_runtime_config(__import__("tomllib").loads(text), text=text)
         runtime: Runtime | None = None
 

@@ -17,6 +17,7 @@ share one worker, which costs one thread wake-up per tick instead of one per dro
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 from collections import Counter, deque
@@ -42,6 +43,7 @@ class SendWorker:
         self.cond = threading.Condition()
         self._senders: list[DroneSender] = []
         self._closed = False
+        self._held = 0  # batch() depth: posts inside wake the thread once, at the end
         self._thread = threading.Thread(target=self._run, name=f"send-{name}", daemon=True)
         self._thread.start()
 
@@ -49,6 +51,25 @@ class SendWorker:
         """Serve ``sender`` from now on."""
         with self.cond:
             self._senders.append(sender)
+
+    @contextlib.contextmanager
+    def batch(self):
+        """Posts inside the block wake the thread once, when it ends (one wake-up per tick, not
+        one per drone and kind: with 12 drones that is 24 fewer GIL hand-overs a tick)."""
+        with self.cond:
+            self._held += 1
+        try:
+            yield
+        finally:
+            with self.cond:
+                self._held -= 1
+                if not self._held:
+                    self.cond.notify_all()
+
+    def wake(self) -> None:
+        """Tell the thread there is work (deferred inside :meth:`batch`); call with ``cond`` held."""
+        if not self._held:
+            self.cond.notify_all()
 
     def _pending(self) -> bool:
         return any(s._queue for s in self._senders)
@@ -105,7 +126,7 @@ class DroneSender:
             item = _Item(kind, send, True)
             self._pending_stream[kind] = item
             self._queue.append(item)
-            self._cond.notify_all()
+            self._worker.wake()
 
     def post_command(self, kind: str, send: Send) -> None:
         """Queue a command; it is sent after everything posted before it."""

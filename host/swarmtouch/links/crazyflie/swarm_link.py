@@ -11,6 +11,7 @@ loop never has to track which drones are still up.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import logging
 import math
 import threading
@@ -375,6 +376,18 @@ class CrazyflieSwarmLink:
         yaw = _per_drone(yaw_deg, len(sel), "yaw_deg")
         vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
         acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
+        with self._batch():
+            return self._post_setpoints(sel, pos, yaw, vel, acc)
+
+    def _batch(self) -> contextlib.ExitStack:
+        """Hold every sender thread's wake-up until the block ends (one per tick, measured in bench/)."""
+        stack = contextlib.ExitStack()
+        for worker in list(self._workers.values()):
+            stack.enter_context(worker.batch())
+        return stack
+
+    def _post_setpoints(self, sel: list[int], pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray | None,
+                        acc: np.ndarray | None) -> int:
         posted = 0
         for row, d in self._streamable(sel, setpoints=True):
             d.streaming = True
@@ -409,6 +422,10 @@ class CrazyflieSwarmLink:
         pos = _rows(positions_m, len(sel), "positions_m")
         quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel),
                                                            "quaternions_xyzw", width=4)
+        with self._batch():
+            return self._post_extpos(sel, pos, quat)
+
+    def _post_extpos(self, sel: list[int], pos: np.ndarray, quat: np.ndarray | None) -> int:
         posted = 0
         for row, d in self._streamable(sel, setpoints=False):
             ext = d.cf.extpos
