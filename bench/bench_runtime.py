@@ -57,7 +57,7 @@ def children() -> dict[int, tuple[str, float]]:
         found = {pid for pid, (ppid, _, _) in procs.items() if ppid in frontier and pid not in mine}
         for pid in found:
             cmd = procs[pid][1]
-            mine[pid] = ("link_host" if "link-host" in cmd else "simulator", procs[pid][2])
+            mine[pid] = ("link_host" if "link-host" in cmd or "link_host" in cmd else "simulator", procs[pid][2])
         frontier = found
     return mine
 

@@ -124,6 +124,9 @@ def drone_firmware(uri: str, cf: Any) -> dict[str, Any]:
 
 def swarm_firmware(swarm: Any) -> list[dict[str, Any]]:
     """:func:`drone_firmware` of every connected drone of a swarm link (``[]`` for links without drones)."""
+    reported = getattr(swarm, "firmware", None)  # link hosts read it where the cflib objects live
+    if isinstance(reported, list):
+        return list(reported)
     drones: Iterable = getattr(swarm, "drones", None) or []
     return [drone_firmware(getattr(d, "uri", "?"), getattr(d, "cf", None)) for d in drones]
 

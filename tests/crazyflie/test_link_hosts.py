@@ -117,6 +117,7 @@ def stream_for(link, swarm, goals, seconds):
 def test_hosts_fly_their_drones_with_one_message_per_host_and_kind(hosted):
     swarm, link, hosts = hosted(4, [[0, 1], [2, 3]])
     assert link.report.connected == (0, 1, 2, 3)
+    assert sorted(f["uri"] for f in link.firmware) == sorted(swarm.uris)   # read by the hosts, for versions.json
     sent = {h.name: 0 for h in link._hosts}
     publish = link._send
 
@@ -159,6 +160,10 @@ def test_a_host_that_stops_hearing_the_runtime_lands_its_drones(hosted):
     while not swarm.states().on_ground.all() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert swarm.states().on_ground.all() and not swarm.states().crashed.any()
+    deadline = time.monotonic() + 10.0
+    while hosts[0].core.assigned and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not hosts[0].core.assigned      # landed, closed: free for the next runtime
 
 
 def test_the_runtime_treats_a_lost_host_like_losing_its_drones(hosted):
@@ -211,3 +216,16 @@ def test_link_host_refuses_a_bad_endpoint_with_one_line():
                            "--name", "radio1"], env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert done.stderr.strip().count("\n") == 0 and "tcp/192.168.1.10:7447" in done.stderr
+
+
+def test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes(tmp_path):
+    from swarmtouch.runlog import load_run
+    from swarmtouch_sim.demo import run_demo
+
+    result, _ = run_demo(guidance_s=3.0, glove=False, run_root=tmp_path, console=None,
+                         flight={"takeoff_s": 1.5, "approach_s": 1.5}, swarm_link={"hosts": 2})
+    assert result.summary["completed"], result.summary["faults"]
+    run = load_run(result.run_dir)
+    guidance = run.column("phase") == "guidance"
+    assert guidance.sum() >= 200                       # 3 s at 80 Hz, setpoints through the hosts
+    assert np.isfinite(run.column("latency_ms")[guidance]).mean() > 0.9

@@ -52,3 +52,17 @@ def run(args: argparse.Namespace) -> int:
     finally:
         host.stop()
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m swarmtouch.commands.link_host``: the command without building the whole CLI
+    (the runtime starts its hosts this way: no study/figure imports, about a second faster)."""
+    parser = argparse.ArgumentParser(prog="swarmtouch link-host")
+    sub = parser.add_subparsers(dest="command", required=True)
+    register(sub)
+    args = parser.parse_args(["link-host", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

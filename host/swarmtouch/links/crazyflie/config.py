@@ -113,7 +113,7 @@ class SwarmLinkConfig:
     listen: str = "tcp/0.0.0.0:7447"
     lost_runtime_timeout_s: float = ranged(0.5, gt=0.1, le=10, note="above the runtime's 0.1 s heartbeat")
     lost_host_timeout_s: float = ranged(0.5, gt=0.1, le=10, note="above the link host's 0.05 s state period")
-    host_start_timeout_s: float = ranged(20.0, gt=0, le=600)
+    host_start_timeout_s: float = ranged(30.0, gt=0, le=600)
 
     def __post_init__(self) -> None:
         check_ranges(self)

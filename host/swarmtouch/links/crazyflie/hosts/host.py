@@ -137,8 +137,9 @@ class LinkHost:
                 logger.error("%s: landing its drones", reason)
                 link.land_all(wait=False, reason=reason)
                 self._publish({"op": "runtime_lost", "epoch": self._epoch, "reason": reason})
-                if self.once:
-                    self._calls.put({"op": "call", "method": "close", "id": None, "args": {}})
+                # Once they are down, close their links and wait for a runtime (or exit, with --once):
+                # a host kept for a runtime that died would refuse the next one.
+                self._calls.put({"op": "call", "method": "close", "id": None, "args": {}})
             if actions.state and link is not None:
                 self._publish(self._state(link))
 

@@ -107,6 +107,7 @@ class _Host:
         self.last_sent_s = -math.inf
         self.connected = False
         self.lost = False
+        self.released = False  # it lost us, landed its drones and left this run
         self.seq = itertools.count(1)
 
 
@@ -175,7 +176,9 @@ class HostedSwarmLink:
         self._atexit = _register_exit_close(self)
         deadline = start + self.config.host_start_timeout_s
         for h in self._hosts:
-            h.joined.wait(max(deadline - time.monotonic(), 0.0))
+            while not h.joined.wait(min(max(deadline - time.monotonic(), 0.0), 0.1)) and time.monotonic() < deadline:
+                if h.process is not None and h.process.poll() is not None:
+                    break  # it died starting (its stderr says why): no point waiting
         fields = link_config_fields(self.config)
         calls = {}
         for h in self._hosts:
@@ -193,9 +196,7 @@ class HostedSwarmLink:
                 for r in reply["result"]["results"]:
                     results[r["index"]] = DroneConnectResult(**r)
             else:
-                why = (f"link host '{h.name}' did not join within {self.config.host_start_timeout_s:.0f} s; "
-                       f"start `swarmtouch link-host --connect {self.config.listen} --name {h.name}` on its machine"
-                       if h.name not in calls else
+                why = (_why_not_joined(h, self.config) if h.name not in calls else
                        f"link host '{h.name}' did not connect its drones: "
                        f"{reply['error'] if reply else 'no answer'}")
                 for i in h.indices:
@@ -275,6 +276,7 @@ class HostedSwarmLink:
         elif op == "lost":
             self._declare_lost(self._drones[m["index"]], m["reason"], float(m["silent_s"]))
         elif op == "runtime_lost":
+            h.released = True
             logger.error("%s", m["reason"])
 
     def _send(self, h: _Host, message: dict[str, Any]) -> int:
@@ -506,7 +508,10 @@ class HostedSwarmLink:
         self._stop.set()
         if self._watchdog is not None:
             self._watchdog.join(timeout=1.0)
-        calls = {h.name: self._send_call(h, "close", {}) for h in self._hosts if h.joined.is_set() and not h.lost}
+        now = time.monotonic()
+        # Hosts that fell silent or let their drones go (they lost us) would never answer.
+        calls = {h.name: self._send_call(h, "close", {}) for h in self._hosts if h.joined.is_set() and not h.lost
+                 and not h.released and now - h.last_heard_s <= self.config.lost_host_timeout_s}
         for name, call_id in calls.items():
             # A host lands what still flies before it closes: its landing timers bound this.
             self._await(call_id, 15.0)
@@ -525,13 +530,25 @@ class HostedSwarmLink:
             self._atexit = None
 
 
+def _why_not_joined(h: _Host, config: SwarmLinkConfig) -> str:
+    if h.process is None:
+        return (f"link host '{h.name}' did not join within {config.host_start_timeout_s:.0f} s; start "
+                f"`swarmtouch link-host --connect tcp/THIS-MACHINE:{config.listen.rsplit(':', 1)[-1]} --name {h.name}` "
+                "on its machine")
+    code = h.process.poll()
+    if code is not None:
+        return f"link host '{h.name}' (started here) exited with code {code} before joining; see its messages above"
+    return (f"link host '{h.name}' (started here) did not join within {config.host_start_timeout_s:.0f} s; "
+            "raise swarm_link.host_start_timeout_s on a loaded machine")
+
+
 def _spawn_host(name: str, endpoint: str) -> subprocess.Popen:
     """``swarmtouch link-host`` on this machine, with this process's swarmtouch on its path."""
     import swarmtouch
 
     root = str(Path(swarmtouch.__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
-    return subprocess.Popen([sys.executable, "-m", "swarmtouch", "link-host", "--connect", endpoint,
+    return subprocess.Popen([sys.executable, "-m", "swarmtouch.commands.link_host", "--connect", endpoint,
                              "--name", name, "--once"], env=env, stdin=subprocess.DEVNULL)
 
 
