@@ -79,7 +79,23 @@ class DroneCounters:
     latency_ms: float
 
 
-class DroneLink:
+class PhaseRules:
+    """What a drone's phase allows; shared by in-process drones and those behind link hosts."""
+
+    phase: str
+
+    @property
+    def accepts_setpoints(self) -> bool:
+        """Streaming is allowed on the ground (streamed takeoff) and in the air, not else."""
+        return self.phase in (GROUNDED, AIRBORNE)
+
+    @property
+    def active(self) -> bool:
+        """The link is usable (not lost, not closed)."""
+        return self.phase not in (LOST, CLOSED)
+
+
+class DroneLink(PhaseRules):
     """A connected drone as the swarm link manages it."""
 
     def __init__(self, index: int, uri: str, cf: Crazyflie, sender: DroneSender) -> None:
@@ -165,12 +181,3 @@ class DroneLink:
             send_errors=s.errors, last_contact_age_s=time.monotonic() - self.last_contact_s,
             link_quality=self.link_quality, latency_ms=float(latency))
 
-    @property
-    def accepts_setpoints(self) -> bool:
-        """Streaming is allowed on the ground (streamed takeoff) and in the air, not else."""
-        return self.phase in (GROUNDED, AIRBORNE)
-
-    @property
-    def active(self) -> bool:
-        """The link is usable (not lost, not closed)."""
-        return self.phase not in (LOST, CLOSED)

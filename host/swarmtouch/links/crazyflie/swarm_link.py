@@ -18,7 +18,7 @@ import threading
 import time
 import weakref
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Callable, Iterator, Sequence
 
 import cflib.crtp
@@ -29,7 +29,9 @@ from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError
                                                SwarmLinkError)
 from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, connect_all
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED,
-                                              LANDING, LOST, DroneCounters, DroneLink, Telemetry)
+                                              LANDING, LOST, DroneLink)
+from swarmtouch.links.crazyflie.link_rules import (LinkLostEvent, SwarmLinkRules, _check_positive, _rows,
+                                                   _yaw_quaternion)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
 from swarmtouch.links.crazyflie.sender import DroneSender, SendWorker, worker_key
 from swarmtouch.links.crazyflie.toc_cache import install_toc_cache, open_toc_cache
@@ -49,32 +51,7 @@ def init_cflib_drivers() -> None:
             _drivers_initialised = True
 
 
-@dataclass(frozen=True)
-class LinkLostEvent:
-    """A drone's link was declared lost.
-
-    Attributes
-    ----------
-    index, uri
-        Which drone.
-    reason
-        Why: silence longer than the timeout, or cflib's own link error.
-    silent_s
-        How long nothing had arrived from it.
-    """
-
-    index: int
-    uri: str
-    reason: str
-    silent_s: float
-
-
-def _yaw_quaternion(yaw_deg: float) -> list[float]:
-    half = math.radians(yaw_deg) / 2.0
-    return [0.0, 0.0, math.sin(half), math.cos(half)]
-
-
-class CrazyflieSwarmLink:
+class CrazyflieSwarmLink(SwarmLinkRules):
     """Connect, check, command and safely land a swarm of Crazyflies over cflib.
 
     Parameters
@@ -195,14 +172,6 @@ class CrazyflieSwarmLink:
             raise SwarmLinkError(f"drone {index} is not connected "
                                  f"({self.uris[index] if 0 <= index < len(self.uris) else 'no such index'})")
         return d
-
-    def _selected(self, indices: Sequence[int] | None) -> list[int]:
-        if indices is None:
-            return list(range(len(self.uris)))
-        bad = [i for i in indices if not 0 <= i < len(self.uris)]
-        if bad:
-            raise ValueError(f"drone indices {bad} out of range 0..{len(self.uris) - 1}")
-        return list(indices)
 
     # -------------------------------------------------------------------------- preflight
     def preflight(self, *, reset_estimator: bool = True, indices: Sequence[int] | None = None) -> None:
@@ -342,16 +311,6 @@ class CrazyflieSwarmLink:
         for d in drones:
             d.sender.flush(1.0)
 
-    def land_all(self, *, wait: bool = True, reason: str = "") -> float:
-        """Land every drone that is in the air or streaming; see :meth:`land`."""
-        if reason:
-            logger.warning("landing all drones: %s", reason)
-        airborne = [d.index for d in self.drones if d.active and d.phase != LANDING and (
-            d.phase == AIRBORNE or d.streaming or _telemetry_says_flying(d.telemetry()))]
-        if not airborne:
-            return 0.0
-        return self.land(indices=airborne, wait=wait)
-
     # ------------------------------------------------------------------------ streaming
     def send_setpoints(self, positions_m: np.ndarray, *, yaw_deg: np.ndarray | float | None = None,
                        velocities_mps: np.ndarray | None = None,
@@ -371,11 +330,7 @@ class CrazyflieSwarmLink:
         int
             How many drones the setpoint was queued for.
         """
-        sel = self._selected(indices)
-        pos = _rows(positions_m, len(sel), "positions_m")
-        yaw = _per_drone(yaw_deg, len(sel), "yaw_deg")
-        vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
-        acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
+        sel, pos, yaw, vel, acc = self._setpoint_rows(positions_m, yaw_deg, velocities_mps, accelerations_mps2, indices)
         with self._batch():
             return self._post_setpoints(sel, pos, yaw, vel, acc)
 
@@ -418,10 +373,7 @@ class CrazyflieSwarmLink:
         int
             How many drones the measurement was queued for.
         """
-        sel = self._selected(indices)
-        pos = _rows(positions_m, len(sel), "positions_m")
-        quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel),
-                                                           "quaternions_xyzw", width=4)
+        sel, pos, quat = self._extpos_rows(positions_m, quaternions_xyzw, indices)
         with self._batch():
             return self._post_extpos(sel, pos, quat)
 
@@ -493,24 +445,7 @@ class CrazyflieSwarmLink:
         threading.Thread(target=self._react_to_loss, args=(event,), name="swarm-link-lost",
                          daemon=True).start()
 
-    def _react_to_loss(self, event: LinkLostEvent) -> None:
-        if self.config.on_link_lost == "land_all":
-            self.land_all(wait=False, reason=f"drone {event.index} lost ({event.reason})")
-        if self._on_link_lost is not None:
-            try:
-                self._on_link_lost(event)
-            except Exception:  # noqa: BLE001 - a failing user callback must not stop the watchdog
-                logger.exception("on_link_lost callback failed")
-
     # -------------------------------------------------------------------------- reading
-    def counters(self) -> list[DroneCounters]:
-        """Per-drone traffic counters of the connected drones."""
-        return [d.counters() for d in self.drones]
-
-    def telemetry(self) -> dict[int, Telemetry]:
-        """Latest telemetry per connected drone index."""
-        return {d.index: d.telemetry() for d in self.drones}
-
     def flush(self, timeout_s: float = 1.0) -> bool:
         """Wait until every drone's queued packets have been sent."""
         deadline = time.monotonic() + timeout_s
@@ -547,35 +482,6 @@ class CrazyflieSwarmLink:
 
     def _sleep(self, duration_s: float) -> None:
         self._stop.wait(duration_s)
-
-
-def _telemetry_says_flying(t: Telemetry) -> bool:
-    return t.supervisor_bits is not None and bool(t.supervisor_bits & (1 << 4))
-
-
-def _check_positive(**values: float) -> None:
-    for name, v in values.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive number, got {v!r}")
-
-
-def _rows(values: np.ndarray, n: int, name: str, width: int = 3) -> np.ndarray:
-    arr = np.asarray(values, dtype=float)
-    if arr.shape != (n, width):
-        raise ValueError(f"{name} must have shape ({n}, {width}) (one row per drone), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
-        raise ValueError(f"{name} has non-finite values in rows {bad}; nothing was sent")
-    return arr
-
-
-def _per_drone(value: np.ndarray | float | None, n: int, name: str) -> np.ndarray:
-    if value is None:
-        return np.zeros(n)
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,))
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has non-finite values; nothing was sent")
-    return arr
 
 
 def _register_exit_landing(link: CrazyflieSwarmLink) -> Callable[[], None]:

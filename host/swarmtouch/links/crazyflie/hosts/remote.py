@@ -30,11 +30,11 @@ from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError
                                                SwarmLinkError, host_assignment)
 from swarmtouch.links.crazyflie.connect import PHASE_NO_REPLY, ConnectReport, DroneConnectResult
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED, LANDING, LOST,
-                                              DroneCounters, Telemetry)
+                                              DroneCounters, PhaseRules, Telemetry)
 from swarmtouch.links.crazyflie.hosts import wire
 from swarmtouch.links.crazyflie.hosts.host import link_config_fields
-from swarmtouch.links.crazyflie.swarm_link import (CrazyflieSwarmLink, LinkLostEvent, _check_positive,
-                                                   _per_drone, _rows, _telemetry_says_flying)
+from swarmtouch.links.crazyflie.link_rules import LinkLostEvent, SwarmLinkRules, _check_positive, _rows
+from swarmtouch.links.crazyflie.swarm_link import CrazyflieSwarmLink
 
 logger = logging.getLogger(__name__)
 
@@ -47,7 +47,7 @@ def open_swarm_link(uris: Sequence[str], config: SwarmLinkConfig | None = None, 
     return cls(uris, config, on_link_lost=on_link_lost)
 
 
-class RemoteDrone:
+class RemoteDrone(PhaseRules):
     """A drone whose link runs in a link host, as the runtime sees it (phase mirrored from the host)."""
 
     cf = None  # no cflib object here; provenance comes from the host's connect reply
@@ -86,13 +86,6 @@ class RemoteDrone:
         c["phase"] = self.phase
         return DroneCounters(**{k: c[k] for k in DroneCounters.__dataclass_fields__})
 
-    @property
-    def accepts_setpoints(self) -> bool:
-        return self.phase in (GROUNDED, AIRBORNE)
-
-    @property
-    def active(self) -> bool:
-        return self.phase not in (LOST, CLOSED)
 
 
 class _Host:
@@ -111,7 +104,7 @@ class _Host:
         self.seq = itertools.count(1)
 
 
-class HostedSwarmLink:
+class HostedSwarmLink(SwarmLinkRules):
     """:class:`~swarmtouch.links.crazyflie.CrazyflieSwarmLink`'s API over link hosts.
 
     Parameters
@@ -238,14 +231,6 @@ class HostedSwarmLink:
         if not (0 <= index < len(self._drones) and self._connected[index]):
             raise SwarmLinkError(f"drone {index} is not connected")
         return self._drones[index]
-
-    def _selected(self, indices: Sequence[int] | None) -> list[int]:
-        if indices is None:
-            return list(range(len(self.uris)))
-        bad = [i for i in indices if not 0 <= i < len(self.uris)]
-        if bad:
-            raise ValueError(f"drone indices {bad} out of range 0..{len(self.uris) - 1}")
-        return list(indices)
 
     # ------------------------------------------------------------------ messages
     def _on_sample(self, sample: Any) -> None:
@@ -390,27 +375,13 @@ class HostedSwarmLink:
             self._stop.wait(longest + 0.3)
         return longest
 
-    def land_all(self, *, wait: bool = True, reason: str = "") -> float:
-        """Land every drone that is in the air or streaming; see :meth:`land`."""
-        if reason:
-            logger.warning("landing all drones: %s", reason)
-        airborne = [d.index for d in self.drones if d.active and d.phase != LANDING and (
-            d.phase == AIRBORNE or d.streaming or _telemetry_says_flying(d.telemetry()))]
-        if not airborne:
-            return 0.0
-        return self.land(indices=airborne, wait=wait)
-
     # ------------------------------------------------------------------ streaming
     def send_setpoints(self, positions_m: np.ndarray, *, yaw_deg: np.ndarray | float | None = None,
                        velocities_mps: np.ndarray | None = None,
                        accelerations_mps2: np.ndarray | None = None,
                        indices: Sequence[int] | None = None) -> int:
         """One message per host with its drones' setpoints; see ``CrazyflieSwarmLink.send_setpoints``."""
-        sel = self._selected(indices)
-        pos = _rows(positions_m, len(sel), "positions_m")
-        yaw = _per_drone(yaw_deg, len(sel), "yaw_deg")
-        vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
-        acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
+        sel, pos, yaw, vel, acc = self._setpoint_rows(positions_m, yaw_deg, velocities_mps, accelerations_mps2, indices)
         posted = 0
         for h, rows, ix in self._by_host([i for i in sel]):
             keep = [(r, i) for r, i in zip(rows, ix) if self._drones[i].active and self._drones[i].accepts_setpoints]
@@ -434,9 +405,7 @@ class HostedSwarmLink:
     def send_extpos(self, positions_m: np.ndarray, *, quaternions_xyzw: np.ndarray | None = None,
                     indices: Sequence[int] | None = None) -> int:
         """One message per host with its drones' measured poses; see ``CrazyflieSwarmLink.send_extpos``."""
-        sel = self._selected(indices)
-        pos = _rows(positions_m, len(sel), "positions_m")
-        quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel), "quaternions_xyzw", width=4)
+        sel, pos, quat = self._extpos_rows(positions_m, quaternions_xyzw, indices)
         posted = 0
         for h, rows, ix in self._by_host(sel):
             keep = [(r, i) for r, i in zip(rows, ix) if self._drones[i].active]
@@ -484,17 +453,6 @@ class HostedSwarmLink:
         self.lost_events.append(event)
         logger.error("drone %d (%s) lost: %s", d.index, d.uri, reason)
         threading.Thread(target=self._react_to_loss, args=(event,), name="hosted-link-lost", daemon=True).start()
-
-    def _react_to_loss(self, event: LinkLostEvent) -> None:
-        CrazyflieSwarmLink._react_to_loss(self, event)
-
-    def counters(self) -> list[DroneCounters]:
-        """Per-drone traffic counters (as the hosts last reported them)."""
-        return [d.counters() for d in self.drones]
-
-    def telemetry(self) -> dict[int, Telemetry]:
-        """Latest telemetry per connected drone index."""
-        return {d.index: d.telemetry() for d in self.drones}
 
     def flush(self, timeout_s: float = 1.0) -> bool:
         """Messages leave at once (Zenoh queues them); True."""

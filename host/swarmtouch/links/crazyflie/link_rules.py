@@ -1,0 +1,129 @@
+"""What every swarm link does the same way, in process or over link hosts: drone selection,
+per-tick input checks, which drones land_all lands, how a lost drone is answered, reading."""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from swarmtouch.links.crazyflie.drone import AIRBORNE, LANDING, DroneCounters, Telemetry
+
+logger = logging.getLogger("swarmtouch.links.crazyflie.swarm_link")
+
+
+@dataclass(frozen=True)
+class LinkLostEvent:
+    """A drone's link was declared lost.
+
+    Attributes
+    ----------
+    index, uri
+        Which drone.
+    reason
+        Why: silence longer than the timeout, or cflib's own link error.
+    silent_s
+        How long nothing had arrived from it.
+    """
+
+    index: int
+    uri: str
+    reason: str
+    silent_s: float
+
+
+def _yaw_quaternion(yaw_deg: float) -> list[float]:
+    half = math.radians(yaw_deg) / 2.0
+    return [0.0, 0.0, math.sin(half), math.cos(half)]
+
+
+class SwarmLinkRules:
+    """Shared by :class:`CrazyflieSwarmLink` and :class:`HostedSwarmLink`; subclasses provide
+    ``uris``, ``config``, ``drones``, ``land`` and ``_on_link_lost``."""
+
+    uris: tuple[str, ...]
+    config: Any
+    _on_link_lost: Any
+
+    def _selected(self, indices: Sequence[int] | None) -> list[int]:
+        if indices is None:
+            return list(range(len(self.uris)))
+        bad = [i for i in indices if not 0 <= i < len(self.uris)]
+        if bad:
+            raise ValueError(f"drone indices {bad} out of range 0..{len(self.uris) - 1}")
+        return list(indices)
+
+    def _setpoint_rows(self, positions_m, yaw_deg, velocities_mps, accelerations_mps2, indices):
+        """Checked per-tick setpoint arrays: (selected indices, positions, yaw, velocities, accelerations)."""
+        sel = self._selected(indices)
+        pos = _rows(positions_m, len(sel), "positions_m")
+        yaw = _per_drone(yaw_deg, len(sel), "yaw_deg")
+        vel = None if velocities_mps is None else _rows(velocities_mps, len(sel), "velocities_mps")
+        acc = None if accelerations_mps2 is None else _rows(accelerations_mps2, len(sel), "accelerations_mps2")
+        return sel, pos, yaw, vel, acc
+
+    def _extpos_rows(self, positions_m, quaternions_xyzw, indices):
+        """Checked per-tick pose arrays: (selected indices, positions, quaternions or None)."""
+        sel = self._selected(indices)
+        pos = _rows(positions_m, len(sel), "positions_m")
+        quat = None if quaternions_xyzw is None else _rows(quaternions_xyzw, len(sel), "quaternions_xyzw", width=4)
+        return sel, pos, quat
+
+    def land_all(self, *, wait: bool = True, reason: str = "") -> float:
+        """Land every drone that is in the air or streaming; see :meth:`land`."""
+        if reason:
+            logger.warning("landing all drones: %s", reason)
+        airborne = [d.index for d in self.drones if d.active and d.phase != LANDING and (
+            d.phase == AIRBORNE or d.streaming or _telemetry_says_flying(d.telemetry()))]
+        if not airborne:
+            return 0.0
+        return self.land(indices=airborne, wait=wait)
+
+    def _react_to_loss(self, event: LinkLostEvent) -> None:
+        if self.config.on_link_lost == "land_all":
+            self.land_all(wait=False, reason=f"drone {event.index} lost ({event.reason})")
+        if self._on_link_lost is not None:
+            try:
+                self._on_link_lost(event)
+            except Exception:  # noqa: BLE001 - a failing user callback must not stop the watchdog
+                logger.exception("on_link_lost callback failed")
+
+    def counters(self) -> list[DroneCounters]:
+        """Per-drone traffic counters of the connected drones."""
+        return [d.counters() for d in self.drones]
+
+    def telemetry(self) -> dict[int, Telemetry]:
+        """Latest telemetry per connected drone index."""
+        return {d.index: d.telemetry() for d in self.drones}
+
+
+def _telemetry_says_flying(t: Telemetry) -> bool:
+    return t.supervisor_bits is not None and bool(t.supervisor_bits & (1 << 4))
+
+
+def _check_positive(**values: float) -> None:
+    for name, v in values.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+
+
+def _rows(values: np.ndarray, n: int, name: str, width: int = 3) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (n, width):
+        raise ValueError(f"{name} must have shape ({n}, {width}) (one row per drone), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = sorted(set(np.argwhere(~np.isfinite(arr))[:, 0].tolist()))
+        raise ValueError(f"{name} has non-finite values in rows {bad}; nothing was sent")
+    return arr
+
+
+def _per_drone(value: np.ndarray | float | None, n: int, name: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(n)
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite values; nothing was sent")
+    return arr
