@@ -155,7 +155,8 @@ def test_a_host_that_stops_hearing_the_runtime_lands_its_drones(hosted):
     while hosts[0].lost_runtime_events == 0 and time.monotonic() - silent_from < 5.0:
         time.sleep(0.02)
     assert hosts[0].lost_runtime_events == 1
-    assert 0.45 <= time.monotonic() - silent_from < 2.0
+    # 0.5 s after the last message it heard, which left up to one 0.1 s heartbeat before silent_from
+    assert 0.35 <= time.monotonic() - silent_from < 2.0
     deadline = time.monotonic() + 6.0
     while not swarm.states().on_ground.all() and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -230,3 +231,33 @@ def test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes(
     # 3 s at 80 Hz is 240 ticks; a starved loop skips some (171 seen at load 14 on 2 cores)
     assert guidance.sum() >= 120
     assert np.isfinite(run.column("latency_ms")[guidance]).mean() > 0.9
+
+
+def test_a_host_the_runtime_started_exits_when_the_runtime_dies_before_assigning_it():
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "host"), str(ROOT / "sim")]))
+    # A stand-in runtime: starts a --once host, waits until it runs, then dies.
+    launcher = subprocess.Popen([sys.executable, "-c", (
+        "import subprocess, sys\n"
+        "p = subprocess.Popen([sys.executable, '-m', 'swarmtouch.commands.link_host', '--connect', "
+        f"'{wire.free_loopback_endpoint()}', '--name', 'orphan', '--once'], stdout=subprocess.PIPE, text=True)\n"
+        "print(p.pid, flush=True)\n"
+        "p.stdout.readline()\n")], env=env, stdout=subprocess.PIPE, text=True)
+    host_pid = int(launcher.stdout.readline())
+    try:
+        launcher.wait(timeout=60)
+
+        def alive() -> bool:
+            try:
+                return Path(f"/proc/{host_pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+            except OSError:
+                return False
+
+        deadline = time.monotonic() + 20.0
+        while alive() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not alive()
+    finally:
+        try:
+            os.kill(host_pid, 9)
+        except OSError:
+            pass

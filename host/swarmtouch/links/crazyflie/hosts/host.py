@@ -72,6 +72,7 @@ class LinkHost:
         self._session = self._pub = self._sub = None
         self._threads: list[threading.Thread] = []
         self.lost_runtime_events = 0
+        self._parent_pid = os.getppid()  # with once: exit when the runtime that started this host dies
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> "LinkHost":
@@ -124,18 +125,27 @@ class LinkHost:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
-        while not self._stop.wait(0.01):
+        # 50 Hz: the timers need 20 ms resolution against a 500 ms timeout, no more.
+        while not self._stop.wait(0.02):
             with self._lock:
                 actions = self.core.tick(self._clock())
                 link = self.link
+                assigned = self.core.assigned
+            if self.once and not assigned and os.getppid() != self._parent_pid:
+                logger.error("link host %s: the runtime that started it is gone; exiting", self.name)
+                self._stop.set()
+                self.finished.set()
+                return
             if actions.hello:
                 self._publish({"op": "hello", "name": self.name, "pid": os.getpid()})
-            if actions.land_all and link is not None:
+            if actions.land_all:
                 self.lost_runtime_events += 1
                 reason = (f"link host {self.name}: nothing from the runtime for {actions.silent_s:.2f} s "
                           f"(lost_runtime_timeout_s {self.core.lost_runtime_timeout_s:.2f})")
                 logger.error("%s: landing its drones", reason)
-                link.land_all(wait=False, reason=reason)
+                if link is not None:
+                    link.land_all(wait=False, reason=reason)
+                # (Still connecting: the close below waits behind the connect, then closes what it opened.)
                 self._publish({"op": "runtime_lost", "epoch": self._epoch, "reason": reason})
                 # Once they are down, close their links and wait for a runtime (or exit, with --once):
                 # a host kept for a runtime that died would refuse the next one.
