@@ -148,13 +148,17 @@ def test_a_host_that_stops_hearing_the_runtime_lands_its_drones(hosted):
     swarm, link, hosts = hosted(2, [[0, 1]], lost_runtime_timeout_s=0.5)
     link.takeoff(0.5, 1.0)
     time.sleep(1.2)
-    assert (swarm.states().pos_m[:, 2] > 0.4).all()
+    goals = swarm.config.start_positions_m().copy()
+    goals[:, 2] = 0.8
+    stream_for(link, swarm, goals, 1.5)
+    assert (swarm.states().pos_m[:, 2] > 0.7).all()
     link._stop.set()            # the runtime freezes: no heartbeat, no setpoints
     link._watchdog.join(2.0)
     silent_from = time.monotonic()
     while hosts[0].lost_runtime_events == 0 and time.monotonic() - silent_from < 5.0:
         time.sleep(0.02)
     assert hosts[0].lost_runtime_events == 1
+    assert hosts[0].held_setpoints >= 3     # it held their last goals until it decided to land them
     # 0.5 s after the last message it heard, which left up to one 0.1 s heartbeat before silent_from
     assert 0.35 <= time.monotonic() - silent_from < 2.0
     deadline = time.monotonic() + 6.0

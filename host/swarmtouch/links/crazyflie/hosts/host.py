@@ -28,6 +28,8 @@ logger = logging.getLogger(__name__)
 #: Settings that are the runtime's business, not the in-process link's.
 _RUNTIME_ONLY = ("hosts", "host", "listen", "lost_runtime_timeout_s", "lost_host_timeout_s", "host_start_timeout_s")
 _SLOW = ("connect", "preflight", "close")
+#: No setpoints from the runtime for this long: re-send its last ones (4 ticks at 80 Hz) [s].
+HOLD_AFTER_S = 0.05
 
 
 def link_config_fields(config: SwarmLinkConfig) -> dict[str, Any]:
@@ -72,6 +74,8 @@ class LinkHost:
         self._session = self._pub = self._sub = None
         self._threads: list[threading.Thread] = []
         self.lost_runtime_events = 0
+        self._last_setpoints: tuple[dict[str, Any], float] | None = None  # held while the runtime pauses
+        self.held_setpoints = 0
         self._parent_pid = os.getppid()  # with once: exit when the runtime that started this host dies
 
     # ------------------------------------------------------------------ lifecycle
@@ -152,6 +156,21 @@ class LinkHost:
                 self._calls.put({"op": "call", "method": "close", "id": None, "args": {}})
             if actions.state and link is not None:
                 self._publish(self._state(link))
+            if link is not None and not self.core.runtime_lost:
+                self._hold_last_setpoints(link)
+
+    def _hold_last_setpoints(self, link: CrazyflieSwarmLink) -> None:
+        """Re-send the last setpoints while the runtime's stream pauses (a late tick, a short stall),
+        so the firmware's 0.5 s setpoint watchdog never levels a drone before this host decides
+        to land it; stale extpos is never re-sent (the estimator would trust an old position)."""
+        with self._lock:
+            last = self._last_setpoints
+            now = self._clock()
+            if last is None or now - last[1] < HOLD_AFTER_S:
+                return
+            self._last_setpoints = (last[0], now)
+        self.held_setpoints += 1
+        self._stream(link, last[0])
 
     def _state(self, link: CrazyflieSwarmLink) -> dict[str, Any]:
         drones = {}
@@ -193,7 +212,14 @@ class LinkHost:
         if op == "stream":
             if link is not None:
                 self._stream(link, m)
+            if m["kind"] == "setpoints":
+                with self._lock:
+                    self._last_setpoints = (m, self._clock())
         elif op == "call":
+            with self._lock:
+                self._last_setpoints = None  # a command takes over from the stream
+                if m["method"] == "close":
+                    self.core.release()  # the runtime is done with us: its silence from now on is no loss
             if m["method"] in _SLOW:
                 self._calls.put(m)
             else:
