@@ -77,9 +77,12 @@ def test_bad_host_tables_get_one_line_naming_the_key(table, message):
 
 # ---------------------------------------------------------------------------- over Zenoh
 def remote_config(endpoint: str, groups: list[list[int]], **overrides) -> SwarmLinkConfig:
-    return SwarmLinkConfig(connect_timeout_s=10.0, estimator_settle_timeout_s=10.0, listen=endpoint,
-                           host=tuple(LinkHostSpec(f"h{k}", tuple(g), True) for k, g in enumerate(groups)),
-                           host_start_timeout_s=20.0, **overrides)
+    # Generous timeouts where a test is not about them: runtime and hosts share this process (one
+    # GIL), and a loaded 2-core box stalled it past 0.5 s.
+    settings = dict(connect_timeout_s=10.0, estimator_settle_timeout_s=10.0, host_start_timeout_s=20.0,
+                    lost_runtime_timeout_s=2.0, lost_host_timeout_s=2.0)
+    return SwarmLinkConfig(listen=endpoint, host=tuple(LinkHostSpec(f"h{k}", tuple(g), True) for k, g in enumerate(groups)),
+                           **{**settings, **overrides})
 
 
 @pytest.fixture
@@ -142,6 +145,8 @@ def test_hosts_fly_their_drones_with_one_message_per_host_and_kind(hosted):
     link.land_all()
     time.sleep(0.5)
     assert swarm.states().on_ground.all() and not swarm.states().crashed.any()
+    # Heartbeats flowed from the connect call on: no host ever thought the runtime lost.
+    assert [h.lost_runtime_events for h in hosts] == [0, 0]
 
 
 def test_a_host_that_stops_hearing_the_runtime_lands_its_drones(hosted):
@@ -178,7 +183,7 @@ def test_the_runtime_treats_a_lost_host_like_losing_its_drones(hosted):
     link.takeoff(0.5, 1.0)
     time.sleep(1.2)
     hosts[1].abandon()          # host h1 crashes: its drones' links are gone with it
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 8.0
     while len(lost) < 2 and time.monotonic() < deadline:
         time.sleep(0.02)
     assert sorted(e.index for e in lost) == [2, 3] and "link host 'h1' silent" in lost[0].reason
@@ -265,3 +270,24 @@ def test_a_host_the_runtime_started_exits_when_the_runtime_dies_before_assigning
             os.kill(host_pid, 9)
         except OSError:
             pass
+
+
+def test_a_host_connecting_for_longer_than_the_timeout_keeps_hearing_the_runtime(make_swarm):
+    from swarmtouch.links.crazyflie import CrazyflieSwarmLink
+
+    class SlowToConnect(CrazyflieSwarmLink):
+        def connect(self):
+            time.sleep(1.5)     # 3 x the timeout: a dozen drones on a loaded machine
+            return super().connect()
+
+    swarm = make_swarm(2)
+    endpoint = wire.free_loopback_endpoint()
+    link = HostedSwarmLink(swarm.uris, remote_config(endpoint, [[0, 1]], lost_runtime_timeout_s=0.5))
+    host = LinkHost("h0", [endpoint], link_factory=SlowToConnect).start()
+    try:
+        assert link.connect().connected == (0, 1)
+        time.sleep(0.3)
+        assert host.lost_runtime_events == 0 and host.link is not None
+    finally:
+        link.close()
+        host.stop()

@@ -173,6 +173,10 @@ class HostedSwarmLink(SwarmLinkRules):
                 if h.process is not None and h.process.poll() is not None:
                     break  # it died starting (its stderr says why): no point waiting
         fields = link_config_fields(self.config)
+        # Heartbeats from now on: a host that connects its drones for seconds must keep hearing us.
+        self._stop.clear()
+        self._watchdog = threading.Thread(target=self._watch, name="hosted-link-watchdog", daemon=True)
+        self._watchdog.start()
         calls = {}
         for h in self._hosts:
             if h.joined.is_set():
@@ -183,8 +187,8 @@ class HostedSwarmLink(SwarmLinkRules):
         for h in self._hosts:
             reply = self._await(calls[h.name], self.config.connect_timeout_s + 10.0) if h.name in calls else None
             if reply is not None and reply["ok"]:
-                h.connected = True
                 h.last_heard_s = time.monotonic()
+                h.connected = True
                 self.firmware += reply["result"]["firmware"]
                 for r in reply["result"]["results"]:
                     results[r["index"]] = DroneConnectResult(**r)
@@ -204,9 +208,6 @@ class HostedSwarmLink(SwarmLinkRules):
             tail = ("All links closed (on_missing='abort'); fix or remove the missing drones, or use "
                     "on_missing='continue'." if report.connected else "No drone connected.")
             raise SwarmConnectError(report.summary() + "\n" + tail, report)
-        self._stop.clear()
-        self._watchdog = threading.Thread(target=self._watch, name="hosted-link-watchdog", daemon=True)
-        self._watchdog.start()
         logger.info(report.summary())
         return report
 
@@ -433,10 +434,12 @@ class HostedSwarmLink(SwarmLinkRules):
         while not self._stop.wait(self.config.watchdog_period_s):
             now = time.monotonic()
             for h in self._hosts:
-                if not h.connected or h.lost:
+                if not h.joined.is_set() or h.lost:
                     continue
                 if now - h.last_sent_s >= wire.RUNTIME_HEARTBEAT_S:
                     self._send(h, {"op": "ping"})
+                if not h.connected:
+                    continue  # still connecting its drones: it answers the connect call
                 silent = now - h.last_heard_s
                 if silent > self.config.lost_host_timeout_s:
                     h.lost = True
