@@ -8,7 +8,7 @@ Targets (issue 16): 50 drones p99 <= 5 ms and 0 overruns; CPU of the SwarmTouch 
 (runtime + link hosts, not the simulator) <= 0.5 % of a core per drone during guidance; 100 drones
 complete; 4 drones p99 <= 2 ms.
 
-    python bench/bench_runtime.py [--guidance 30] [--sizes 4 16 50 100] [--hosts 0 4] [--json]
+    python bench/bench_runtime.py [--guidance 30] [--sizes 4 16 50 100] [--hosts 0 4] [--json] [--loss-timeout-s 2]
 """
 
 from __future__ import annotations
@@ -85,12 +85,15 @@ class CpuMarks:
         return out
 
 
-def measure(n: int, hosts: int, guidance_s: float) -> dict:
+def measure(n: int, hosts: int, guidance_s: float, loss_timeout_s: float | None = None) -> dict:
     marks = CpuMarks()
+    swarm_link = {"hosts": hosts} if hosts else {}
+    if loss_timeout_s is not None:
+        swarm_link.update(lost_link_timeout_s=loss_timeout_s, lost_runtime_timeout_s=loss_timeout_s,
+                          lost_host_timeout_s=loss_timeout_s)
     with tempfile.TemporaryDirectory() as tmp:
         result, _ = run_demo(guidance_s=guidance_s, glove=False, formation=FORMATIONS[n], run_root=Path(tmp),
-                             console=None, world_actions=marks.on_phase,
-                             swarm_link={"hosts": hosts} if hosts else None)
+                             console=None, world_actions=marks.on_phase, swarm_link=swarm_link or None)
         run = load_run(result.run_dir)
         guidance = run.column("phase") == "guidance"
         latency = run.column("latency_ms")[guidance]
@@ -121,6 +124,9 @@ def main() -> int:
     parser.add_argument("--hosts", type=int, nargs="+", default=[0, 4],
                         help="link-host processes per run (0: links in the runtime's process)")
     parser.add_argument("--json", action="store_true", help="print one JSON object with every figure per size")
+    parser.add_argument("--loss-timeout-s", type=float, default=None,
+                        help="lost_link/lost_runtime/lost_host timeouts (default: the config's 0.5 s); a shared "
+                             "machine at load 15 stalls processes past 0.5 s and the runs end in losses")
     args = parser.parse_args()
     rows = []
     head = (f"{'drones':>6} {'hosts':>5} {'lat p50':>8} {'lat p99':>8} {'lat max':>8} {'jit p99':>8} {'work p99':>8} "
@@ -131,7 +137,8 @@ def main() -> int:
         for hosts in args.hosts:
             if hosts > n:
                 continue
-            row = measure(n, hosts, args.guidance)
+            row = measure(n, hosts, args.guidance, args.loss_timeout_s)
+            row["loss_timeout_s"] = args.loss_timeout_s or 0.5
             row["load_avg_1min"] = round(os.getloadavg()[0], 2)
             rows.append(row)
             if args.json:

@@ -42,11 +42,33 @@ def _yaw_quaternion(yaw_deg: float) -> list[float]:
 
 class SwarmLinkRules:
     """Shared by :class:`CrazyflieSwarmLink` and :class:`HostedSwarmLink`; subclasses provide
-    ``uris``, ``config``, ``drones``, ``land`` and ``_on_link_lost``."""
+    ``uris``, ``config``, ``report``, ``connect``, ``close``, ``drones``, ``land`` and ``_on_link_lost``."""
 
     uris: tuple[str, ...]
     config: Any
     _on_link_lost: Any
+
+    def __enter__(self):  # noqa: ANN204 - returns the subclass
+        if self.report is None:
+            self.connect()
+        return self
+
+    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: object) -> None:
+        if exc_type is not None:
+            logger.warning("leaving the swarm link on %s: landing every drone",
+                           exc_type.__name__)
+        try:
+            self.land_all(reason=f"exit ({exc_type.__name__})" if exc_type else "exit")
+        finally:
+            self.close()
+
+    @staticmethod
+    def _checked_uris(uris: Sequence[str]) -> tuple[str, ...]:
+        if not uris:
+            raise ValueError("give at least one URI")
+        if len(set(uris)) != len(uris):
+            raise ValueError(f"URIs must be distinct, got {list(uris)}")
+        return tuple(uris)
 
     def _selected(self, indices: Sequence[int] | None) -> list[int]:
         if indices is None:

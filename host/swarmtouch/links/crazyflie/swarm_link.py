@@ -77,11 +77,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def __init__(self, uris: Sequence[str], config: SwarmLinkConfig | None = None, *,
                  on_link_lost: Callable[[LinkLostEvent], None] | None = None) -> None:
-        if not uris:
-            raise ValueError("give at least one URI")
-        if len(set(uris)) != len(uris):
-            raise ValueError(f"URIs must be distinct, got {list(uris)}")
-        self.uris: tuple[str, ...] = tuple(uris)
+        self.uris: tuple[str, ...] = self._checked_uris(uris)
         self.config = config or SwarmLinkConfig()
         self._on_link_lost = on_link_lost
         self._drones: list[DroneLink | None] = [None] * len(self.uris)
@@ -145,20 +141,6 @@ class CrazyflieSwarmLink(SwarmLinkRules):
         self._atexit = _register_exit_landing(self)
         logger.info(report.summary())
         return report
-
-    def __enter__(self) -> "CrazyflieSwarmLink":
-        if self.report is None:
-            self.connect()
-        return self
-
-    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: object) -> None:
-        if exc_type is not None:
-            logger.warning("leaving the swarm link on %s: landing every drone",
-                           exc_type.__name__)
-        try:
-            self.land_all(reason=f"exit ({exc_type.__name__})" if exc_type else "exit")
-        finally:
-            self.close()
 
     @property
     def drones(self) -> list[DroneLink]:

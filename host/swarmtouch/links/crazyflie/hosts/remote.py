@@ -34,7 +34,7 @@ from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUN
 from swarmtouch.links.crazyflie.hosts import wire
 from swarmtouch.links.crazyflie.hosts.host import link_config_fields
 from swarmtouch.links.crazyflie.link_rules import LinkLostEvent, SwarmLinkRules, _check_positive, _rows
-from swarmtouch.links.crazyflie.swarm_link import CrazyflieSwarmLink
+from swarmtouch.links.crazyflie.swarm_link import CrazyflieSwarmLink, _register_exit_landing
 
 logger = logging.getLogger(__name__)
 
@@ -117,11 +117,7 @@ class HostedSwarmLink(SwarmLinkRules):
 
     def __init__(self, uris: Sequence[str], config: SwarmLinkConfig | None = None, *,
                  on_link_lost: Callable[[LinkLostEvent], None] | None = None) -> None:
-        if not uris:
-            raise ValueError("give at least one URI")
-        if len(set(uris)) != len(uris):
-            raise ValueError(f"URIs must be distinct, got {list(uris)}")
-        self.uris: tuple[str, ...] = tuple(uris)
+        self.uris: tuple[str, ...] = self._checked_uris(uris)
         self.config = config or SwarmLinkConfig(hosts=1)
         self._on_link_lost = on_link_lost
         self._hosts = [_Host(name, remote, ix) for name, remote, ix in host_assignment(self.config, (), self.uris)]
@@ -166,7 +162,7 @@ class HostedSwarmLink(SwarmLinkRules):
         for h in self._hosts:
             if not h.remote:
                 h.process = _spawn_host(h.name, local_endpoint)
-        self._atexit = _register_exit_close(self)
+        self._atexit = _register_exit_landing(self)  # close() lands what flies
         deadline = start + self.config.host_start_timeout_s
         for h in self._hosts:
             while not h.joined.wait(min(max(deadline - time.monotonic(), 0.0), 0.1)) and time.monotonic() < deadline:
@@ -210,17 +206,6 @@ class HostedSwarmLink(SwarmLinkRules):
             raise SwarmConnectError(report.summary() + "\n" + tail, report)
         logger.info(report.summary())
         return report
-
-    def __enter__(self) -> "HostedSwarmLink":
-        if self.report is None:
-            self.connect()
-        return self
-
-    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: object) -> None:
-        try:
-            self.land_all(reason=f"exit ({exc_type.__name__})" if exc_type else "exit")
-        finally:
-            self.close()
 
     @property
     def drones(self) -> list[RemoteDrone]:
@@ -510,7 +495,8 @@ def _spawn_host(name: str, endpoint: str) -> subprocess.Popen:
     root = str(Path(swarmtouch.__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])]))
     return subprocess.Popen([sys.executable, "-m", "swarmtouch.commands.link_host", "--connect", endpoint,
-                             "--name", name, "--once"], env=env, stdin=subprocess.DEVNULL)
+                             "--name", name, "--once"], env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL)  # its one "waiting" line is not the caller's output; errors go to stderr
 
 
 def _stop_process(process: subprocess.Popen) -> None:
@@ -523,17 +509,3 @@ def _stop_process(process: subprocess.Popen) -> None:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
-
-
-def _register_exit_close(link: HostedSwarmLink) -> Callable[[], None]:
-    import weakref
-
-    ref = weakref.ref(link)
-
-    def close_at_exit() -> None:
-        live = ref()
-        if live is not None:
-            live.close()
-
-    atexit.register(close_at_exit)
-    return close_at_exit
