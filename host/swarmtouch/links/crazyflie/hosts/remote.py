@@ -11,6 +11,7 @@ drones exactly as silent drones are lost in process: a :class:`LinkLostEvent` pe
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import itertools
 import logging
 import math
@@ -75,8 +76,8 @@ class RemoteDrone(PhaseRules):
 
     def telemetry(self) -> Telemetry:
         """The latest telemetry the host sent (its age includes the trip)."""
-        t = self._telemetry
-        return Telemetry(t.pos_m, t.vbat_v, t.supervisor_bits, t.age_s + time.monotonic() - self._telemetry_at_s)
+        t = self._telemetry  # replace(): fields added to Telemetry (flightday's pm.state ...) pass through
+        return dataclasses.replace(t, age_s=t.age_s + time.monotonic() - self._telemetry_at_s)
 
     def counters(self) -> DroneCounters:
         """The host's latest counters of this drone."""
