@@ -22,9 +22,10 @@ def _present(values: dict) -> dict:
     return {key: value for key, value in values.items() if value is not None}
 
 
-def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None) -> str:
+def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None,
+                     swarm_link: dict | None = None) -> str:
     """The runtime config (TOML) that reaches the simulated world described by ``info``;
-    ``flight`` overrides keys of its ``[flight]`` table."""
+    ``flight`` and ``swarm_link`` override keys of those tables."""
     from swarmtouch_sim.world import formation_table
 
     document = {
@@ -34,7 +35,8 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", fligh
         "mocap": {**info["mocap"], "hand_body": "hand"},
         "drones": [{"name": drone, "uri": uri, "body": drone} for drone, uri in zip(info["drones"], info["uris"])],
         "formation": formation_table(info.get("formation", "rhombus")),
-        "swarm_link": _present({"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir")}),
+        "swarm_link": _present({"connect_timeout_s": 15.0, "toc_cache_dir": info.get("toc_cache_dir"),
+                                **(swarm_link or {})}),
     }
     if info.get("glove"):
         document["glove"] = _present(info["glove"])
@@ -52,7 +54,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
              formation: str = "rhombus", obstacles: Path | None = None,
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None, flight: dict | None = None,
-             foxglove: tuple[str, int] | None = None, console_server=None, keys: bool = False) -> tuple[RunResult, str]:
+             foxglove: tuple[str, int] | None = None, console_server=None, keys: bool = False,
+             swarm_link: dict | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -81,6 +84,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Serve the flight live to Foxglove (``swarmtouch demo --foxglove``).
     flight : dict, optional
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
+    swarm_link : dict, optional
+        Overrides of its ``[swarm_link]`` table (e.g. ``{"hosts": 4}``: the links in link hosts).
     console_server : swarmtouch.console.server.ConsoleServer, optional
         A running operator console to feed and take commands from.
     keys : bool
@@ -108,7 +113,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         raise
 
     def make_config(info: dict, cache: Path):
-        text = demo_config_text({**info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight)
+        text = demo_config_text({**info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight,
+                                swarm_link=swarm_link)
         return load_runtime_config(__import__("tomllib").loads(text), text=text)
 
     result = fly_in_world(world, make_config, run_root, out_dir, console=console, world_actions=world_actions,
