@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """What the Foxglove channels cost the 80 Hz loop (issue 14: at most 0.3 ms p99 at 4 drones).
 
-Three figures per tick, for 4 and 16 drones, measured in one run (the machine is shared:
+Three figures per tick, for 4 and 16 drones (``--sizes``), measured in one run (the machine is shared:
 compare within a run):
 
 - loop: what the control loop itself does, ``FoxglovePublisher.extra`` + ``RunLogWriter.tick``,
@@ -38,6 +38,14 @@ def row(formation, k: int) -> list:
     return record.row(record.TickState(t_s=k / 80, phase="guidance", hand_pos_m=np.array([0.0, 0.001 * k, 1.2]),
                                        drone_pos_m=pos, goals_m=pos + 0.02, controller=None, pattern_sent="",
                                        latency_ms=1.0, period_ms=12.5, overrun=False), formation)
+
+
+def grid_of(n: int):
+    """A grid formation of ``n`` drones (rows of 4 up to 16 drones, of 10 above)."""
+    cols = 4 if n <= 16 else 10
+    if n % cols:
+        raise SystemExit(f"--sizes: {n} is not a full grid of rows of {cols}; use 4, 8, 12, 16 or a multiple of 10")
+    return grid(n // cols, cols)
 
 
 def pct(samples: list[float]) -> str:
@@ -97,10 +105,12 @@ def bench(formation, ticks: int, root: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=4000)
+    parser.add_argument("--sizes", default="4,16", help="swarm sizes, comma-separated (4: the rhombus, n: a grid)")
     args = parser.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        for formation in (rhombus(), grid(4, 4)):
-            bench(formation, args.ticks, Path(tmp))
+        for n in sizes:
+            bench(rhombus() if n == 4 else grid_of(n), args.ticks, Path(tmp))
 
 
 if __name__ == "__main__":

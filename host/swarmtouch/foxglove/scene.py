@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
+import numpy as np
 from foxglove import messages as fm
 
 WORLD = "world"
@@ -81,6 +83,14 @@ class TickExtra:
     vbat_v: Sequence[float] = ()
 
 
+_IDENTITY = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+_DRONE_SIZE = fm.Vector3(x=DRONE_DIAMETER_M, y=DRONE_DIAMETER_M, z=0.03)
+_DRONE_COLOUR = fm.Color(r=0.1, g=0.4, b=1.0, a=1.0)
+_WHITE = fm.Color(r=1, g=1, b=1, a=1)
+_GOAL_SIZE = fm.Vector3(x=0.05, y=0.05, z=0.05)
+_GOAL_COLOUR = fm.Color(r=1.0, g=0.8, b=0.1, a=0.7)
+
+
 def _stamp(ns: int) -> fm.Timestamp:
     return fm.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
@@ -97,6 +107,33 @@ def _quat(q: Sequence[float] | None) -> fm.Quaternion:
 
 def _pose(p: Sequence[float], q: Sequence[float] | None = None) -> fm.Pose:
     return fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]), orientation=_quat(q))
+
+
+def _getter(indices: Sequence[int]) -> Any:
+    """``f(row)`` -> the tuple of ``row``'s values at ``indices`` (one C call for two or more)."""
+    if len(indices) >= 2:
+        return operator.itemgetter(*indices)
+    return lambda row: tuple(row[i] for i in indices)
+
+
+def _floats(values: Sequence[Any]) -> np.ndarray:
+    """``values`` as float64 (None and anything not a number as NaN)."""
+    try:
+        return np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        return np.array([v if isinstance(v, (int, float)) else math.nan for v in values], dtype=float)
+
+
+def _rotations(quats: Sequence[Sequence[float]]) -> list[fm.Quaternion]:
+    """Each xyzw quaternion as a ``foxglove.Quaternion`` (identity where it is not finite)."""
+    if not quats:
+        return []
+    try:
+        a = np.array(quats, dtype=float).reshape(len(quats), 4)
+    except (TypeError, ValueError):
+        return [_quat(q) for q in quats]
+    ok = np.isfinite(a).all(axis=1).tolist()
+    return [fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]) if good else _IDENTITY for q, good in zip(a.tolist(), ok)]
 
 
 def stretch_color(stretch_m: float) -> fm.Color:
@@ -151,8 +188,8 @@ class SceneBuilder:
         self._pattern = index["pattern"]
         self._deviation = index["deviation_pct"]
         self._link_names = [f"{c}_{p}" for c, p in links]
-        self._pos = [xyz(f"pos_{d}") for d in self.drones]
-        self._goal = [xyz(f"goal_{d}") for d in self.drones]
+        self._pos_get = _getter([i for d in self.drones for i in xyz(f"pos_{d}")])
+        self._goal_get = _getter([i for d in self.drones for i in xyz(f"goal_{d}")])
         slot = {d: i for i, d in enumerate(self.drones)}
         self._links = [(slot.get(c), slot.get(p), xyz(f"imp_{c}_{p}")) for c, p in links]  # None: the hand
         lo, hi = geofence_m
@@ -163,27 +200,44 @@ class SceneBuilder:
 
     def messages(self, row: Sequence[Any], extra: TickExtra, stamp_ns: int) -> list[tuple[str, Any]]:
         """The tick's ``(topic, message)`` pairs (JSON channels as dicts)."""
+        # Finiteness and coordinates come from one numpy pass per tick, and constant colours, sizes
+        # and the identity rotation are shared objects: per-value Python checks were half of this
+        # method's time at 50 drones (bench/bench_foxglove.py --sizes 4,50).
         ts = _stamp(stamp_ns)
         pick = lambda cols: [row[i] if row[i] is not None else math.nan for i in cols]  # noqa: E731
-        pos = [pick(c) for c in self._pos]
-        goals = [pick(c) for c in self._goal]
+        n = len(self.drones)
+        pos_a = _floats(self._pos_get(row)).reshape(n, 3)
+        goal_a = _floats(self._goal_get(row)).reshape(n, 3)
+        pos, goals = pos_a.tolist(), goal_a.tolist()
+        pos_ok = np.isfinite(pos_a).all(axis=1).tolist()
+        goal_ok = np.isfinite(goal_a).all(axis=1).tolist()
+        quats = list(extra.drone_quat_xyzw)[:n]
+        rotations = _rotations(quats)
         hand = pick(self._hand)
-        transforms, entities = [], []
-        for name, p, g, q in zip(self.drones, pos, goals, extra.drone_quat_xyzw):
-            if _finite(*p):
+        transforms, entities, measured = [], [], []
+        goal_poses = [fm.Pose(position=fm.Vector3(x=g[0], y=g[1], z=g[2]), orientation=_IDENTITY) if ok else None
+                      for g, ok in zip(goals, goal_ok)]
+        for i, (name, q) in enumerate(zip(self.drones, rotations)):
+            p = pos[i]
+            if pos_ok[i]:
+                at = fm.Vector3(x=p[0], y=p[1], z=p[2])
                 transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=name,
-                                                    translation=fm.Vector3(x=p[0], y=p[1], z=p[2]), rotation=_quat(q)))
-            entities.append(fm.SceneEntity(  # always sent (an empty one while untracked): one per drone per tick
-                timestamp=ts, frame_id=WORLD, id=f"drone/{name}",
-                spheres=[fm.SpherePrimitive(pose=_pose(p, q), size=fm.Vector3(x=DRONE_DIAMETER_M, y=DRONE_DIAMETER_M, z=0.03),
-                                            color=fm.Color(r=0.1, g=0.4, b=1.0, a=1.0))] if _finite(*p) else [],
-                texts=[fm.TextPrimitive(pose=_pose([p[0], p[1], p[2] + 0.08]), billboard=True, font_size=14.0,
-                                        scale_invariant=True, color=fm.Color(r=1, g=1, b=1, a=1), text=name)]
-                if _finite(*p) else []))
+                                                    translation=at, rotation=q))
+                pose = fm.Pose(position=at, orientation=q)
+                measured.append(pose)
+                entities.append(fm.SceneEntity(  # always sent (an empty one while untracked): one per drone per tick
+                    timestamp=ts, frame_id=WORLD, id=f"drone/{name}",
+                    spheres=[fm.SpherePrimitive(pose=pose, size=_DRONE_SIZE, color=_DRONE_COLOUR)],
+                    texts=[fm.TextPrimitive(pose=fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2] + 0.08),
+                                                         orientation=_IDENTITY),
+                                            billboard=True, font_size=14.0, scale_invariant=True, color=_WHITE, text=name)]))
+            else:
+                entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id=f"drone/{name}", spheres=[], texts=[]))
+            g = goal_poses[i]
             entities.append(fm.SceneEntity(
                 timestamp=ts, frame_id=WORLD, id=f"goal/{name}",
-                spheres=[fm.SpherePrimitive(pose=_pose(g), size=fm.Vector3(x=0.05, y=0.05, z=0.05),
-                                            color=fm.Color(r=1.0, g=0.8, b=0.1, a=0.7))] if _finite(*g) else []))
+                spheres=[fm.SpherePrimitive(pose=g, size=_GOAL_SIZE, color=_GOAL_COLOUR)] if g is not None else []))
+        hand_ok = _finite(*hand)
         lines, stretches = [], []
         for child, parent, imp in self._links:
             d = pick(imp)
@@ -191,7 +245,7 @@ class SceneBuilder:
             stretches.append(stretch)
             a = hand if child is None else pos[child]
             b = hand if parent is None else pos[parent]
-            if _finite(*a, *b):
+            if (hand_ok if child is None else pos_ok[child]) and (hand_ok if parent is None else pos_ok[parent]):
                 lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
                                               points=[fm.Point3(x=a[0], y=a[1], z=a[2]), fm.Point3(x=b[0], y=b[1], z=b[2])],
                                               color=stretch_color(stretch if stretch is not None else math.nan)))
@@ -233,12 +287,11 @@ class SceneBuilder:
         out: list[tuple[str, Any]] = [
             (TF_TOPIC, fm.FrameTransforms(transforms=transforms)),
             (SCENE_TOPIC, fm.SceneUpdate(entities=entities)),
-            (GOALS_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=[_pose(g) for g in goals if _finite(*g)])),
-            (MEASURED_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD,
-                                             poses=[_pose(p, q) for p, q in zip(pos, extra.drone_quat_xyzw) if _finite(*p)])),
+            (GOALS_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=[g for g in goal_poses if g is not None])),
+            (MEASURED_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=measured)),
             (DRONE_STATE_TOPIC, {"t_s": row[self._t], "drones": {
                 name: {"vbat_v": (v if _finite(v) else None) if k < len(extra.vbat_v) else None,
-                       "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": _finite(*pos[k])}
+                       "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": pos_ok[k]}
                 for k, (name, v) in enumerate(zip(self.drones, list(extra.vbat_v) + [math.nan] * len(self.drones)))}}),
         ]
         deviation = row[self._deviation]
