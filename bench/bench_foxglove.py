@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
 from swarmtouch.controller.formation import grid, rhombus  # noqa: E402
-from swarmtouch.foxglove.publisher import FoxglovePublisher  # noqa: E402
+from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_every_ticks  # noqa: E402
 from swarmtouch.foxglove.scene import SceneBuilder  # noqa: E402
 from swarmtouch.runlog import RunLogWriter, new_run_dir  # noqa: E402
 from swarmtouch.runtime import record  # noqa: E402
@@ -50,14 +50,14 @@ def grid_of(n: int):
 
 def pct(samples: list[float]) -> str:
     a = np.asarray(samples) * 1e3
-    return f"median {np.median(a):6.3f} ms  p99 {np.percentile(a, 99):6.3f} ms"
+    return f"median {np.median(a):6.3f} ms  mean {np.mean(a):6.3f} ms  p99 {np.percentile(a, 99):6.3f} ms"
 
 
 def bench(formation, ticks: int, root: Path) -> None:
     n = formation.n_drones
     columns = record.columns(formation)
     scene = SceneBuilder(columns, formation.drones, [(link.child, link.parent) for link in formation.links],
-                         ((-3, -3, 0), (3, 3, 2.5)))
+                         ((-3, -3, 0), (3, 3, 2.5)), scene_every_ticks=scene_every_ticks(n, 80.0))
     rows = [row(formation, k) for k in range(ticks)]
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     publisher = FoxglovePublisher(n)
@@ -98,7 +98,7 @@ def bench(formation, ticks: int, root: Path) -> None:
     live.close()
     print(f"{n:3d} drones  loop, tick() alone:         {pct(base)}")
     print(f"{n:3d} drones  loop, extra() + tick():     {pct(loop)}")
-    print(f"{n:3d} drones  writer, build + encode:     {pct(build)}")
+    print(f"{n:3d} drones  writer, build + encode:     {pct(build)}  (/scene every {scene.scene_every_ticks} ticks)")
     print(f"{n:3d} drones  writer, all channels + live: mean {per_tick_live * 1e3:6.3f} ms per tick")
 
 

@@ -23,12 +23,30 @@ from swarmtouch.foxglove.scene import SceneBuilder, TickExtra
 STATE_EVERY_TICKS = 8
 
 
+#: Up to this many drones ``/scene`` is sent every tick; above, at :data:`LARGE_SWARM_SCENE_HZ`.
+FULL_RATE_SCENE_MAX_DRONES = 16
+#: ``/scene``'s rate for larger swarms [Hz]. Building the SceneUpdate is most of the Foxglove
+#: channels' cost (0.64 ms a tick at 50 drones, about 5 % of a core at 80 Hz, on the run log's
+#: writer thread that shares the loop's GIL: bench/bench_foxglove.py --sizes 4,50); 20 Hz is
+#: still smooth in the 3D panel. ``/tf``, the poses, ``/drones/state``, ``/formation``,
+#: ``ticks.csv`` and ``/swarmtouch/tick`` stay at the tick rate.
+LARGE_SWARM_SCENE_HZ = 20.0
+
+
+def scene_every_ticks(n_drones: int, rate_hz: float) -> int:
+    """Every how many ticks ``/scene`` is sent for a swarm of ``n_drones`` at ``rate_hz``."""
+    if n_drones <= FULL_RATE_SCENE_MAX_DRONES:
+        return 1
+    return max(1, round(rate_hz / LARGE_SWARM_SCENE_HZ))
+
+
 def scene_for(config: Any, columns: list[str]) -> SceneBuilder:
     """The scene builder for a :class:`~swarmtouch.runtime.config.RuntimeConfig`."""
     formation = config.formation
     safety = config.controller.safety
     return SceneBuilder(columns, formation.drones, [(link.child, link.parent) for link in formation.links],
-                        (safety.geofence_min_m, safety.geofence_max_m), config.obstacles)
+                        (safety.geofence_min_m, safety.geofence_max_m), config.obstacles,
+                        scene_every_ticks=scene_every_ticks(len(formation.drones), config.loop.rate_hz))
 
 
 def resolved_config(config: Any) -> str:

@@ -7,7 +7,8 @@ batteries) into ``(topic, message)`` pairs of ``foxglove-sdk`` message objects:
 - ``/tf`` ``foxglove.FrameTransforms``: ``world`` -> each drone, ``hand``, each obstacle;
 - ``/scene`` ``foxglove.SceneUpdate``: entities with stable ids (``drone/<name>``,
   ``goal/<name>``, ``links``, ``hand``, ``geofence``, ``obstacle/<name>``) so Foxglove
-  interpolates between frames;
+  interpolates between frames; every tick, or every ``scene_every_ticks`` ticks (20 Hz for
+  swarms of more than 16 drones: :mod:`swarmtouch.foxglove.publisher`);
 - ``/goals`` and ``/drones/measured`` ``foxglove.PosesInFrame``;
 - ``/drones/state`` (JSON): battery voltage and link state per drone;
 - ``/formation`` (JSON): the stretch (deviation from nominal, each link's impedance
@@ -175,10 +176,15 @@ class SceneBuilder:
     geofence_m : (min xyz, max xyz)
     obstacles : sequence of ObstacleSpec-like
         ``name``, ``radius_m``, ``center_m`` (xy or None), ``body`` (mocap body or None), ``height_m``.
+    scene_every_ticks : int
+        ``/scene`` is built and sent on every this many calls of :meth:`messages` (the first
+        included); every other topic on every call (see
+        :func:`swarmtouch.foxglove.publisher.scene_every_ticks`).
     """
 
     def __init__(self, columns: Sequence[str], drones: Sequence[str], links: Sequence[tuple[str, str]],
-                 geofence_m: tuple[Sequence[float], Sequence[float]], obstacles: Sequence[Any] = ()) -> None:
+                 geofence_m: tuple[Sequence[float], Sequence[float]], obstacles: Sequence[Any] = (),
+                 scene_every_ticks: int = 1) -> None:
         index = {c: i for i, c in enumerate(columns)}
         xyz = lambda stem: tuple(index[f"{stem}_{a}_m"] for a in "xyz")  # noqa: E731
         self.drones = tuple(drones)
@@ -197,12 +203,18 @@ class SceneBuilder:
             pose=_pose([(a + b) / 2 for a, b in zip(lo, hi)]),
             size=fm.Vector3(x=hi[0] - lo[0], y=hi[1] - lo[1], z=hi[2] - lo[2]), color=fm.Color(r=0.3, g=0.5, b=1.0, a=0.08))
         self._obstacles = list(obstacles)
+        if scene_every_ticks < 1:
+            raise ValueError(f"scene_every_ticks must be at least 1, not {scene_every_ticks}")
+        self.scene_every_ticks = int(scene_every_ticks)
+        self._ticks = 0
 
     def messages(self, row: Sequence[Any], extra: TickExtra, stamp_ns: int) -> list[tuple[str, Any]]:
         """The tick's ``(topic, message)`` pairs (JSON channels as dicts)."""
         # Finiteness and coordinates come from one numpy pass per tick, and constant colours, sizes
         # and the identity rotation are shared objects: per-value Python checks were half of this
         # method's time at 50 drones (bench/bench_foxglove.py --sizes 4,50).
+        draw = self._ticks % self.scene_every_ticks == 0
+        self._ticks += 1
         ts = _stamp(stamp_ns)
         pick = lambda cols: [row[i] if row[i] is not None else math.nan for i in cols]  # noqa: E731
         n = len(self.drones)
@@ -225,16 +237,18 @@ class SceneBuilder:
                                                     translation=at, rotation=q))
                 pose = fm.Pose(position=at, orientation=q)
                 measured.append(pose)
-                entities.append(fm.SceneEntity(  # always sent (an empty one while untracked): one per drone per tick
-                    timestamp=ts, frame_id=WORLD, id=f"drone/{name}",
-                    spheres=[fm.SpherePrimitive(pose=pose, size=_DRONE_SIZE, color=_DRONE_COLOUR)],
-                    texts=[fm.TextPrimitive(pose=fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2] + 0.08),
-                                                         orientation=_IDENTITY),
-                                            billboard=True, font_size=14.0, scale_invariant=True, color=_WHITE, text=name)]))
-            else:
+                if draw:
+                    entities.append(fm.SceneEntity(  # always sent (an empty one while untracked): one per drone per update
+                        timestamp=ts, frame_id=WORLD, id=f"drone/{name}",
+                        spheres=[fm.SpherePrimitive(pose=pose, size=_DRONE_SIZE, color=_DRONE_COLOUR)],
+                        texts=[fm.TextPrimitive(pose=fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2] + 0.08),
+                                                             orientation=_IDENTITY),
+                                                billboard=True, font_size=14.0, scale_invariant=True, color=_WHITE, text=name)]))
+            elif draw:
                 entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id=f"drone/{name}", spheres=[], texts=[]))
             g = goal_poses[i]
-            entities.append(fm.SceneEntity(
+            if draw:
+                entities.append(fm.SceneEntity(
                 timestamp=ts, frame_id=WORLD, id=f"goal/{name}",
                 spheres=[fm.SpherePrimitive(pose=g, size=_GOAL_SIZE, color=_GOAL_COLOUR)] if g is not None else []))
         hand_ok = _finite(*hand)
@@ -245,7 +259,7 @@ class SceneBuilder:
             stretches.append(stretch)
             a = hand if child is None else pos[child]
             b = hand if parent is None else pos[parent]
-            if (hand_ok if child is None else pos_ok[child]) and (hand_ok if parent is None else pos_ok[parent]):
+            if draw and (hand_ok if child is None else pos_ok[child]) and (hand_ok if parent is None else pos_ok[parent]):
                 lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
                                               points=[fm.Point3(x=a[0], y=a[1], z=a[2]), fm.Point3(x=b[0], y=b[1], z=b[2])],
                                               color=stretch_color(stretch if stretch is not None else math.nan)))
@@ -258,7 +272,7 @@ class SceneBuilder:
                                                 translation=fm.Vector3(x=hand[0], y=hand[1], z=hand[2]),
                                                 rotation=_quat(extra.hand_quat_xyzw)))
             arrows = []
-            if speed > 1e-3:
+            if draw and speed > 1e-3:
                 # An arrow points along its pose's +x: the rotation taking +x onto v (half-way vector).
                 ux, uy, uz = (c / speed for c in v)
                 qx, qy, qz, qw = 0.0, -uz, uy, 1.0 + ux
@@ -280,13 +294,14 @@ class SceneBuilder:
             height = obstacle.height_m or 2.0
             transforms.append(fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=f"obstacle/{obstacle.name}",
                                                 translation=fm.Vector3(x=xy[0], y=xy[1], z=0.0), rotation=_quat(None)))
+            if not draw:
+                continue
             entities.append(fm.SceneEntity(timestamp=ts, frame_id=WORLD, id=f"obstacle/{obstacle.name}", cylinders=[
                 fm.CylinderPrimitive(pose=_pose([xy[0], xy[1], height / 2]),
                                      size=fm.Vector3(x=2 * obstacle.radius_m, y=2 * obstacle.radius_m, z=height),
                                      bottom_scale=1.0, top_scale=1.0, color=fm.Color(r=0.8, g=0.2, b=0.2, a=0.5))]))
         out: list[tuple[str, Any]] = [
             (TF_TOPIC, fm.FrameTransforms(transforms=transforms)),
-            (SCENE_TOPIC, fm.SceneUpdate(entities=entities)),
             (GOALS_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=[g for g in goal_poses if g is not None])),
             (MEASURED_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=measured)),
             (DRONE_STATE_TOPIC, {"t_s": row[self._t], "drones": {
@@ -294,6 +309,8 @@ class SceneBuilder:
                        "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": pos_ok[k]}
                 for k, (name, v) in enumerate(zip(self.drones, list(extra.vbat_v) + [math.nan] * len(self.drones)))}}),
         ]
+        if draw:
+            out.insert(1, (SCENE_TOPIC, fm.SceneUpdate(entities=entities)))
         deviation = row[self._deviation]
         out.append((FORMATION_TOPIC, {"t_s": row[self._t], "deviation_pct": deviation if _finite(deviation) else None,
                                       "hand_speed_mps": round(speed, 4) if _finite(*v) else None,
