@@ -4,7 +4,8 @@ Run from the repository root: ``python bench/bench_mocap.py`` (add ``--quick`` f
 Prints figures only; the machine is shared, so compare ratios within one run.
 
 - encode: the fake Motive server building one NAT_FRAMEOFDATA (scene sampling + packing);
-- decode: the ``natnet`` client parsing it, then the source turning it into a MocapFrame;
+- decode: the ``natnet`` package parsing it, ours (:mod:`swarmtouch.mocap.natnet_frame`, what the
+  client uses for protocol 3.0 and later), then the source turning it into a MocapFrame;
 - latency: from the server stamping a frame (monotonic clock) to the ``natnet`` source
   publishing it, over real loopback UDP, at 120 and 240 Hz, 4 and 50 bodies, unicast and
   multicast.
@@ -25,6 +26,7 @@ import natnet  # noqa: E402
 from natnet.packet_buffer import PacketBuffer  # noqa: E402
 
 from swarmtouch.mocap import MocapConnectError, create_source, parse_source_config  # noqa: E402
+from swarmtouch.mocap.natnet_frame import read_frame  # noqa: E402
 from swarmtouch.mocap.trajectory import FigureEightTrajectory  # noqa: E402
 from swarmtouch_sim.mocap import FakeMotiveConfig, FakeMotiveServer, MocapScene  # noqa: E402
 from swarmtouch_sim.mocap import natnet_wire as wire  # noqa: E402
@@ -40,7 +42,7 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def bench_codec(bodies: int, version: tuple[int, int], markers: bool, repeats: int) -> tuple[float, float, float, int]:
+def bench_codec(bodies: int, version: tuple[int, int], markers: bool, repeats: int) -> tuple[float, float, float, float, int]:
     scene = MocapScene(FigureEightTrajectory(), extra_bodies=drones(bodies - 1))
     server = FakeMotiveServer(scene, FakeMotiveConfig(natnet_version=version, realtime=False, stream_markers=markers))
     start = time.perf_counter()
@@ -53,13 +55,17 @@ def bench_codec(bodies: int, version: tuple[int, int], markers: bool, repeats: i
     for _ in range(repeats):
         frame = natnet.DataFrame.read_from_buffer(PacketBuffer(payload), nat_version)
     decode_us = (time.perf_counter() - start) / repeats * 1e6
+    start = time.perf_counter()
+    for _ in range(repeats):
+        read_frame(payload, nat_version)
+    fast_us = (time.perf_counter() - start) / repeats * 1e6
     source = create_source(parse_source_config({"type": "natnet"}))
     source._names = {i + 1: name for i, name in enumerate(m.name for m in scene.models())}
     start = time.perf_counter()
     for _ in range(repeats):
         source._on_frame(frame)
     convert_us = (time.perf_counter() - start) / repeats * 1e6
-    return encode_us, decode_us, convert_us, len(packet)
+    return encode_us, decode_us, fast_us, convert_us, len(packet)
 
 
 def bench_latency(bodies: int, rate_hz: float, multicast: bool, markers: bool, duration_s: float) -> list[float]:
@@ -88,14 +94,15 @@ def main() -> None:
     duration_s = 1.5 if args.quick else 4.0
 
     print("NatNet frame codec, per frame (us); bodies incl. the hand; markers: 4 per body streamed too")
-    print(f"{'version':>7} {'markers':>7} {'bodies':>6} {'bytes':>6} {'encode':>8} {'natnet decode':>14} {'to MocapFrame':>14}")
+    print(f"{'version':>7} {'markers':>7} {'bodies':>6} {'bytes':>6} {'encode':>8} {'natnet decode':>14} "
+          f"{'our decode':>11} {'to MocapFrame':>14}")
     for version in ((3, 1), (4, 1)):
         for markers in (True, False):
             for bodies in (1, 4, 16, 50):
-                encode_us, decode_us, convert_us, size = bench_codec(bodies, version, markers, repeats)
+                encode_us, decode_us, fast_us, convert_us, size = bench_codec(bodies, version, markers, repeats)
                 print(
                     f"{version[0]}.{version[1]:<5} {'yes' if markers else 'no':>7} {bodies:>6} {size:>6} {encode_us:>8.1f} "
-                    f"{decode_us:>14.1f} {convert_us:>14.1f}"
+                    f"{decode_us:>14.1f} {fast_us:>11.1f} {convert_us:>14.1f}"
                 )
 
     print("\nServer frame stamp -> source publish latency over loopback UDP (ms); server and source share")

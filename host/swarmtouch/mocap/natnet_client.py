@@ -12,7 +12,8 @@ The ``natnet`` package (0.3) parses NatNet well, but its socket handling does no
 
 :class:`FilteringNatNetClient` overrides the two private methods natnet routes all of that
 through (``__create_data_socket`` and ``__process_socket``; defining their mangled names in a
-subclass overrides them) and keeps everything else, parsing included. The overrides are checked
+subclass overrides them) and keeps everything else; frames of data (protocol 3.0 and later) are
+parsed by :mod:`swarmtouch.mocap.natnet_frame` into the same ``natnet.DataFrame``, faster. The overrides are checked
 to still exist at construction, so a natnet that renames them fails loudly, not silently open.
 """
 
@@ -27,6 +28,7 @@ from typing import Callable
 import natnet
 from natnet.packet_buffer import PacketBuffer
 
+from swarmtouch.mocap import natnet_frame
 from swarmtouch.mocap.source import MocapConnectError
 
 # Keep-alives in unicast: once a second. Motive drops a unicast client that goes quiet;
@@ -143,5 +145,12 @@ class FilteringNatNetClient(natnet.NatNetClient):
             return True  # not the server's: dropped unparsed, but keep draining the socket
         if not data:
             return False
+        version = self.protocol_version
+        if len(data) >= 4 and data[0] | data[1] << 8 == self.NAT_FRAMEOFDATA and version is not None \
+                and version >= natnet_frame.MIN_VERSION:
+            # natnet's parse of a 50-body frame took 1.2-1.9 ms, ours a fraction of it (the same
+            # DataFrame: swarmtouch.mocap.natnet_frame); natnet's header-size print is skipped.
+            self.on_data_frame_received_event.call(natnet_frame.read_frame(memoryview(data)[4:], version))
+            return True
         self._NatNetClient__process_message(PacketBuffer(data))  # type: ignore[attr-defined]
         return True
