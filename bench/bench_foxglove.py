@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """What the Foxglove channels cost the 80 Hz loop (issue 14: at most 0.3 ms p99 at 4 drones).
 
-Three figures per tick, for 4 and 16 drones, measured in one run (the machine is shared:
+Three figures per tick, for 4 and 16 drones (``--sizes``), measured in one run (the machine is shared:
 compare within a run):
 
 - loop: what the control loop itself does, ``FoxglovePublisher.extra`` + ``RunLogWriter.tick``,
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim")]
 
 from swarmtouch.controller.formation import grid, rhombus  # noqa: E402
-from swarmtouch.foxglove.publisher import FoxglovePublisher  # noqa: E402
+from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_every_ticks  # noqa: E402
 from swarmtouch.foxglove.scene import SceneBuilder  # noqa: E402
 from swarmtouch.runlog import RunLogWriter, new_run_dir  # noqa: E402
 from swarmtouch.runtime import record  # noqa: E402
@@ -40,16 +40,24 @@ def row(formation, k: int) -> list:
                                        latency_ms=1.0, period_ms=12.5, overrun=False), formation)
 
 
+def grid_of(n: int):
+    """A grid formation of ``n`` drones (rows of 4 up to 16 drones, of 10 above)."""
+    cols = 4 if n <= 16 else 10
+    if n % cols:
+        raise SystemExit(f"--sizes: {n} is not a full grid of rows of {cols}; use 4, 8, 12, 16 or a multiple of 10")
+    return grid(n // cols, cols)
+
+
 def pct(samples: list[float]) -> str:
     a = np.asarray(samples) * 1e3
-    return f"median {np.median(a):6.3f} ms  p99 {np.percentile(a, 99):6.3f} ms"
+    return f"median {np.median(a):6.3f} ms  mean {np.mean(a):6.3f} ms  p99 {np.percentile(a, 99):6.3f} ms"
 
 
 def bench(formation, ticks: int, root: Path) -> None:
     n = formation.n_drones
     columns = record.columns(formation)
     scene = SceneBuilder(columns, formation.drones, [(link.child, link.parent) for link in formation.links],
-                         ((-3, -3, 0), (3, 3, 2.5)))
+                         ((-3, -3, 0), (3, 3, 2.5)), scene_every_ticks=scene_every_ticks(n, 80.0))
     rows = [row(formation, k) for k in range(ticks)]
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     publisher = FoxglovePublisher(n)
@@ -90,17 +98,19 @@ def bench(formation, ticks: int, root: Path) -> None:
     live.close()
     print(f"{n:3d} drones  loop, tick() alone:         {pct(base)}")
     print(f"{n:3d} drones  loop, extra() + tick():     {pct(loop)}")
-    print(f"{n:3d} drones  writer, build + encode:     {pct(build)}")
+    print(f"{n:3d} drones  writer, build + encode:     {pct(build)}  (/scene every {scene.scene_every_ticks} ticks)")
     print(f"{n:3d} drones  writer, all channels + live: mean {per_tick_live * 1e3:6.3f} ms per tick")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=4000)
+    parser.add_argument("--sizes", default="4,16", help="swarm sizes, comma-separated (4: the rhombus, n: a grid)")
     args = parser.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        for formation in (rhombus(), grid(4, 4)):
-            bench(formation, args.ticks, Path(tmp))
+        for n in sizes:
+            bench(rhombus() if n == 4 else grid_of(n), args.ticks, Path(tmp))
 
 
 if __name__ == "__main__":
