@@ -23,7 +23,7 @@ class LatestSlot:
     Parameters
     ----------
     on_put : callable, optional
-        Called (from the putting thread) after each put; the server uses it to wake its loop.
+        Called (from the putting thread) after each put (tests; the server polls :attr:`put_count`).
     """
 
     def __init__(self, on_put: Callable[[], None] | None = None) -> None:
@@ -32,11 +32,10 @@ class LatestSlot:
         self.on_put = on_put
         self.put_count = 0
         self.dropped = 0
-        #: Set by every put: the server's fan-out thread waits on it. Setting a threading.Event is
-        #: a futex wake that keeps the GIL (unlike an asyncio wake-up's self-pipe write, which
-        #: gave it up and cost the loop 1-4 ms to win back), and a woken thread only gets the
-        #: GIL once the loop sleeps between ticks.
-        self.ready = threading.Event()
+        # No wake-up here: setting a threading.Event on each put was a futex wake of the server's
+        # thread from the loop's, p50 33 us and p99 330 us of the loop's call in a flight (the woken
+        # thread preempts it), most of the capture's cost. The server polls put_count instead
+        # (server.FAN_OUT_POLL_S), in the 10 ms the loop sleeps between ticks.
 
     def put(self, item: Any) -> None:
         with self._lock:
@@ -44,7 +43,6 @@ class LatestSlot:
                 self.dropped += 1
             self._item = item
             self.put_count += 1
-        self.ready.set()
         if self.on_put is not None:
             self.on_put()
 

@@ -30,17 +30,21 @@ from urllib.parse import urlsplit
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
-from swarmtouch.console.publisher import LatestSlot
+from swarmtouch.console.publisher import MAX_RATE_HZ, LatestSlot
 from swarmtouch.paramsets import ConfigError
 
 #: Command names the page sends, and what the runtime calls them.
 COMMANDS = ("land", "estop")
 
-#: How long the fan-out thread waits for a snapshot before it looks whether the server is closing [s].
-#: It is woken by each snapshot (:attr:`LatestSlot.ready`), not polling: polling the slot every
-#: 10 ms had cost the server thread 12 ms of CPU a second with nothing to send, all of it
-#: competing with the loop for the GIL (bench/bench_console.py).
-FAN_OUT_WAIT_S = 0.5
+#: How often the fan-out thread looks for a new snapshot [s], once the next one is due. The loop does
+#: not wake it (a futex wake from the loop thread cost the loop's call p50 33 us, p99 330 us in a
+#: flight); a bare ``time.sleep`` poll costs a few microseconds of the server thread, mostly while
+#: the loop sleeps between ticks, and adds at most this much to snapshot -> page latency.
+FAN_OUT_POLL_S = 0.002
+
+#: How long the fan-out thread sleeps after a snapshot before polling [s]: the publisher sends at
+#: most every 0.95 / MAX_RATE_HZ (47.5 ms), so polling starts a little before the next is due.
+FAN_OUT_IDLE_S = 0.8 / MAX_RATE_HZ
 
 #: How long closing waits to hand each browser the run's last snapshot [s].
 CLOSE_SEND_S = 1.0
@@ -137,7 +141,6 @@ class ConsoleServer:
         with self._stop_lock:
             first = not self._closing.is_set()
             self._closing.set()
-        self.slot.ready.set()
         if self._fan_out_thread is not None:
             self._fan_out_thread.join(5.0)
         loop = self._loop
@@ -197,15 +200,17 @@ class ConsoleServer:
 
     def _fan_out_main(self) -> None:
         """Each snapshot the loop puts: format it (only if a browser is there) and wake the senders."""
+        seen = -1
         while not self._closing.is_set():
-            if not self.slot.ready.wait(FAN_OUT_WAIT_S):
+            if self.slot.put_count == seen:  # an int read under the GIL: no lock, no wake-up needed
+                time.sleep(FAN_OUT_POLL_S)
                 continue
-            self.slot.ready.clear()  # before taking: a put after this sets it again
+            seen = self.slot.put_count
             if not self._clients:  # nobody watching: keep it unformatted for whoever comes
                 self._newest_text(formatted=False)
-                continue
-            if self._newest_text() is not None and self._loop is not None:
+            elif self._newest_text() is not None and self._loop is not None:
                 self._loop.call_soon_threadsafe(self._wake_clients)  # from this thread, never the loop's
+            self._closing.wait(FAN_OUT_IDLE_S)  # the next snapshot is at least 47.5 ms away
 
     def _newest_text(self, *, formatted: bool = True) -> str | None:
         """The newest snapshot as JSON, formatted at most once (any thread); ``formatted=False``

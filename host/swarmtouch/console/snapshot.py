@@ -11,7 +11,6 @@ took the GIL mid-way (bench/bench_console.py); a capture is a handful of array c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -58,7 +57,6 @@ def static_layout(runtime: Any) -> dict[str, Any]:
     }
 
 
-@dataclass(frozen=True)
 class Capture:
     """The run at one tick, as the runtime's public :meth:`~swarmtouch.runtime.runner.Runtime.live_state`
     copied it on the loop thread (a few microseconds); :meth:`render` turns it into the snapshot
@@ -68,9 +66,13 @@ class Capture:
     and the links' telemetry and state (``runtime.swarm``, ``runtime.glove``).
     """
 
-    runtime: Any
-    state: LiveState
-    final: bool = False  # the run's last state (the loop has ended)
+    # A slotted class, not a frozen dataclass: built on the loop thread (a frozen dataclass's
+    # __init__ sets each field through object.__setattr__).
+    __slots__ = ("runtime", "state", "final")
+
+    def __init__(self, runtime: Any, state: LiveState, final: bool = False) -> None:
+        self.runtime, self.state = runtime, state
+        self.final = final  # the run's last state (the loop has ended)
 
     @property
     def t_s(self) -> float:

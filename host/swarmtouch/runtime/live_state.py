@@ -8,7 +8,7 @@ runtime's private fields, so the runtime's insides can change without breaking t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -16,8 +16,7 @@ import numpy as np
 RECENT = 8
 
 
-@dataclass(frozen=True)
-class LiveState:
+class LiveState(NamedTuple):
     """The run at one instant (run clock: seconds since the run started).
 
     Attributes
@@ -52,6 +51,9 @@ class LiveState:
         What is ending (or ended) the run (:class:`~swarmtouch.runtime.outcome.EndedBy` value).
     completed : bool
         Flew its plan and landed every drone on command (final once the run is over).
+
+    A named tuple, not a frozen dataclass: as immutable, and built in 0.5 us instead of 2.5 us
+    on the loop thread (bench/bench_console.py --micro).
     """
 
     t_s: float
@@ -76,17 +78,15 @@ class LiveState:
 
 def machine_state(m, now_s: float) -> LiveState:
     """The phase machine ``m`` (:class:`~swarmtouch.runtime.core.PhaseMachine`) at ``now_s``, copied."""
-    tick, pose = m.last_tick, m.hand_pose
+    # Positional and with one tolist() per vector: this runs on the loop thread up to 20 times a second.
+    tick, pose, goals, ended_by = m.last_tick, m.hand_pose, m.goals, m.ended_by
     f = tick.formation if tick is not None else None
     return LiveState(
-        t_s=now_s, phase=m.phase.value, phase_started_s=m.phase_started_s,
-        guidance_started_s=m.guidance_started_s, drone_pos_m=m.drone_pos.copy(),
-        goals_m=None if m.goals is None else m.goals.copy(), tracked=m.tracked(now_s),
-        active=m.active.copy(), link_lost=m.link_lost.copy(),
-        hand_pos_m=None if pose is None else tuple(float(v) for v in pose.pos_m),
-        hand_tracked=m.hand_tracked(now_s),  # the runtime's one hand rule (core/hand.py)
-        hand_vel_mps=tuple(tick.hand.vel_mps.tolist()) if tick is not None else None,
-        formation=(f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
-        obstacles_m=dict(m.obstacle_pos), recent_patterns=tuple(m.patterns_sent[-RECENT:]),
-        recent_faults=tuple(m.faults[-RECENT:]),
-        ended_by=m.ended_by.value if m.ended_by is not None else None, completed=m.completed)
+        now_s, m.phase.value, m.phase_started_s, m.guidance_started_s, m.drone_pos.copy(),
+        None if goals is None else goals.copy(), m.tracked(now_s), m.active.copy(), m.link_lost.copy(),
+        None if pose is None else tuple(np.asarray(pose.pos_m, dtype=float).tolist()),
+        m.hand_tracked(now_s),  # the runtime's one hand rule (core/hand.py)
+        tuple(tick.hand.vel_mps.tolist()) if tick is not None else None,
+        (f.deviation_pct, f.shape.value, f.trend.value) if f is not None else None,
+        dict(m.obstacle_pos), tuple(m.patterns_sent[-RECENT:]), tuple(m.faults[-RECENT:]),
+        ended_by.value if ended_by is not None else None, m.completed)
