@@ -22,6 +22,9 @@ round (target: within +0.3 ms); the publisher's own cost per tick; snapshot -> p
 publishing only in alternate 1 s blocks: the loop's p99 in publishing blocks against silent ones
 of the same flight, so the machine's drifting load cancels (the most sensitive measure here).
 
+``--micro N`` instead times the console's call on the loop thread N times on a runtime in
+guidance, with no flight and no server: the call's own cost, without the GIL's waits.
+
 ``--land N`` instead flies N flights with the browser and clicks Land all in guidance, timing
 each stage on the machine's clock: click (page) -> server -> the loop takes the stop -> the
 last land command leaves for a drone (cflib) -> every drone below 5 cm (the world's record).
@@ -29,6 +32,7 @@ last land command leaves for a drone (cflib) -> every drone below 5 cm (the worl
     python bench/bench_console.py [--guidance 12] [--rounds 5] [--modes none,server,client,browser]
     python bench/bench_console.py --ab 4 --guidance 30 --modes browser
     python bench/bench_console.py --land 5
+    python bench/bench_console.py --micro 10000
 """
 
 from __future__ import annotations
@@ -340,26 +344,59 @@ def alternating(args) -> None:
               f"p95 {np.percentile(page, 95):.1f} ms")
 
 
-def synthetic(args) -> None:
-    """A/B without the flight: an 80 Hz thread doing a tick's worth of Python and numpy, the real
-    server, publisher and viewer, the console publishing in alternate seconds. No simulated world
-    or cflib threads share the process, so what remains between the blocks is the console's."""
-    from console_browser_kit import chromium  # noqa: F401  (the browser mode needs it importable)
-    from swarmtouch.console.publisher import ConsolePublisher
+def guidance_runtime():
+    """A runtime in guidance, as a flight's would be (no links, no world)."""
     from swarmtouch.controller.hand_velocity import HandPose
     from swarmtouch.runtime.config import load_runtime_config
     from swarmtouch.runtime.runner import Phase, Runtime
 
-    mode = args.modes.split(",")[-1]
     runtime = Runtime(load_runtime_config(ROOT / "host/swarmtouch/configs/paper_lab.toml"), console=None)
     n = len(runtime.config.drones)
-    runtime._t0 = time.monotonic()  # a runtime in guidance, as a flight's would be (no links)
+    runtime._t0 = time.monotonic()
     runtime._phase, runtime._phase_started_s, runtime._guidance_started_s = Phase.GUIDANCE, 0.0, 0.0
     runtime._drone_pos = np.random.default_rng(1).uniform(0, 1, (n, 3))
     runtime._goals = runtime._drone_pos + 0.05
     runtime._drone_seen_s[:] = 1e12
     runtime._hand_pose, runtime._hand_seen_s = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=0.0), 1e12
     runtime._patterns_sent = [(0.0, "EI")]
+    return runtime
+
+
+def micro(args) -> None:
+    """The console's call on the loop thread alone, ``--micro`` times each, on a guidance runtime:
+    no flight, no server (its slot only), so it shows the call's own cost, not the GIL's."""
+    from swarmtouch.console import snapshot
+    from swarmtouch.console.publisher import ConsolePublisher, LatestSlot
+
+    runtime = guidance_runtime()
+    publisher = ConsolePublisher(LatestSlot())
+
+    def publish():
+        publisher.publish(runtime, 1.0, force=True)
+
+    print(f"{args.micro} calls each, load average {os.getloadavg()[0]:.1f}:")
+    for name, call in (("Runtime.live_state", lambda: runtime.live_state(1.0)),
+                       ("snapshot.capture", lambda: snapshot.capture(runtime, 1.0)),
+                       ("ConsolePublisher.publish", publish)):
+        took = np.empty(args.micro)
+        for k in range(args.micro):
+            start = time.perf_counter()
+            call()
+            took[k] = time.perf_counter() - start
+        took *= 1e6
+        print(f"  {name:25s} p50 {np.median(took):5.1f} us  p99 {np.percentile(took, 99):5.1f} us  "
+              f"mean {took.mean():5.1f} us")
+
+
+def synthetic(args) -> None:
+    """A/B without the flight: an 80 Hz thread doing a tick's worth of Python and numpy, the real
+    server, publisher and viewer, the console publishing in alternate seconds. No simulated world
+    or cflib threads share the process, so what remains between the blocks is the console's."""
+    from console_browser_kit import chromium  # noqa: F401  (the browser mode needs it importable)
+    from swarmtouch.console.publisher import ConsolePublisher
+
+    mode = args.modes.split(",")[-1]
+    runtime = guidance_runtime()
     work = np.random.default_rng(2).normal(size=(64, 64))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -454,6 +491,8 @@ def main() -> int:
     parser.add_argument("--pin-world", action="store_true", help="the simulated world on the viewer's core too")
     parser.add_argument("--synthetic", type=float, default=0.0, help="instead: this many seconds of a synthetic "
                         "80 Hz loop (no flight) with the last of --modes connected, publishing in alternate seconds")
+    parser.add_argument("--micro", type=int, default=0, help="instead: time the console's call on the loop "
+                        "thread this many times on a guidance runtime (no flight, no server)")
     parser.add_argument("--land", type=int, default=0, help="instead: time Land all's stages over this many flights")
     parser.add_argument("--ab", type=int, default=0, help="instead: this many flights with the last of --modes "
                         "connected, the console publishing in alternate seconds (A/B within a flight)")
@@ -462,7 +501,9 @@ def main() -> int:
     PIN_WORLD = args.pin_world
     if bad := [m for m in args.modes.split(",") if m not in MODES]:
         parser.error(f"--modes: unknown {', '.join(bad)}; use some of {', '.join(MODES)}")
-    if args.land:
+    if args.micro:
+        micro(args)
+    elif args.land:
         land_stages(args)
     elif args.ab:
         alternating(args)
