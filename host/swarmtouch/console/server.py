@@ -205,12 +205,14 @@ class ConsoleServer:
             if self.slot.put_count == seen:  # an int read under the GIL: no lock, no wake-up needed
                 time.sleep(FAN_OUT_POLL_S)
                 continue
-            seen = self.slot.put_count
+            seen, noticed_s = self.slot.put_count, time.monotonic()
             if not self._clients:  # nobody watching: keep it unformatted for whoever comes
                 self._newest_text(formatted=False)
             elif self._newest_text() is not None and self._loop is not None:
                 self._loop.call_soon_threadsafe(self._wake_clients)  # from this thread, never the loop's
-            self._closing.wait(FAN_OUT_IDLE_S)  # the next snapshot is at least 47.5 ms away
+            # The next snapshot is at least 47.5 ms after this one (counted from when it was seen,
+            # not from when formatting ended, which a busy machine can delay by tens of ms).
+            self._closing.wait(max(0.0, noticed_s + FAN_OUT_IDLE_S - time.monotonic()))
 
     def _newest_text(self, *, formatted: bool = True) -> str | None:
         """The newest snapshot as JSON, formatted at most once (any thread); ``formatted=False``
