@@ -97,7 +97,9 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
                     assert subscription == 7
                     stamps.append(log_time_ns)
             rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
-            assert 0.7 * TICK_HZ < rate_hz < 1.3 * TICK_HZ, f"/scene at {rate_hz:.1f} Hz"
+            # Every tick's scene (a 4-drone swarm is not decimated): a 3 s window on a loaded shared
+            # machine measured 46 Hz once, so the lower bound only tells 80 Hz from a decimated 20 Hz.
+            assert 0.5 * TICK_HZ < rate_hz < 1.3 * TICK_HZ, f"/scene at {rate_hz:.1f} Hz"
             ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": [7]}))
             reply = call_service(ws, by_name["/land_all"]["id"], call_id=1)
             assert reply["ok"] and "landing" in reply["message"]
