@@ -69,7 +69,7 @@ class FoxglovePublisher:
         self._n = n_drones
         self._live_at = live
         self._ticks = 0
-        self._vbat = [math.nan] * n_drones
+        self._no_vbat = (math.nan,) * n_drones
         self._link = ["unknown"] * n_drones
         self.server = None
 
@@ -87,21 +87,19 @@ class FoxglovePublisher:
         return f"  Foxglove: Open connection -> ws://{host}:{self.server.port} (services /land_all, /emergency_stop)"
 
     def extra(self, swarm: Any, drone_quat: np.ndarray, hand_pose: Any, obstacle_pos: dict,
-              link_lost: np.ndarray) -> TickExtra:
-        """This tick's extras (copies: the loop goes on changing its arrays)."""
+              link_lost: np.ndarray, vbat_v: np.ndarray | None = None) -> TickExtra:
+        """This tick's extras (copies: the loop goes on changing its arrays). ``vbat_v`` is the
+        runtime's own newest battery reading per drone [V] (the loop reads the links' telemetry
+        once, for the battery watch; this does not read it again)."""
         if self._ticks % STATE_EVERY_TICKS == 0 and swarm is not None:
-            self._read_swarm(swarm, link_lost)
+            self._read_phases(swarm, link_lost)
         self._ticks += 1
         quat = getattr(hand_pose, "quat_xyzw", None) if hand_pose is not None else None
+        vbat = self._no_vbat if vbat_v is None else tuple(vbat_v.tolist())
         return TickExtra(drone_quat.tolist(), None if quat is None else tuple(quat), dict(obstacle_pos),
-                         tuple(self._link), tuple(self._vbat))
+                         tuple(self._link), vbat)
 
-    def _read_swarm(self, swarm: Any, link_lost: np.ndarray) -> None:
-        telemetry = getattr(swarm, "telemetry", None)
-        if callable(telemetry):
-            for i, sample in telemetry().items():
-                if 0 <= i < self._n:
-                    self._vbat[i] = sample.vbat_v
+    def _read_phases(self, swarm: Any, link_lost: np.ndarray) -> None:
         drones = getattr(swarm, "drones", None) or []
         for d in drones:
             i = getattr(d, "index", None)

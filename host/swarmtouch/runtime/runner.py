@@ -489,7 +489,7 @@ class Runtime(FlightDayShell):
                                                                       end - self._t0,
                                                                       out.frame_arrival_s if flying else None)
             self.log.tick(record.row(row, cfg.formation), self.foxglove.extra(self.swarm, core.drone_quat, core.hand_pose, core.obstacle_pos,
-                                                   core.link_lost))
+                                                   core.link_lost, core.vbat_v))
             for publisher in self._publishers:
                 publisher.publish(self, start - self._t0)
             if cfg.loop.status_period_s and start - self._t0 >= next_status:

@@ -9,9 +9,6 @@ from __future__ import annotations
 from swarmtouch.runtime.core.io import GloveNote, Land, LandDrone, Phase
 from swarmtouch.runtime.outcome import EndedBy
 
-#: ``flight.on_drone_land``: what the other drones do when one is landed on command.
-ON_DRONE_LAND = ("hold", "continue", "land_all")
-
 
 class FaultsMixin:
     """Drone lost, drone landed on command, glove notes."""
