@@ -353,12 +353,12 @@ def guidance_runtime():
     runtime = Runtime(load_runtime_config(ROOT / "host/swarmtouch/configs/paper_lab.toml"), console=None)
     n = len(runtime.config.drones)
     runtime._t0 = time.monotonic()
-    runtime._phase, runtime._phase_started_s, runtime._guidance_started_s = Phase.GUIDANCE, 0.0, 0.0
-    runtime._drone_pos = np.random.default_rng(1).uniform(0, 1, (n, 3))
-    runtime._goals = runtime._drone_pos + 0.05
-    runtime._drone_seen_s[:] = 1e12
-    runtime._hand_pose, runtime._hand_seen_s = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=0.0), 1e12
-    runtime._patterns_sent = [(0.0, "EI")]
+    runtime.core.phase, runtime.core.phase_started_s, runtime.core.guidance_started_s = Phase.GUIDANCE, 0.0, 0.0
+    runtime.core.drone_pos = np.random.default_rng(1).uniform(0, 1, (n, 3))
+    runtime.core.goals = runtime.core.drone_pos + 0.05
+    runtime.core.drone_seen_s[:] = 1e12
+    runtime.core.hand_pose, runtime.core.hand_seen_s = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=0.0), 1e12
+    runtime.core.patterns_sent = [(0.0, "EI")]
     return runtime
 
 

@@ -27,16 +27,16 @@ def _runtime(repo_root):
 def test_snapshot_of_a_guidance_tick(repo_root):
     rt = _runtime(repo_root)
     n = len(rt.config.drones)
-    rt._phase, rt._phase_started_s, rt._guidance_started_s = Phase.GUIDANCE, 10.0, 10.0
-    rt._drone_pos = np.arange(n * 3, dtype=float).reshape(n, 3) / 10
-    rt._drone_pos[2] = np.nan  # not seen
-    rt._goals = rt._drone_pos + 0.05
+    rt.core.phase, rt.core.phase_started_s, rt.core.guidance_started_s = Phase.GUIDANCE, 10.0, 10.0
+    rt.core.drone_pos = np.arange(n * 3, dtype=float).reshape(n, 3) / 10
+    rt.core.drone_pos[2] = np.nan  # not seen
+    rt.core.goals = rt.core.drone_pos + 0.05
     now = 12.0
-    rt._drone_seen_s[:] = 1e9  # "just seen" on any clock
-    rt._drone_seen_s[2] = -1e9
-    rt._hand_pose = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=now)
-    rt._hand_seen_s = 1e9
-    rt._patterns_sent = [(now - 0.1, "EI")]  # EI's first step: the middle finger at low for 200 ms
+    rt.core.drone_seen_s[:] = 1e9  # "just seen" on any clock
+    rt.core.drone_seen_s[2] = -1e9
+    rt.core.hand_pose = HandPose(np.array([0.1, 0.2, 1.0]), stamp_s=now)
+    rt.core.hand_seen_s = 1e9
+    rt.core.patterns_sent = [(now - 0.1, "EI")]  # EI's first step: the middle finger at low for 200 ms
     snap = snapshot.build(rt, now)
     layout = snapshot.static_layout(rt)
     json.dumps(snap, allow_nan=False)
@@ -54,7 +54,7 @@ def test_snapshot_of_a_guidance_tick(repo_root):
     assert -1 in [parent for parent, _ in layout["links"]]
     assert layout["drones"] == [d.name for d in rt.config.drones]
 
-    rt._patterns_sent.append((now + 0.5, "none"))  # a stop: the fingers go off, the panel names EI
+    rt.core.patterns_sent.append((now + 0.5, "none"))  # a stop: the fingers go off, the panel names EI
     glove = snapshot.build(rt, now + 0.6)["glove"]
     assert glove["pattern"] == "EI" and glove["stopped"] and glove["levels"] == [0] * 5
 
@@ -86,8 +86,8 @@ def test_a_custom_pattern_lights_the_fingers_its_file_gives(repo_root):
         {"fingers": [1, 5], "level": "high", "duration_ms": 300}]}]})
     glove = dataclasses.replace(rt.config.glove, link=dataclasses.replace(rt.config.glove.link, custom_patterns=(blip,)))
     rt.config = dataclasses.replace(rt.config, glove=glove)
-    rt._patterns_sent = [(10.0, "custom1")]
+    rt.core.patterns_sent = [(10.0, "custom1")]
     assert snapshot.build(rt, 10.1)["glove"]["levels"] == [3, 0, 0, 0, 3]
     assert snapshot.build(rt, 10.4)["glove"]["levels"] == [0] * 5
-    rt._patterns_sent = [(10.0, "custom2")]  # an empty slot plays nothing
+    rt.core.patterns_sent = [(10.0, "custom2")]  # an empty slot plays nothing
     assert snapshot.build(rt, 10.1)["glove"]["levels"] == [0] * 5

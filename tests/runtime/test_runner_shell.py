@@ -62,8 +62,10 @@ def test_the_keys_hold_and_resume_queue_commands_or_answer_why_not(runtime):
 
 
 def test_the_console_reads_the_machine_state_through_the_runtime(runtime):
-    runtime._phase_started_s = 12.5
-    assert runtime.core.phase_started_s == 12.5 and runtime._active is runtime.core.active
+    runtime.core.phase_started_s = 12.5
+    runtime.core.active[0] = False
+    state = runtime.live_state(0.0)
+    assert state.phase_started_s == 12.5 and not state.active[0] and state.active is not runtime.core.active
 
 
 def test_the_core_imports_no_thread_socket_signal_file_or_clock():

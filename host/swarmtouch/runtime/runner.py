@@ -90,12 +90,6 @@ def _default_factories() -> dict[str, Callable]:
     return {"mocap": create_source, "swarm": open_swarm_link, "glove": _glove_link}
 
 
-def _machine_state(name: str) -> property:
-    """``Runtime._<name>`` reads (and, for tests, sets) the machine's ``<name>``: the console's
-    snapshot reads the loop's state this way between ticks."""
-    return property(lambda self: getattr(self.core, name), lambda self, value: setattr(self.core, name, value))
-
-
 class Runtime(FlightDayShell):
     """One run of the system.
 
@@ -152,23 +146,6 @@ class Runtime(FlightDayShell):
         self._ticks = 0
         self.mocap = self.swarm = self.glove = None
         self.log: RunLogWriter | None = None
-
-    # The loop's state, as the console's snapshot reads it (swarmtouch.console.snapshot).
-    _phase = _machine_state("phase")
-    _phase_started_s = _machine_state("phase_started_s")
-    _guidance_started_s = _machine_state("guidance_started_s")
-    _drone_pos = _machine_state("drone_pos")
-    _drone_quat = _machine_state("drone_quat")
-    _drone_seen_s = _machine_state("drone_seen_s")
-    _hand_pose = _machine_state("hand_pose")
-    _hand_seen_s = _machine_state("hand_seen_s")
-    _goals = _machine_state("goals")
-    _active = _machine_state("active")
-    _link_lost = _machine_state("link_lost")
-    _obstacle_pos = _machine_state("obstacle_pos")
-    _last_tick = _machine_state("last_tick")
-    _patterns_sent = _machine_state("patterns_sent")
-    _faults = _machine_state("faults")
 
     def _tracked(self) -> np.ndarray:
         return self.core.tracked(self._now())
