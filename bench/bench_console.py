@@ -234,8 +234,12 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
                         threading.Timer(click_after_s, lambda: driver.find_element("id", "land").click()).start()
 
                 cpu0, wall0 = server_cpu_s(server), time.monotonic()
+                viewer = driver.service.process.pid if driver is not None else client.pid if client is not None else None
+                viewer0 = tree_cpu_s(viewer) if viewer is not None else 0.0
                 result, _ = run_demo(guidance_s=guidance_s, run_root=Path(tmp), console=None,
                                      console_server=server, world_actions=actions)
+                if viewer is not None:  # the browser's (or client's) processes, all of them
+                    out["viewer_cpu_ms_per_s"] = (tree_cpu_s(viewer) - viewer0) / (time.monotonic() - wall0) * 1e3
                 if server is not None:
                     out["server_cpu_ms_per_s"] = (server_cpu_s(server) - cpu0) / (time.monotonic() - wall0) * 1e3
                 if driver is not None:
@@ -245,7 +249,9 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
             run = load_run(result.run_dir)
             guidance = run.column("phase") == "guidance"
             latency = run.column("latency_ms")[guidance]
-            out["lat_p99_ms"] = float(np.percentile(latency[np.isfinite(latency)], 99))
+            latency = latency[np.isfinite(latency)]
+            # A flight that never reached guidance (a drone lost at takeoff on a loaded machine) has none.
+            out["lat_p99_ms"] = float(np.percentile(latency, 99)) if latency.size else np.nan
             out["work_p99_ms"] = result.summary["timing"]["work_p99_ms"]
             out["overruns"] = result.summary["timing"]["overruns"]
             out["events"] = list(run.events)
@@ -305,11 +311,17 @@ def alternating(args) -> None:
     ticks = time_ticks()
     BlockPublisher.enabled = True
     mode = args.modes.split(",")[-1]
-    rows = []
-    for k in range(args.ab):
+    rows, k, failed = [], 0, 0
+    while len(rows) < args.ab:
         ticks.clear()
         row = fly(args.guidance, mode, pin=not args.no_pin)
         phases = {e["name"]: e["t_s"] for e in row["events"] if e["kind"] == "phase"}
+        if "guidance" not in phases or not np.isfinite(row["lat_p99_ms"]):
+            failed += 1
+            print(f"  a flight never reached guidance (load {row['load']:.1f}): flown again", flush=True)
+            if failed > args.ab:
+                raise SystemExit("bench_console: too many flights failed; the machine is too loaded to measure")
+            continue
         t = np.array(ticks)
         guided = (t[:, 0] > phases["guidance"] + 1.0) & (t[:, 0] < phases.get("landing", np.inf))
         on = on_block(t[:, 0]) & guided
@@ -319,9 +331,11 @@ def alternating(args) -> None:
              "lat_on": np.percentile(lat_on, 99), "lat_off": np.percentile(lat_off, 99),
              "work_on_p50": np.median(t[on, 1]), "work_off_p50": np.median(t[off, 1]),
              "n": int(on.sum()), "load": row["load"], "page": row.get("page_latency_ms"),
-             "cpu": row.get("server_cpu_ms_per_s", 0.0), "publish": row["publish_ms"]}
+             "cpu": row.get("server_cpu_ms_per_s", 0.0), "publish": row["publish_ms"],
+             "viewer_cpu": row.get("viewer_cpu_ms_per_s", np.nan)}
         rows.append(r)
-        print(f"  flight {k}: work p99 on {r['work_on']:.2f} / off {r['work_off']:.2f} ms, latency p99 on "
+        k += 1
+        print(f"  flight {k - 1}: work p99 on {r['work_on']:.2f} / off {r['work_off']:.2f} ms, latency p99 on "
               f"{r['lat_on']:.2f} / off {r['lat_off']:.2f} ms ({r['n']} ticks each), load {r['load']:.1f}", flush=True)
     pin = "loop on core 0, viewer on core 1" if not args.no_pin and mode != "browser-free" else "not pinned"
     print(f"\n{len(rows)} flights with {mode} ({pin}), {args.guidance:.0f} s guidance each, the console publishing "
@@ -332,6 +346,8 @@ def alternating(args) -> None:
         print(f"  {what:16s} publishing {spread([r[on_key] for r in rows])}  silent {spread([r[off_key] for r in rows])}"
               f"  difference {spread([r[on_key] - r[off_key] for r in rows])} ms")
     print(f"  console server thread's CPU {spread([r['cpu'] for r in rows])} ms per second of flight "
+          f"(publishing half the time)")
+    print(f"  the viewer's processes' CPU {spread([r['viewer_cpu'] for r in rows])} ms per second of flight "
           f"(publishing half the time)")
     calls = np.concatenate([r["publish"] for r in rows])
     built = calls[calls > np.median(calls) * 5]  # the ticks that captured a snapshot
