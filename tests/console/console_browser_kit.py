@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import subprocess
@@ -74,6 +75,39 @@ class DemoWithConsole:
                 self.process.wait(10)
 
 
+# paper_lab.toml's four drones, as a real run's layout message gives them.
+SNAPSHOT_LAYOUT = {"name": "paper-lab", "drones": ["cf1", "cf2", "cf3", "cf4"],
+          "links": [[-1, 0], [0, 1], [0, 2], [1, 3], [2, 3]], "geofence_min_m": [-2.0, -2.0, 0.2],
+          "geofence_max_m": [2.0, 2.0, 2.0], "contracted_below_pct": 10.0, "extended_above_pct": 10.0,
+          "obstacles": []}
+GLOVE_PATTERNS = ("EI", "CD", "EE", "CI")
+
+
+def moving_snapshot(t_s: float) -> dict:
+    """A guidance snapshot at ``t_s`` [s] in which everything the page draws moves (as in a flight:
+    four drones circling the sweeping hand, stretch, fingertips, battery), with its layout."""
+    hand = [0.8 * math.sin(0.6 * t_s), 0.3 * math.cos(0.3 * t_s), 1.2]
+    vel = [0.48 * math.cos(0.6 * t_s), -0.09 * math.sin(0.3 * t_s), 0.0]
+    drones = []
+    for i in range(4):
+        a = 0.8 * t_s + i * math.pi / 2
+        pos = [round(hand[0] + 0.5 * math.cos(a), 4), round(hand[1] + 0.5 * math.sin(a), 4),
+               round(1.0 + 0.1 * math.sin(a), 4)]
+        drones.append({"pos_m": pos, "goal_m": [round(p + 0.03, 4) for p in pos], "tracked": True,
+                       "link": "up", "link_phase": "flying", "vbat_v": round(4.0 - 0.002 * t_s + 0.01 * i, 2),
+                       "active": True})
+    levels = [int(2.5 * (1 + math.sin(3 * t_s + k))) % 4 for k in range(5)]
+    stretch = 15 * math.sin(0.4 * t_s)
+    return {"type": "snapshot", "t_s": round(t_s, 3), "phase": "guidance", "phase_s": round(t_s, 2),
+            "guidance_s": round(t_s, 2), "drones": drones,
+            "hand": {"pos_m": [round(v, 4) for v in hand], "vel_mps": [round(v, 4) for v in vel], "tracked": True},
+            "hand_speed_mps": round(math.hypot(*vel), 4),
+            "formation": {"stretch_pct": round(stretch, 4), "shape": "nominal", "trend": "steady"},
+            "obstacles_m": {},
+            "glove": {"link": "up", "pattern": GLOVE_PATTERNS[int(t_s / 3) % 4], "stopped": False, "levels": levels},
+            "faults": [], "outcome": None, "layout": SNAPSHOT_LAYOUT, "sent_unix_s": time.time()}
+
+
 def chromium(profile: Path) -> webdriver.Chrome:
     """Headless Debian Chromium through its chromedriver (no browser download)."""
     options = webdriver.ChromeOptions()
@@ -86,7 +120,7 @@ def chromium(profile: Path) -> webdriver.Chrome:
 
 
 def drone_marks(driver) -> list[dict]:
-    """The top view's drones: name, page position (data-x/y) and metres (data-pos-m)."""
+    """The top view's drones as last drawn: name, page position (data-x/y) and metres (data-pos-m)."""
     return driver.execute_script("""
         return Array.from(document.querySelectorAll('#top g.drone')).map(g => ({
             name: g.dataset.name, x: parseFloat(g.dataset.x), y: parseFloat(g.dataset.y),

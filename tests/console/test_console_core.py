@@ -13,7 +13,7 @@ import aiohttp
 import pytest
 
 from swarmtouch.console.glove_levels import levels_at, pattern_steps
-from swarmtouch.console.publisher import ConsolePublisher, LatestSlot
+from swarmtouch.console.publisher import DEFAULT_RATE_HZ, MAX_RATE_HZ, ConsolePublisher, LatestSlot
 from swarmtouch.console.server import ConsoleError, ConsoleServer
 from swarmtouch.protocol import BUILTIN_PATTERNS, PatternId
 
@@ -47,8 +47,8 @@ def test_slot_keeps_only_the_newest():
 class _FakeSnapshots(ConsolePublisher):
     """Counts builds instead of reading a runtime (the rate limit is what is tested)."""
 
-    def __init__(self, slot):
-        super().__init__(slot)
+    def __init__(self, slot, **kwargs):
+        super().__init__(slot, **kwargs)
         self.layout = {}
 
     def publish(self, runtime, now_s, *, force=False):
@@ -62,16 +62,32 @@ class _FakeSnapshots(ConsolePublisher):
             snapshot.capture = real
 
 
-def test_publisher_sends_at_most_20_per_second_from_80_hz_ticks():
+def _sent_in_10_s_of_80_hz_ticks(**kwargs) -> list[float]:
     slot = LatestSlot()
     sent = []
     slot.on_put = lambda: sent.append(slot.take().render()["t_s"])
-    pub = _FakeSnapshots(slot)
+    pub = _FakeSnapshots(slot, **kwargs)
     for k in range(800):  # 10 s of 80 Hz ticks
         pub.publish(None, k / 80.0)
+    return sent
+
+
+def test_publisher_sends_at_most_20_per_second_from_80_hz_ticks():
+    sent = _sent_in_10_s_of_80_hz_ticks(rate_hz=MAX_RATE_HZ)
     assert 195 <= len(sent) <= 201
     gaps = [b - a for a, b in zip(sent, sent[1:])]
     assert min(gaps) >= 0.95 * 0.05
+    with pytest.raises(ValueError, match="rate"):
+        ConsolePublisher(LatestSlot(), rate_hz=2 * MAX_RATE_HZ)
+
+
+def test_the_console_sends_every_8th_tick_by_default_and_tells_the_server_its_period():
+    sent = _sent_in_10_s_of_80_hz_ticks()
+    assert DEFAULT_RATE_HZ == 10.0 and 99 <= len(sent) <= 101  # 10 Hz from 80 Hz ticks, not 8.9
+    assert {round(b - a, 4) for a, b in zip(sent, sent[1:])} == {0.1}
+    slot = LatestSlot()
+    ConsolePublisher(slot, rate_hz=5.0)
+    assert slot.period_s == 0.2  # the server's fan-out thread idles for most of it
 
 
 def test_a_failing_snapshot_does_not_raise_into_the_loop():

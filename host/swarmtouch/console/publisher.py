@@ -13,8 +13,14 @@ from typing import Any, Callable
 
 from swarmtouch.console import snapshot
 
-#: Highest snapshot rate [Hz] (issue 13): smooth enough to watch, 1/4 of the loop's ticks.
+#: Highest snapshot rate [Hz] (issue 13): 1/4 of the loop's ticks.
 MAX_RATE_HZ = 20.0
+
+#: The snapshot rate [Hz] the console uses: every 8th tick. The page stays live (drones move on it
+#: in steps of at most 15 cm at 1.5 m/s), and a browser on the flying machine draws half as many
+#: frames as at 20 Hz: headless Chromium spends ~4 ms of CPU on each frame it draws, whatever changed
+#: (bench/bench_console_page.py), on the cores the 80 Hz loop needs.
+DEFAULT_RATE_HZ = 10.0
 
 
 class LatestSlot:
@@ -28,6 +34,7 @@ class LatestSlot:
 
     def __init__(self, on_put: Callable[[], None] | None = None) -> None:
         self._lock = threading.Lock()
+        self.period_s = 1.0 / DEFAULT_RATE_HZ  # the publisher's: when the server can expect the next
         self._item: Any = None
         self.on_put = on_put
         self.put_count = 0
@@ -62,12 +69,12 @@ class Outgoing:
         self.capture, self.layout, self.sent_unix_s = capture, layout, sent_unix_s
 
     def render(self) -> dict[str, Any]:
-        """The snapshot with the layout and the wall-clock time it left the loop (for the latency bench)."""
+        """The snapshot with the wall-clock time it left the loop (for the latency bench); the server
+        sends :attr:`layout` once to each browser instead of in every snapshot."""
         try:
             snap = self.capture.render()
         except Exception as exc:  # a link torn down mid-render: show it, do not kill the server
             snap = {"type": "error", "t_s": round(self.capture.t_s, 3), "text": f"console snapshot failed: {exc!r}"}
-        snap["layout"] = self.layout
         snap["sent_unix_s"] = self.sent_unix_s
         return snap
 
@@ -80,16 +87,19 @@ class ConsolePublisher:
     slot : LatestSlot
         Where snapshots go (the server's).
     rate_hz : float
-        Highest snapshot rate.
+        Highest snapshot rate [Hz], at most :data:`MAX_RATE_HZ`.
     clock : callable
         Wall-clock source stamped on each snapshot for the latency bench (``time.time``).
     """
 
-    def __init__(self, slot: LatestSlot, rate_hz: float = MAX_RATE_HZ, clock: Callable[[], float] | None = None) -> None:
+    def __init__(self, slot: LatestSlot, rate_hz: float = DEFAULT_RATE_HZ,
+                 clock: Callable[[], float] | None = None) -> None:
         import time
 
+        if not 0 < rate_hz <= MAX_RATE_HZ:
+            raise ValueError(f"console snapshot rate {rate_hz} Hz: give one in (0, {MAX_RATE_HZ:g}]")
         self.slot = slot
-        self.period_s = 1.0 / rate_hz
+        self.period_s = slot.period_s = 1.0 / rate_hz
         self._clock = clock or time.time
         self._next_s = -1.0
         self.layout: dict[str, Any] | None = None
@@ -99,7 +109,7 @@ class ConsolePublisher:
         """Offer the runtime's state at run time ``now_s`` [s]; returns at once between snapshots."""
         if not force and now_s < self._next_s:
             return
-        # 5 % slack, so every 4th tick of an 80 Hz loop (50 ms, a little early or late) sends: 20 Hz, not 16.
+        # 5 % slack, so every 8th tick of an 80 Hz loop (100 ms, a little early or late) sends: 10 Hz, not 8.9.
         self._next_s = now_s + 0.95 * self.period_s
         try:
             if self.layout is None:

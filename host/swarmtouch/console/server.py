@@ -21,16 +21,18 @@ import asyncio
 import hmac
 import ipaddress
 import json
+import math
 import secrets
 import threading
 import time
 from importlib import resources
+from pathlib import Path
 from typing import Any, Callable
 from urllib.parse import urlsplit
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
-from swarmtouch.console.publisher import MAX_RATE_HZ, LatestSlot
+from swarmtouch.console.publisher import LatestSlot
 from swarmtouch.paramsets import ConfigError
 
 #: Command names the page sends, and what the runtime calls them.
@@ -42,9 +44,14 @@ COMMANDS = ("land", "estop")
 #: the loop sleeps between ticks, and adds at most this much to snapshot -> page latency.
 FAN_OUT_POLL_S = 0.002
 
-#: How long the fan-out thread sleeps after a snapshot before polling [s]: the publisher sends at
-#: most every 0.95 / MAX_RATE_HZ (47.5 ms), so polling starts a little before the next is due.
-FAN_OUT_IDLE_S = 0.8 / MAX_RATE_HZ
+#: How long the fan-out thread sleeps after a snapshot before polling, in snapshot periods: the
+#: publisher sends at most every 0.95 periods (on the loop's ticks), so polling starts a little
+#: before the next is due.
+FAN_OUT_IDLE_PERIODS = 0.9
+
+#: How often it looks once no snapshot has come for two periods [s] (the run not started, or over,
+#: or the bench's silent seconds): 100 wake-ups a second instead of 500, each of which wants the GIL.
+FAN_OUT_SLOW_POLL_S = 0.01
 
 #: How long closing waits to hand each browser the run's last snapshot [s].
 CLOSE_SEND_S = 1.0
@@ -77,6 +84,7 @@ class _Client:
         self.ws = ws
         self.wake = asyncio.Event()
         self.sent = 0
+        self.has_layout = False  # sent the run's layout (once, before its first snapshot)
 
 
 class ConsoleServer:
@@ -93,14 +101,18 @@ class ConsoleServer:
     on_command : callable, optional
         ``on_command(name, origin) -> str`` runs a command (``"land"``, ``"estop"``) and says
         what happened; set it (or :attr:`on_command`) once the runtime exists.
+    static_dir : path, optional
+        The page's files (default: the package's ``static/``; the page bench serves another
+        version of the page beside it).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, token: str | None = None,
-                 on_command: Callable[[str, str], str] | None = None) -> None:
+                 on_command: Callable[[str, str], str] | None = None, static_dir: Any = None) -> None:
         if not is_loopback(host) and not token:
             raise ConsoleError(f"--console-host {host}: not loopback, so the console needs a token")
         self.host, self.port, self.token = host, port, token
         self.on_command = on_command
+        self.static_dir = Path(static_dir) if static_dir is not None else resources.files("swarmtouch.console") / "static"
         self.slot = LatestSlot()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -108,6 +120,7 @@ class ConsoleServer:
         self._clients: set[_Client] = set()
         self._latest_item: Any = None  # the newest snapshot taken from the slot ...
         self._latest_text: str | None = None  # ... and its JSON, once someone needed it
+        self._layout_text: str | None = None  # the run's layout message, sent once to each browser
         self._render_lock = threading.Lock()
         self._closing = threading.Event()
         self._stop_lock = threading.Lock()
@@ -178,7 +191,7 @@ class ConsoleServer:
         app = web.Application()
         app.router.add_get("/", self._index)
         app.router.add_get("/ws", self._websocket)
-        app.router.add_static("/static/", str(resources.files("swarmtouch.console") / "static"))
+        app.router.add_static("/static/", str(self.static_dir))
         self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
@@ -190,7 +203,7 @@ class ConsoleServer:
         for client in list(self._clients):
             try:  # the last state, then a normal close: the page keeps showing how the run ended
                 if text is not None:
-                    await asyncio.wait_for(client.ws.send_str(text), CLOSE_SEND_S)
+                    await asyncio.wait_for(self._send(client, text), CLOSE_SEND_S)
                 await client.ws.close(code=WSCloseCode.GOING_AWAY, message=b"run over")
             except (ConnectionError, RuntimeError, asyncio.TimeoutError):
                 pass
@@ -200,19 +213,20 @@ class ConsoleServer:
 
     def _fan_out_main(self) -> None:
         """Each snapshot the loop puts: format it (only if a browser is there) and wake the senders."""
-        seen = -1
+        seen, noticed_s = -1, -math.inf
         while not self._closing.is_set():
             if self.slot.put_count == seen:  # an int read under the GIL: no lock, no wake-up needed
-                time.sleep(FAN_OUT_POLL_S)
+                late = time.monotonic() - noticed_s > 2 * self.slot.period_s
+                time.sleep(FAN_OUT_SLOW_POLL_S if late else FAN_OUT_POLL_S)
                 continue
             seen, noticed_s = self.slot.put_count, time.monotonic()
             if not self._clients:  # nobody watching: keep it unformatted for whoever comes
                 self._newest_text(formatted=False)
             elif self._newest_text() is not None and self._loop is not None:
                 self._loop.call_soon_threadsafe(self._wake_clients)  # from this thread, never the loop's
-            # The next snapshot is at least 47.5 ms after this one (counted from when it was seen,
-            # not from when formatting ended, which a busy machine can delay by tens of ms).
-            self._closing.wait(max(0.0, noticed_s + FAN_OUT_IDLE_S - time.monotonic()))
+            # The next snapshot is at least 0.95 periods after this one (counted from when it was
+            # seen, not from when formatting ended, which a busy machine can delay by tens of ms).
+            self._closing.wait(max(0.0, noticed_s + FAN_OUT_IDLE_PERIODS * self.slot.period_s - time.monotonic()))
 
     def _newest_text(self, *, formatted: bool = True) -> str | None:
         """The newest snapshot as JSON, formatted at most once (any thread); ``formatted=False``
@@ -221,6 +235,8 @@ class ConsoleServer:
             item = self.slot.take()
             if item is not None:
                 self._latest_item, self._latest_text = item, None
+                if self._layout_text is None and getattr(item, "layout", None) is not None:
+                    self._layout_text = json.dumps({"type": "layout", "layout": item.layout}, separators=(",", ":"))
             if formatted and self._latest_text is None and self._latest_item is not None:
                 snap = self._latest_item
                 if hasattr(snap, "render"):  # a captured tick: formatted here, off the loop thread
@@ -235,7 +251,7 @@ class ConsoleServer:
     # ------------------------------------------------------------------ HTTP
 
     async def _index(self, request: web.Request) -> web.StreamResponse:
-        return web.FileResponse(resources.files("swarmtouch.console") / "static" / "index.html",
+        return web.FileResponse(self.static_dir / "index.html",
                                 headers={"Cache-Control": "no-store"})
 
     def _token_ok(self, given: Any) -> bool:
@@ -254,7 +270,9 @@ class ConsoleServer:
             return web.Response(status=403, text="console: WebSocket from another site refused\n")
         if not self._token_ok(request.query.get("token")):
             return web.Response(status=403, text="console: missing or wrong token (open the URL printed at start)\n")
-        ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
+        # No permessage-deflate: a snapshot is ~1 kB, and compressing it here and inflating it in the
+        # browser is CPU on the flying machine for bandwidth nobody lacks (20 kB/s).
+        ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096, compress=False)
         await ws.prepare(request)
         client = _Client(ws)
         self._clients.add(client)
@@ -276,10 +294,17 @@ class ConsoleServer:
             client.wake.clear()
             if self._latest_text is not None:
                 try:
-                    await client.ws.send_str(self._latest_text)
+                    await self._send(client, self._latest_text)
                 except (ConnectionError, RuntimeError):
                     return
-                client.sent += 1
+
+    async def _send(self, client: _Client, text: str) -> None:
+        """One snapshot's JSON (the same text for every browser), after the layout if this browser lacks it."""
+        if not client.has_layout and self._layout_text is not None:
+            client.has_layout = True
+            await client.ws.send_str(self._layout_text)
+        await client.ws.send_str(text)
+        client.sent += 1
 
     def _command(self, text: str, remote: str) -> dict[str, Any]:
         """Check and run one command; the reply says what happened (``ok`` false with the reason if refused).

@@ -8,7 +8,7 @@
   const LEVEL_FILL = ["#d0d7de", "#fbca04", "#fb8500", "#cf222e"];
   const HOLD_MS = 1000;
   const CHART_S = 20;
-  const state = { layout: null, ws: null, history: [], stats: { received: 0, latency_ms: [], replies: [], land_unix_ms: null }, cmdId: 0 };
+  const state = { layout: null, ws: null, history: [], stats: { received: 0, draws: 0, latency_ms: [], replies: [], land_unix_ms: null }, cmdId: 0 };
   window.swarmtouchConsole = state;  // for tests and the bench
 
   const $ = (id) => document.getElementById(id);
@@ -205,19 +205,39 @@
   }
 
   // ------------------------------------------------------------------ per snapshot
-  let views = null, lastChartMs = -Infinity, lastFaults = "";
+  // A snapshot is drawn in the next animation frame, once: nothing runs between snapshots (no
+  // free-running requestAnimationFrame), a burst of snapshots draws only the newest, and a hidden
+  // tab draws nothing until it is shown. Each drawn frame costs headless Chromium ~4 ms of CPU
+  // even for one changed text (bench/bench_console_page.py), on the machine the loop flies from.
+  let views = null, lastChartMs = -Infinity, lastFaults = "", pending = null, frameAsked = false;
   const CHART_EVERY_MS = 200;  // the strip chart redraws at 5 Hz: a 20 s window needs no more
   function onSnapshot(snap) {
     state.stats.received += 1;
     if (snap.sent_unix_s) state.stats.latency_ms.push(Date.now() - snap.sent_unix_s * 1000);
     if (snap.type === "error") { say(snap.text, true); return; }
     if (state.outcome && !snap.outcome) { location.reload(); return; }  // a new run serves here: start afresh
-    if (!state.layout && snap.layout) {
-      state.layout = snap.layout;
-      text($("run-name"), "— " + snap.layout.name);
-      views = [buildView($("top"), [0, 1]), buildView($("side"), [0, 2])];
-    }
+    if (snap.layout) setLayout(snap.layout);
+    if (snap.outcome) state.outcome = snap.outcome;
     if (!views) return;
+    state.history.push({ t: snap.t_s, stretch: snap.formation ? snap.formation.stretch_pct : null, speed: snap.hand_speed_mps });
+    while (state.history.length && state.history[0].t < snap.t_s - CHART_S) state.history.shift();
+    pending = snap;
+    askFrame();
+  }
+  function setLayout(layout) {
+    if (state.layout) return;
+    state.layout = layout;
+    text($("run-name"), "— " + layout.name);
+    views = [buildView($("top"), [0, 1]), buildView($("side"), [0, 2])];
+  }
+  function askFrame() {
+    if (frameAsked || !pending || document.hidden) return;
+    frameAsked = true;
+    requestAnimationFrame(() => { frameAsked = false; const snap = pending; pending = null; if (snap) draw(snap); });
+  }
+  document.addEventListener("visibilitychange", askFrame);  // shown again: draw the newest at once
+  function draw(snap) {
+    state.stats.draws += 1;
     state.last = snap;
     const ph = $("phase");
     text(ph, snap.phase);
@@ -240,8 +260,6 @@
     if (snap.outcome) showOutcome(snap);
     const f = snap.formation;
     text($("formation-state"), f ? `${f.shape}/${f.trend} ${f.stretch_pct.toFixed(1)} %` : "–");
-    state.history.push({ t: snap.t_s, stretch: f ? f.stretch_pct : null, speed: snap.hand_speed_mps });
-    while (state.history.length && state.history[0].t < snap.t_s - CHART_S) state.history.shift();
     if (snap.outcome || performance.now() - lastChartMs >= CHART_EVERY_MS) { lastChartMs = performance.now(); drawChart(); }
     const faultText = JSON.stringify(snap.faults || []);
     if (faultText !== lastFaults) {
@@ -282,6 +300,7 @@
     ws.onmessage = (ev) => {
       const msg = JSON.parse(ev.data);
       if (msg.type === "reply") { state.stats.replies.push(msg); say((msg.ok ? "" : "refused: ") + msg.text, !msg.ok); }
+      else if (msg.type === "layout") setLayout(msg.layout);  // once per connection, before its snapshots
       else onSnapshot(msg);
     };
   }
