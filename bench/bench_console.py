@@ -76,9 +76,13 @@ asyncio.run(main(sys.argv[1]))
 
 
 class TimedPublisher(publisher_module.ConsolePublisher):
-    """The console's publisher, timing each call on the loop thread."""
+    """The console's publisher, timing each call on the loop thread (at ``--rate``, default the console's)."""
 
     calls_ms: list[float] = []
+    rate_hz = publisher_module.DEFAULT_RATE_HZ
+
+    def __init__(self, slot, rate_hz=None, clock=None):
+        super().__init__(slot, rate_hz or TimedPublisher.rate_hz, clock)
 
     def publish(self, runtime, now_s, *, force=False):
         start = time.perf_counter()
@@ -339,6 +343,7 @@ def alternating(args) -> None:
               f"{r['lat_on']:.2f} / off {r['lat_off']:.2f} ms ({r['n']} ticks each), load {r['load']:.1f}", flush=True)
     pin = "loop on core 0, viewer on core 1" if not args.no_pin and mode != "browser-free" else "not pinned"
     print(f"\n{len(rows)} flights with {mode} ({pin}), {args.guidance:.0f} s guidance each, the console publishing "
+          f"{TimedPublisher.rate_hz:g} snapshots a second "
           f"in alternate {BlockPublisher.BLOCK_S:.0f} s blocks; load average {spread([r['load'] for r in rows])}")
     print("median (min..max) over flights, per flight the p99 of its publishing blocks' ticks and of its silent ones:")
     for key, what in (("work", "tick work p99"), ("lat", "latency p99"), ("work_p50", "tick work p50")):
@@ -352,7 +357,7 @@ def alternating(args) -> None:
     calls = np.concatenate([r["publish"] for r in rows])
     built = calls[calls > np.median(calls) * 5]  # the ticks that captured a snapshot
     print(f"  the console's call on the loop thread: {calls.mean() * 1e3:.0f} us a tick on average; the captures "
-          f"(every 4th tick) p50 {np.median(built) * 1e3:.0f} us, p99 {np.percentile(built, 99) * 1e3:.0f} us")
+          f"({TimedPublisher.rate_hz:g} Hz) p50 {np.median(built) * 1e3:.0f} us, p99 {np.percentile(built, 99) * 1e3:.0f} us")
     page = [r["page"] for r in rows if r["page"] is not None and len(r["page"])]
     if page:
         page = np.concatenate(page)
@@ -429,12 +434,15 @@ def synthetic(args) -> None:
                     pin_this_thread(LOOP_CORE)
                 viewer_pid = driver.service.process.pid if driver is not None else client.pid
                 viewer_cpu0 = tree_cpu_s(viewer_pid)
-                publisher = ConsolePublisher(server.slot)
-                period = 0.0125
+                publisher = ConsolePublisher(server.slot, TimedPublisher.rate_hz)
+                period, spin_s = 0.0125, args.spin_us * 1e-6
+                loop_cpu0 = time.thread_time()
                 start = next_tick = time.monotonic()
                 while (now := time.monotonic()) - start < args.synthetic:
-                    if next_tick > now:
-                        time.sleep(next_tick - now)
+                    if next_tick - spin_s > now:
+                        time.sleep(next_tick - spin_s - now)
+                    while spin_s and time.monotonic() < next_tick:  # --spin-us: the last stretch awake
+                        pass
                     woke = time.monotonic()
                     t_s = woke - start
                     for _ in range(6):  # ~0.5 ms of numpy and Python, a median tick's work
@@ -447,6 +455,7 @@ def synthetic(args) -> None:
                     rows.append((t_s, on, (woke - next_tick) * 1e3, (done - woke) * 1e3))
                     next_tick += period
                 viewer_ms_per_s = (tree_cpu_s(viewer_pid) - viewer_cpu0) / (time.monotonic() - start) * 1e3
+                loop_ms_per_s = (time.thread_time() - loop_cpu0) / (time.monotonic() - start) * 1e3
             finally:
                 close_viewers(driver, client)
                 pin_this_thread(set(range(os.cpu_count() or 1)))
@@ -455,7 +464,8 @@ def synthetic(args) -> None:
     print(f"synthetic 80 Hz loop, {args.synthetic:.0f} s, {mode} "
           f"({'loop on core 0, viewer on core 1' if not args.no_pin and mode != 'browser-free' else 'not pinned'}), "
           f"load average {os.getloadavg()[0]:.1f}; the viewer's CPU {viewer_ms_per_s:.0f} ms a second "
-          f"(publishing half the time); publishing / silent seconds:")
+          f"(publishing half the time); the loop thread's CPU {loop_ms_per_s:.0f} ms a second "
+          f"(sleeping to {args.spin_us:g} us before each deadline, then spinning); publishing / silent seconds:")
     for col, what in ((2, "wake-up lateness"), (3, "tick work")):
         for q in (50, 99):
             a, b = np.percentile(t[on, col], q), np.percentile(t[~on, col], q)
@@ -507,14 +517,19 @@ def main() -> int:
     parser.add_argument("--pin-world", action="store_true", help="the simulated world on the viewer's core too")
     parser.add_argument("--synthetic", type=float, default=0.0, help="instead: this many seconds of a synthetic "
                         "80 Hz loop (no flight) with the last of --modes connected, publishing in alternate seconds")
+    parser.add_argument("--spin-us", type=float, default=0.0, help="with --synthetic: sleep to this long "
+                        "before each tick's deadline, then spin to it (what a competing process costs the wake-up)")
     parser.add_argument("--micro", type=int, default=0, help="instead: time the console's call on the loop "
                         "thread this many times on a guidance runtime (no flight, no server)")
     parser.add_argument("--land", type=int, default=0, help="instead: time Land all's stages over this many flights")
+    parser.add_argument("--rate", type=float, default=publisher_module.DEFAULT_RATE_HZ,
+                        help="the console's snapshot rate [Hz] (default: the console's own)")
     parser.add_argument("--ab", type=int, default=0, help="instead: this many flights with the last of --modes "
                         "connected, the console publishing in alternate seconds (A/B within a flight)")
     args = parser.parse_args()
     global PIN_WORLD
     PIN_WORLD = args.pin_world
+    TimedPublisher.rate_hz = args.rate
     if bad := [m for m in args.modes.split(",") if m not in MODES]:
         parser.error(f"--modes: unknown {', '.join(bad)}; use some of {', '.join(MODES)}")
     if args.micro:
