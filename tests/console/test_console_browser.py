@@ -65,7 +65,7 @@ def test_console_shows_the_flight_and_land_all_lands_it(tmp_path):
         second_count = _received(driver)
         driver.switch_to.window(first)
         first_count = _received(driver)
-        time.sleep(1.0)
+        time.sleep(1.5)  # ~15 snapshots at 10 Hz: > 5 each, with room for a loaded machine
         assert _received(driver) > first_count + 5
         driver.switch_to.window(driver.window_handles[1])
         assert _received(driver) > second_count + 5
