@@ -77,9 +77,9 @@ class DemoWithConsole:
 
 # paper_lab.toml's four drones, as a real run's layout message gives them.
 SNAPSHOT_LAYOUT = {"name": "paper-lab", "drones": ["cf1", "cf2", "cf3", "cf4"],
-          "links": [[-1, 0], [0, 1], [0, 2], [1, 3], [2, 3]], "geofence_min_m": [-2.0, -2.0, 0.2],
-          "geofence_max_m": [2.0, 2.0, 2.0], "contracted_below_pct": 10.0, "extended_above_pct": 10.0,
-          "obstacles": []}
+                   "links": [[-1, 0], [0, 1], [0, 2], [1, 3], [2, 3]], "geofence_min_m": [-2.0, -2.0, 0.2],
+                   "geofence_max_m": [2.0, 2.0, 2.0], "contracted_below_pct": 10.0, "extended_above_pct": 10.0,
+                   "obstacles": []}
 GLOVE_PATTERNS = ("EI", "CD", "EE", "CI")
 
 

@@ -50,7 +50,8 @@ FAN_OUT_POLL_S = 0.002
 FAN_OUT_IDLE_PERIODS = 0.9
 
 #: How often it looks once no snapshot has come for two periods [s] (the run not started, or over,
-#: or the bench's silent seconds): 100 wake-ups a second instead of 500, each of which wants the GIL.
+#: or the bench's silent seconds): 100 wake-ups a second instead of 500, each of which wants the GIL;
+#: the first snapshot after such a silence reaches the page up to this much later.
 FAN_OUT_SLOW_POLL_S = 0.01
 
 #: How long closing waits to hand each browser the run's last snapshot [s].
