@@ -86,6 +86,7 @@ class _Client:
         self.wake = asyncio.Event()
         self.sent = 0
         self.has_layout = False  # sent the run's layout (once, before its first snapshot)
+        self.last_text: str | None = None  # the snapshot last sent (the very string: no resend)
 
 
 class ConsoleServer:
@@ -300,7 +301,14 @@ class ConsoleServer:
                     return
 
     async def _send(self, client: _Client, text: str) -> None:
-        """One snapshot's JSON (the same text for every browser), after the layout if this browser lacks it."""
+        """One snapshot's JSON (the same text for every browser), after the layout if this browser lacks it.
+
+        A snapshot already sent is not sent again: a tab that connects just as a snapshot is
+        formatted is woken twice for it (by its own connect and by the fan-out).
+        """
+        if text is client.last_text:
+            return
+        client.last_text = text
         if not client.has_layout and self._layout_text is not None:
             client.has_layout = True
             await client.ws.send_str(self._layout_text)
