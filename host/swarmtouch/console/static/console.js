@@ -50,7 +50,8 @@
                  fill: "none", stroke: "#8c959f", "stroke-dasharray": "6 4", class: "geofence" }, svg);
     const g = { map: m, axes: axes, obstacles: el("g", {}, svg), links: el("g", {}, svg), goals: el("g", {}, svg),
                 drones: el("g", {}, svg), hand: el("g", {}, svg) };
-    g.linkLines = L.links.map(() => el("line", { stroke: "#8c959f", "stroke-width": 1.5, class: "link" }, g.links));
+    // All the impedance links in one path: one attribute to write per snapshot instead of 20.
+    g.linkPath = el("path", { stroke: "#8c959f", "stroke-width": 1.5, fill: "none", class: "links" }, g.links);
     g.goalMarks = L.drones.map((n, i) => el("circle", { r: 5, fill: "none", stroke: COLOURS[i % COLOURS.length],
                                                         "stroke-dasharray": "2 2", class: "goal" }, g.goals));
     g.droneMarks = L.drones.map((n, i) => {
@@ -76,37 +77,33 @@
   }
 
   function drawView(g, snap) {
-    const m = g.map;
+    const m = g.map, top = g.axes[1] === 1;  // only the top view carries the marks' data (for tests)
     const pos = snap.drones.map((d) => d.pos_m);
     snap.drones.forEach((d, i) => {
       const mark = g.droneMarks[i];
       if (d.pos_m) {
-        const x = m.x(d.pos_m), y = m.y(d.pos_m);
-        attr(mark, "transform", `translate(${x.toFixed(1)},${y.toFixed(1)})`);
-        attr(mark, "data-x", x.toFixed(1));
-        attr(mark, "data-y", y.toFixed(1));
-        attr(mark, "data-pos-m", d.pos_m.join(","));
+        const x = m.x(d.pos_m).toFixed(1), y = m.y(d.pos_m).toFixed(1);
+        attr(mark, "transform", `translate(${x},${y})`);
+        if (top) { attr(mark, "data-x", x); attr(mark, "data-y", y); attr(mark, "data-pos-m", d.pos_m.join(",")); }
         attr(mark, "visibility", "visible");
       } else {
         attr(mark, "visibility", "hidden");
-        attr(mark, "data-pos-m", "");
+        if (top) attr(mark, "data-pos-m", "");
       }
       attr(mark, "opacity", d.tracked && d.link === "up" ? 1 : 0.35);
       const goal = g.goalMarks[i];
       if (d.goal_m) {
-        attr(goal, "cx", m.x(d.goal_m)); attr(goal, "cy", m.y(d.goal_m));
+        attr(goal, "cx", m.x(d.goal_m).toFixed(1)); attr(goal, "cy", m.y(d.goal_m).toFixed(1));
         attr(goal, "visibility", "visible");
       } else attr(goal, "visibility", "hidden");
     });
     const hand = snap.hand && snap.hand.pos_m;
-    state.layout.links.forEach(([a, b], k) => {
-      const pa = a < 0 ? hand : pos[a], pb = pos[b], line = g.linkLines[k];
-      if (pa && pb) {
-        attr(line, "x1", m.x(pa)); attr(line, "y1", m.y(pa));
-        attr(line, "x2", m.x(pb)); attr(line, "y2", m.y(pb));
-        attr(line, "visibility", "visible");
-      } else attr(line, "visibility", "hidden");
-    });
+    let d = "";
+    for (const [a, b] of state.layout.links) {  // parent -1: the hand
+      const pa = a < 0 ? hand : pos[a], pb = pos[b];
+      if (pa && pb) d += `M${m.x(pa).toFixed(1)} ${m.y(pa).toFixed(1)}L${m.x(pb).toFixed(1)} ${m.y(pb).toFixed(1)}`;
+    }
+    attr(g.linkPath, "d", d);
     if (hand) {
       attr(g.handMark, "transform", `translate(${m.x(hand).toFixed(1)},${m.y(hand).toFixed(1)})`);
       attr(g.handMark, "visibility", "visible");
