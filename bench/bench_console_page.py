@@ -6,13 +6,14 @@ formation's stretch and the glove's fingertips changing, the battery sagging: ev
 draws changes as in a flight) into a real console server at ``RATE`` Hz, and Debian's Chromium
 (headless, Selenium, as the tests run it) shows the page. Variants are shown in turn, in rounds
 (the shared machine's load drifts, so compare within a round): each is a page (``work``: this
-tree's ``static/``; any git ref: that commit's page) at a snapshot rate.
+tree's ``static/``; ``floor``: a page that sets one text per snapshot; any git ref: that commit's
+page; or a directory) at a snapshot rate.
 
 For each window it reads Chromium's processes from /proc: CPU [ms/s] (all, and per process type:
 browser, renderer, gpu, utility) and context switches per second (every thread's voluntary plus
 involuntary: how often the browser wakes up). Also ``--hidden``: the same, with the tab hidden.
 
-    python bench/bench_console_page.py --variants main@20,work@20,work@10 --seconds 8 --rounds 3
+    python bench/bench_console_page.py --variants main@20,main@10,work@20,work@10,work@5,floor@10 --seconds 5 --rounds 3
 """
 
 from __future__ import annotations
@@ -119,10 +120,24 @@ def main_thread(driver) -> dict[str, float]:
     return out
 
 
+#: ``floor``: a page that sets one text per snapshot, what any page costs Chromium per frame.
+FLOOR_PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>floor</title></head><body>
+<div id="t"></div><script>
+window.swarmtouchConsole = {stats: {received: 0}};
+new WebSocket(`ws://${location.host}/ws`).onmessage = (ev) => {
+  const s = JSON.parse(ev.data); window.swarmtouchConsole.stats.received++;
+  if (s.t_s !== undefined) document.getElementById("t").textContent = s.t_s.toFixed(1); };
+</script></body></html>"""
+
+
 def page_of(ref: str, tmp: Path) -> Path:
-    """The page's static files: this tree's (``work``) or those of git ``ref``."""
+    """The page's static files: this tree's (``work``), the floor page, or those of git ``ref``."""
     if ref == "work":
         return STATIC
+    if ref == "floor":
+        (tmp / "floor").mkdir()
+        (tmp / "floor" / "index.html").write_text(FLOOR_PAGE)
+        return tmp / "floor"
     if Path(ref).is_dir():
         return Path(ref)
     out = tmp / ref.replace("/", "_")
@@ -136,7 +151,7 @@ def page_of(ref: str, tmp: Path) -> Path:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--variants", default="main@20,work@20", help="comma-separated PAGE@RATE (PAGE: work, a git ref or a directory; RATE 0: no snapshots)")
+    parser.add_argument("--variants", default="main@20,work@20", help="comma-separated PAGE@RATE (PAGE: work, floor, a git ref or a directory; RATE 0: no snapshots)")
     parser.add_argument("--seconds", type=float, default=8.0, help="measured seconds per variant and round")
     parser.add_argument("--settle", type=float, default=2.0, help="seconds after loading before measuring")
     parser.add_argument("--rounds", type=int, default=3)

@@ -18,7 +18,7 @@ MAX_RATE_HZ = 20.0
 
 #: The snapshot rate [Hz] the console uses: every 8th tick. The page stays live (drones move on it
 #: in steps of at most 15 cm at 1.5 m/s), and a browser on the flying machine draws half as many
-#: frames as at 20 Hz: headless Chromium spends ~4 ms of CPU on each frame it draws, whatever changed
+#: frames as at 20 Hz: headless Chromium spends ~5 ms of CPU on each snapshot it draws, whatever changed
 #: (bench/bench_console_page.py), on the cores the 80 Hz loop needs.
 DEFAULT_RATE_HZ = 10.0
 

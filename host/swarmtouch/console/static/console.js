@@ -204,7 +204,7 @@
   // ------------------------------------------------------------------ per snapshot
   // A snapshot is drawn in the next animation frame, once: nothing runs between snapshots (no
   // free-running requestAnimationFrame), a burst of snapshots draws only the newest, and a hidden
-  // tab draws nothing until it is shown. Each drawn frame costs headless Chromium ~4 ms of CPU
+  // tab draws nothing until it is shown. Each drawn snapshot costs headless Chromium ~5 ms of CPU
   // even for one changed text (bench/bench_console_page.py), on the machine the loop flies from.
   let views = null, lastChartMs = -Infinity, lastFaults = "", pending = null, frameAsked = false;
   const CHART_EVERY_MS = 200;  // the strip chart redraws at 5 Hz: a 20 s window needs no more
