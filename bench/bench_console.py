@@ -76,9 +76,13 @@ asyncio.run(main(sys.argv[1]))
 
 
 class TimedPublisher(publisher_module.ConsolePublisher):
-    """The console's publisher, timing each call on the loop thread."""
+    """The console's publisher, timing each call on the loop thread (at ``--rate``, default the console's)."""
 
     calls_ms: list[float] = []
+    rate_hz = publisher_module.DEFAULT_RATE_HZ
+
+    def __init__(self, slot, rate_hz=None, clock=None):
+        super().__init__(slot, rate_hz or TimedPublisher.rate_hz, clock)
 
     def publish(self, runtime, now_s, *, force=False):
         start = time.perf_counter()
@@ -234,8 +238,12 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
                         threading.Timer(click_after_s, lambda: driver.find_element("id", "land").click()).start()
 
                 cpu0, wall0 = server_cpu_s(server), time.monotonic()
+                viewer = driver.service.process.pid if driver is not None else client.pid if client is not None else None
+                viewer0 = tree_cpu_s(viewer) if viewer is not None else 0.0
                 result, _ = run_demo(guidance_s=guidance_s, run_root=Path(tmp), console=None,
                                      console_server=server, world_actions=actions)
+                if viewer is not None:  # the browser's (or client's) processes, all of them
+                    out["viewer_cpu_ms_per_s"] = (tree_cpu_s(viewer) - viewer0) / (time.monotonic() - wall0) * 1e3
                 if server is not None:
                     out["server_cpu_ms_per_s"] = (server_cpu_s(server) - cpu0) / (time.monotonic() - wall0) * 1e3
                 if driver is not None:
@@ -245,7 +253,9 @@ def fly(guidance_s: float, mode: str, pin: bool, click_after_s: float | None = N
             run = load_run(result.run_dir)
             guidance = run.column("phase") == "guidance"
             latency = run.column("latency_ms")[guidance]
-            out["lat_p99_ms"] = float(np.percentile(latency[np.isfinite(latency)], 99))
+            latency = latency[np.isfinite(latency)]
+            # A flight that never reached guidance (a drone lost at takeoff on a loaded machine) has none.
+            out["lat_p99_ms"] = float(np.percentile(latency, 99)) if latency.size else np.nan
             out["work_p99_ms"] = result.summary["timing"]["work_p99_ms"]
             out["overruns"] = result.summary["timing"]["overruns"]
             out["events"] = list(run.events)
@@ -305,11 +315,17 @@ def alternating(args) -> None:
     ticks = time_ticks()
     BlockPublisher.enabled = True
     mode = args.modes.split(",")[-1]
-    rows = []
-    for k in range(args.ab):
+    rows, k, failed = [], 0, 0
+    while len(rows) < args.ab:
         ticks.clear()
         row = fly(args.guidance, mode, pin=not args.no_pin)
         phases = {e["name"]: e["t_s"] for e in row["events"] if e["kind"] == "phase"}
+        if "guidance" not in phases or not np.isfinite(row["lat_p99_ms"]):
+            failed += 1
+            print(f"  a flight never reached guidance (load {row['load']:.1f}): flown again", flush=True)
+            if failed > args.ab:
+                raise SystemExit("bench_console: too many flights failed; the machine is too loaded to measure")
+            continue
         t = np.array(ticks)
         guided = (t[:, 0] > phases["guidance"] + 1.0) & (t[:, 0] < phases.get("landing", np.inf))
         on = on_block(t[:, 0]) & guided
@@ -319,12 +335,15 @@ def alternating(args) -> None:
              "lat_on": np.percentile(lat_on, 99), "lat_off": np.percentile(lat_off, 99),
              "work_on_p50": np.median(t[on, 1]), "work_off_p50": np.median(t[off, 1]),
              "n": int(on.sum()), "load": row["load"], "page": row.get("page_latency_ms"),
-             "cpu": row.get("server_cpu_ms_per_s", 0.0), "publish": row["publish_ms"]}
+             "cpu": row.get("server_cpu_ms_per_s", 0.0), "publish": row["publish_ms"],
+             "viewer_cpu": row.get("viewer_cpu_ms_per_s", np.nan)}
         rows.append(r)
-        print(f"  flight {k}: work p99 on {r['work_on']:.2f} / off {r['work_off']:.2f} ms, latency p99 on "
+        k += 1
+        print(f"  flight {k - 1}: work p99 on {r['work_on']:.2f} / off {r['work_off']:.2f} ms, latency p99 on "
               f"{r['lat_on']:.2f} / off {r['lat_off']:.2f} ms ({r['n']} ticks each), load {r['load']:.1f}", flush=True)
     pin = "loop on core 0, viewer on core 1" if not args.no_pin and mode != "browser-free" else "not pinned"
     print(f"\n{len(rows)} flights with {mode} ({pin}), {args.guidance:.0f} s guidance each, the console publishing "
+          f"{TimedPublisher.rate_hz:g} snapshots a second "
           f"in alternate {BlockPublisher.BLOCK_S:.0f} s blocks; load average {spread([r['load'] for r in rows])}")
     print("median (min..max) over flights, per flight the p99 of its publishing blocks' ticks and of its silent ones:")
     for key, what in (("work", "tick work p99"), ("lat", "latency p99"), ("work_p50", "tick work p50")):
@@ -333,10 +352,12 @@ def alternating(args) -> None:
               f"  difference {spread([r[on_key] - r[off_key] for r in rows])} ms")
     print(f"  console server thread's CPU {spread([r['cpu'] for r in rows])} ms per second of flight "
           f"(publishing half the time)")
+    print(f"  the viewer's processes' CPU {spread([r['viewer_cpu'] for r in rows])} ms per second of flight "
+          f"(publishing half the time)")
     calls = np.concatenate([r["publish"] for r in rows])
     built = calls[calls > np.median(calls) * 5]  # the ticks that captured a snapshot
     print(f"  the console's call on the loop thread: {calls.mean() * 1e3:.0f} us a tick on average; the captures "
-          f"(every 4th tick) p50 {np.median(built) * 1e3:.0f} us, p99 {np.percentile(built, 99) * 1e3:.0f} us")
+          f"({TimedPublisher.rate_hz:g} Hz) p50 {np.median(built) * 1e3:.0f} us, p99 {np.percentile(built, 99) * 1e3:.0f} us")
     page = [r["page"] for r in rows if r["page"] is not None and len(r["page"])]
     if page:
         page = np.concatenate(page)
@@ -413,12 +434,15 @@ def synthetic(args) -> None:
                     pin_this_thread(LOOP_CORE)
                 viewer_pid = driver.service.process.pid if driver is not None else client.pid
                 viewer_cpu0 = tree_cpu_s(viewer_pid)
-                publisher = ConsolePublisher(server.slot)
-                period = 0.0125
+                publisher = ConsolePublisher(server.slot, TimedPublisher.rate_hz)
+                period, spin_s = 0.0125, args.spin_us * 1e-6
+                loop_cpu0 = time.thread_time()
                 start = next_tick = time.monotonic()
                 while (now := time.monotonic()) - start < args.synthetic:
-                    if next_tick > now:
-                        time.sleep(next_tick - now)
+                    if next_tick - spin_s > now:
+                        time.sleep(next_tick - spin_s - now)
+                    while spin_s and time.monotonic() < next_tick:  # --spin-us: the last stretch awake
+                        pass
                     woke = time.monotonic()
                     t_s = woke - start
                     for _ in range(6):  # ~0.5 ms of numpy and Python, a median tick's work
@@ -431,6 +455,7 @@ def synthetic(args) -> None:
                     rows.append((t_s, on, (woke - next_tick) * 1e3, (done - woke) * 1e3))
                     next_tick += period
                 viewer_ms_per_s = (tree_cpu_s(viewer_pid) - viewer_cpu0) / (time.monotonic() - start) * 1e3
+                loop_ms_per_s = (time.thread_time() - loop_cpu0) / (time.monotonic() - start) * 1e3
             finally:
                 close_viewers(driver, client)
                 pin_this_thread(set(range(os.cpu_count() or 1)))
@@ -439,7 +464,8 @@ def synthetic(args) -> None:
     print(f"synthetic 80 Hz loop, {args.synthetic:.0f} s, {mode} "
           f"({'loop on core 0, viewer on core 1' if not args.no_pin and mode != 'browser-free' else 'not pinned'}), "
           f"load average {os.getloadavg()[0]:.1f}; the viewer's CPU {viewer_ms_per_s:.0f} ms a second "
-          f"(publishing half the time); publishing / silent seconds:")
+          f"(publishing half the time); the loop thread's CPU {loop_ms_per_s:.0f} ms a second "
+          f"(sleeping to {args.spin_us:g} us before each deadline, then spinning); publishing / silent seconds:")
     for col, what in ((2, "wake-up lateness"), (3, "tick work")):
         for q in (50, 99):
             a, b = np.percentile(t[on, col], q), np.percentile(t[~on, col], q)
@@ -491,14 +517,19 @@ def main() -> int:
     parser.add_argument("--pin-world", action="store_true", help="the simulated world on the viewer's core too")
     parser.add_argument("--synthetic", type=float, default=0.0, help="instead: this many seconds of a synthetic "
                         "80 Hz loop (no flight) with the last of --modes connected, publishing in alternate seconds")
+    parser.add_argument("--spin-us", type=float, default=0.0, help="with --synthetic: sleep to this long "
+                        "before each tick's deadline, then spin to it (what a competing process costs the wake-up)")
     parser.add_argument("--micro", type=int, default=0, help="instead: time the console's call on the loop "
                         "thread this many times on a guidance runtime (no flight, no server)")
     parser.add_argument("--land", type=int, default=0, help="instead: time Land all's stages over this many flights")
+    parser.add_argument("--rate", type=float, default=publisher_module.DEFAULT_RATE_HZ,
+                        help="the console's snapshot rate [Hz] (default: the console's own)")
     parser.add_argument("--ab", type=int, default=0, help="instead: this many flights with the last of --modes "
                         "connected, the console publishing in alternate seconds (A/B within a flight)")
     args = parser.parse_args()
     global PIN_WORLD
     PIN_WORLD = args.pin_world
+    TimedPublisher.rate_hz = args.rate
     if bad := [m for m in args.modes.split(",") if m not in MODES]:
         parser.error(f"--modes: unknown {', '.join(bad)}; use some of {', '.join(MODES)}")
     if args.micro:

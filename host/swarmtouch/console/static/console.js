@@ -8,7 +8,7 @@
   const LEVEL_FILL = ["#d0d7de", "#fbca04", "#fb8500", "#cf222e"];
   const HOLD_MS = 1000;
   const CHART_S = 20;
-  const state = { layout: null, ws: null, history: [], stats: { received: 0, latency_ms: [], replies: [], land_unix_ms: null }, cmdId: 0 };
+  const state = { layout: null, ws: null, history: [], stats: { received: 0, draws: 0, latency_ms: [], replies: [], land_unix_ms: null }, cmdId: 0 };
   window.swarmtouchConsole = state;  // for tests and the bench
 
   const $ = (id) => document.getElementById(id);
@@ -50,7 +50,8 @@
                  fill: "none", stroke: "#8c959f", "stroke-dasharray": "6 4", class: "geofence" }, svg);
     const g = { map: m, axes: axes, obstacles: el("g", {}, svg), links: el("g", {}, svg), goals: el("g", {}, svg),
                 drones: el("g", {}, svg), hand: el("g", {}, svg) };
-    g.linkLines = L.links.map(() => el("line", { stroke: "#8c959f", "stroke-width": 1.5, class: "link" }, g.links));
+    // All the impedance links in one path: one attribute to write per snapshot instead of 20.
+    g.linkPath = el("path", { stroke: "#8c959f", "stroke-width": 1.5, fill: "none", class: "links" }, g.links);
     g.goalMarks = L.drones.map((n, i) => el("circle", { r: 5, fill: "none", stroke: COLOURS[i % COLOURS.length],
                                                         "stroke-dasharray": "2 2", class: "goal" }, g.goals));
     g.droneMarks = L.drones.map((n, i) => {
@@ -76,37 +77,33 @@
   }
 
   function drawView(g, snap) {
-    const m = g.map;
+    const m = g.map, top = g.axes[1] === 1;  // only the top view carries the marks' data (for tests)
     const pos = snap.drones.map((d) => d.pos_m);
     snap.drones.forEach((d, i) => {
       const mark = g.droneMarks[i];
       if (d.pos_m) {
-        const x = m.x(d.pos_m), y = m.y(d.pos_m);
-        attr(mark, "transform", `translate(${x.toFixed(1)},${y.toFixed(1)})`);
-        attr(mark, "data-x", x.toFixed(1));
-        attr(mark, "data-y", y.toFixed(1));
-        attr(mark, "data-pos-m", d.pos_m.join(","));
+        const x = m.x(d.pos_m).toFixed(1), y = m.y(d.pos_m).toFixed(1);
+        attr(mark, "transform", `translate(${x},${y})`);
+        if (top) { attr(mark, "data-x", x); attr(mark, "data-y", y); attr(mark, "data-pos-m", d.pos_m.join(",")); }
         attr(mark, "visibility", "visible");
       } else {
         attr(mark, "visibility", "hidden");
-        attr(mark, "data-pos-m", "");
+        if (top) attr(mark, "data-pos-m", "");
       }
       attr(mark, "opacity", d.tracked && d.link === "up" ? 1 : 0.35);
       const goal = g.goalMarks[i];
       if (d.goal_m) {
-        attr(goal, "cx", m.x(d.goal_m)); attr(goal, "cy", m.y(d.goal_m));
+        attr(goal, "cx", m.x(d.goal_m).toFixed(1)); attr(goal, "cy", m.y(d.goal_m).toFixed(1));
         attr(goal, "visibility", "visible");
       } else attr(goal, "visibility", "hidden");
     });
     const hand = snap.hand && snap.hand.pos_m;
-    state.layout.links.forEach(([a, b], k) => {
-      const pa = a < 0 ? hand : pos[a], pb = pos[b], line = g.linkLines[k];
-      if (pa && pb) {
-        attr(line, "x1", m.x(pa)); attr(line, "y1", m.y(pa));
-        attr(line, "x2", m.x(pb)); attr(line, "y2", m.y(pb));
-        attr(line, "visibility", "visible");
-      } else attr(line, "visibility", "hidden");
-    });
+    let d = "";
+    for (const [a, b] of state.layout.links) {  // parent -1: the hand
+      const pa = a < 0 ? hand : pos[a], pb = pos[b];
+      if (pa && pb) d += `M${m.x(pa).toFixed(1)} ${m.y(pa).toFixed(1)}L${m.x(pb).toFixed(1)} ${m.y(pb).toFixed(1)}`;
+    }
+    attr(g.linkPath, "d", d);
     if (hand) {
       attr(g.handMark, "transform", `translate(${m.x(hand).toFixed(1)},${m.y(hand).toFixed(1)})`);
       attr(g.handMark, "visibility", "visible");
@@ -205,19 +202,39 @@
   }
 
   // ------------------------------------------------------------------ per snapshot
-  let views = null, lastChartMs = -Infinity, lastFaults = "";
+  // A snapshot is drawn in the next animation frame, once: nothing runs between snapshots (no
+  // free-running requestAnimationFrame), a burst of snapshots draws only the newest, and a hidden
+  // tab draws nothing until it is shown. Each drawn snapshot costs headless Chromium ~5 ms of CPU
+  // even for one changed text (bench/bench_console_page.py), on the machine the loop flies from.
+  let views = null, lastChartMs = -Infinity, lastFaults = "", pending = null, frameAsked = false;
   const CHART_EVERY_MS = 200;  // the strip chart redraws at 5 Hz: a 20 s window needs no more
   function onSnapshot(snap) {
     state.stats.received += 1;
     if (snap.sent_unix_s) state.stats.latency_ms.push(Date.now() - snap.sent_unix_s * 1000);
     if (snap.type === "error") { say(snap.text, true); return; }
     if (state.outcome && !snap.outcome) { location.reload(); return; }  // a new run serves here: start afresh
-    if (!state.layout && snap.layout) {
-      state.layout = snap.layout;
-      text($("run-name"), "— " + snap.layout.name);
-      views = [buildView($("top"), [0, 1]), buildView($("side"), [0, 2])];
-    }
+    if (snap.layout) setLayout(snap.layout);
+    if (snap.outcome) state.outcome = snap.outcome;
     if (!views) return;
+    state.history.push({ t: snap.t_s, stretch: snap.formation ? snap.formation.stretch_pct : null, speed: snap.hand_speed_mps });
+    while (state.history.length && state.history[0].t < snap.t_s - CHART_S) state.history.shift();
+    pending = snap;
+    askFrame();
+  }
+  function setLayout(layout) {
+    if (state.layout) return;
+    state.layout = layout;
+    text($("run-name"), "— " + layout.name);
+    views = [buildView($("top"), [0, 1]), buildView($("side"), [0, 2])];
+  }
+  function askFrame() {
+    if (frameAsked || !pending || document.hidden) return;
+    frameAsked = true;
+    requestAnimationFrame(() => { frameAsked = false; const snap = pending; pending = null; if (snap) draw(snap); });
+  }
+  document.addEventListener("visibilitychange", askFrame);  // shown again: draw the newest at once
+  function draw(snap) {
+    state.stats.draws += 1;
     state.last = snap;
     const ph = $("phase");
     text(ph, snap.phase);
@@ -240,8 +257,6 @@
     if (snap.outcome) showOutcome(snap);
     const f = snap.formation;
     text($("formation-state"), f ? `${f.shape}/${f.trend} ${f.stretch_pct.toFixed(1)} %` : "–");
-    state.history.push({ t: snap.t_s, stretch: f ? f.stretch_pct : null, speed: snap.hand_speed_mps });
-    while (state.history.length && state.history[0].t < snap.t_s - CHART_S) state.history.shift();
     if (snap.outcome || performance.now() - lastChartMs >= CHART_EVERY_MS) { lastChartMs = performance.now(); drawChart(); }
     const faultText = JSON.stringify(snap.faults || []);
     if (faultText !== lastFaults) {
@@ -282,6 +297,7 @@
     ws.onmessage = (ev) => {
       const msg = JSON.parse(ev.data);
       if (msg.type === "reply") { state.stats.replies.push(msg); say((msg.ok ? "" : "refused: ") + msg.text, !msg.ok); }
+      else if (msg.type === "layout") setLayout(msg.layout);  // once per connection, before its snapshots
       else onSnapshot(msg);
     };
   }
