@@ -110,7 +110,7 @@ class SwarmLinkConfig(ParamSet):
 
     on_missing: OnMissing = "abort"
     toc_cache_dir: str | None = None
-    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="it must exceed cflib's 0.1 s ping period")
+    lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="a silent drone is pinged after a third of it, and cflib's ping period was 0.1 s")
     on_link_lost: OnLinkLost = "land_all"
     telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
     estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)

@@ -27,6 +27,12 @@ EMERGENCY = "emergency"
 LOST = "lost"
 CLOSED = "closed"
 
+#: A drone is pinged at least this often, for cflib's latency figure [s] (cflib pings every 0.1 s:
+#: with 50 drones its 500 pings and replies a second took 22 % of a core, bench/bench_swarm_link.py).
+PING_PERIOD_S = 1.0
+#: Sender kinds that are not commands (counted apart in :class:`DroneCounters`).
+STREAM_KINDS = ("setpoint", "extpos", "ping")
+
 _TELEMETRY_VARIABLES = (("stateEstimate.x", "float"), ("stateEstimate.y", "float"),
                         ("stateEstimate.z", "float"), ("pm.vbat", "float"),
                         ("supervisor.info", "uint16_t"), ("pm.state", "int8_t"))
@@ -111,6 +117,7 @@ class DroneLink(PhaseRules):
         self._packets_sent = 0
         self._packets_received = 0
         self.last_contact_s = time.monotonic()
+        self.last_ping_s = -math.inf
         self.link_quality: float | None = None
         self._telemetry_pos = (math.nan, math.nan, math.nan)
         self._telemetry_vbat = math.nan
@@ -139,6 +146,20 @@ class DroneLink(PhaseRules):
 
     def _on_quality(self, quality: float) -> None:
         self.link_quality = float(quality)
+
+    def ping_if_due(self, now_s: float, silent_after_s: float) -> bool:
+        """Ping the drone (through its sender) if it has been silent for ``silent_after_s`` or was
+        last pinged :data:`PING_PERIOD_S` ago; True if a ping was posted.
+
+        Replaces cflib's ping thread (one per drone, 10 Hz, stopped by the link after connect):
+        a drone that streams telemetry is heard anyway, so it is pinged once a second for the
+        latency figure; a silent one as often as cflib would, so loss detection is unchanged.
+        """
+        if now_s - self.last_contact_s < silent_after_s and now_s - self.last_ping_s < PING_PERIOD_S:
+            return False
+        self.last_ping_s = now_s
+        self.sender.post_stream("ping", self.cf.link_statistics.latency.ping)
+        return True
 
     def start_telemetry(self, period_ms: int) -> None:
         """Start the telemetry log block (variables missing from the TOC are left out)."""
@@ -180,7 +201,7 @@ class DroneLink(PhaseRules):
             index=self.index, uri=self.uri, phase=self.phase,
             packets_sent=self._packets_sent, packets_received=self._packets_received,
             setpoints_sent=s.sent["setpoint"], extpos_sent=s.sent["extpos"],
-            commands_sent=sum(v for k, v in s.sent.items() if k not in ("setpoint", "extpos")),
+            commands_sent=sum(v for k, v in s.sent.items() if k not in STREAM_KINDS),
             stream_superseded=s.superseded["setpoint"] + s.superseded["extpos"],
             send_errors=s.errors, last_contact_age_s=time.monotonic() - self.last_contact_s,
             link_quality=self.link_quality, latency_ms=float(latency))

@@ -139,6 +139,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
                 if self.config.telemetry_period_ms:
                     drone.start_telemetry(self.config.telemetry_period_ms)
                 self._drones[k] = drone
+        _stop_cflib_pings([d.cf for d in self.drones])
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="swarm-link-watchdog",
                                           daemon=True)
@@ -410,11 +411,14 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _watch(self) -> None:
         period = self.config.watchdog_period_s
+        # Three pings into a silence before it counts as a loss (cflib's own 10 Hz pings gave five).
+        ping_after_s = self.config.lost_link_timeout_s / 3
         while not self._stop.wait(period):
             now = time.monotonic()
             for d in self.drones:
                 if not d.active:
                     continue
+                d.ping_if_due(now, ping_after_s)
                 silent = now - d.last_contact_s
                 if d.connection_lost.is_set():
                     self._declare_lost(d, d.lost_reason or "cflib reported the link lost", silent)
@@ -470,6 +474,19 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _sleep(self, duration_s: float) -> None:
         self._stop.wait(duration_s)
+
+
+def _stop_cflib_pings(cfs: Sequence[Crazyflie]) -> None:
+    """Stop cflib's per-drone 10 Hz ping threads (the watchdog pings instead: DroneLink.ping_if_due).
+
+    Every stop event is set before any thread is joined: each thread sleeps 0.1 s between pings,
+    so stopping them one by one would take 0.1 s per drone. Only the latency pings stop: the
+    radio driver's link-quality callbacks (link_statistics itself) keep running.
+    """
+    for cf in cfs:
+        cf.link_statistics.latency._stop_event.set()  # cflib's Latency.stop() sets it, then joins
+    for cf in cfs:
+        cf.link_statistics.latency.stop()
 
 
 def _register_exit_landing(link: CrazyflieSwarmLink) -> Callable[[], None]:
