@@ -62,7 +62,9 @@ class SwarmLinkConfig(ParamSet):
         ``"land_all"``: land every other drone when one is lost; ``"continue"``: only report.
     telemetry_period_ms
         Period of the telemetry log block (estimated position, battery, supervisor state);
-        0 disables it (lost links are then detected from cflib's 10 Hz pings alone).
+        0 disables it (lost links are then detected from the link's pings alone). 100 ms matches
+        the runtime, which reads telemetry every 8th tick (10 Hz); 50 ms cost 9 % of a core more
+        at 50 drones (each packet in wakes two cflib threads; bench/bench_swarm_link.py).
     estimator_settle_timeout_s, estimator_variance_threshold, estimator_log_period_ms,
     estimator_window
         Preflight waits until, over the last ``estimator_window`` samples of
@@ -112,7 +114,7 @@ class SwarmLinkConfig(ParamSet):
     toc_cache_dir: str | None = None
     lost_link_timeout_s: float = ranged(0.5, gt=0.15, le=10, note="a silent drone is pinged after a third of it, and cflib's ping period was 0.1 s")
     on_link_lost: OnLinkLost = "land_all"
-    telemetry_period_ms: int = ranged(50, ge=0, le=2550, note="0 disables it")
+    telemetry_period_ms: int = ranged(100, ge=0, le=2550, note="0 disables it")
     estimator_settle_timeout_s: float = ranged(10.0, gt=0, le=300)
     estimator_variance_threshold: float = ranged(0.001, gt=0, le=1)
     estimator_log_period_ms: int = ranged(100, ge=10, le=2550)

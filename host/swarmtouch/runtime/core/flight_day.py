@@ -20,7 +20,7 @@ from swarmtouch.runtime.core.io import GoTo, LandDrone, Phase, TickInputs
 from swarmtouch.runtime.outcome import EndedBy
 
 #: The shell reads the batteries and supervisor bits every this many ticks (10 Hz at 80 Hz; the
-#: link's telemetry comes at 20 Hz).
+#: link's telemetry comes at 10 Hz by default, swarm_link.telemetry_period_ms).
 TELEMETRY_EVERY_TICKS = 8
 
 
