@@ -9,6 +9,8 @@ import time
 from dataclasses import dataclass
 
 from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.commander import Commander
+from cflib.crazyflie.localization import Localization
 from cflib.crazyflie.log import LogConfig
 
 from swarmtouch.links.crazyflie.sender import DroneSender
@@ -86,6 +88,38 @@ class DroneCounters:
     latency_ms: float
 
 
+class _StreamSink:
+    """Where a drone's stream packets go: cflib's own encoders (``Commander``, ``Localization``)
+    hand them here, and this puts them straight on the cflib link driver.
+
+    It skips ``Crazyflie.send_packet``'s lock and its ``packet_sent`` callbacks (counted here
+    instead): the driver's ``send_packet`` is thread-safe on its own (UDP: one ``socket.send``;
+    radio: a queue), and stream packets expect no reply. Other traffic (params, logs, high-level
+    commands) still goes through ``Crazyflie.send_packet``. Same bytes on the wire (tests). Only
+    for the drivers whose ``send_packet`` is known thread-safe (UDP, Crazyradio); any other link
+    (USB, TCP, cflinkcpp) keeps cflib's lock. Saves 1-2 us of about 10 per packet (bench).
+    """
+
+    DIRECT = ("udp", "radio")
+
+    def __init__(self, drone: "DroneLink") -> None:
+        self._drone = drone
+        self._cf = drone.cf
+        self._direct = drone.uri.split("://", 1)[0] in self.DIRECT
+
+    def send_packet(self, pk: object) -> None:
+        if not self._direct:
+            self._cf.send_packet(pk)
+            return
+        link = self._cf.link
+        if link is not None:  # closed: dropped, as Crazyflie.send_packet does
+            link.send_packet(pk)
+            self._drone._packets_sent += 1
+
+    def add_port_callback(self, _port: int, _cb: object) -> None:
+        """Localization registers for incoming packets; the drone's own ``cf.loc`` gets them."""
+
+
 class PhaseRules:
     """What a drone's phase allows; shared by in-process drones and those behind link hosts."""
 
@@ -126,6 +160,10 @@ class DroneLink(PhaseRules):
         self._telemetry_time_s = -math.inf
         self._telemetry_config: LogConfig | None = None
         self.connection_lost = threading.Event()
+        sink = _StreamSink(self)
+        #: cflib's encoders for the per-tick stream, on the fast path (:class:`_StreamSink`).
+        self.stream_commander = Commander(sink)
+        self.stream_localization = Localization(sink)
         cf.packet_sent.add_callback(self._on_sent)
         cf.packet_received.add_callback(self._on_received)
         cf.connection_lost.add_callback(self._on_connection_lost)

@@ -336,7 +336,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
         for row, d in self._streamable(sel, setpoints=True):
             d.streaming = True
             d.phase = AIRBORNE
-            cmd = d.cf.commander
+            cmd = d.stream_commander
             x, y, z = (float(v) for v in pos[row])
             w = float(yaw[row])
             if vel is None:
@@ -369,14 +369,13 @@ class CrazyflieSwarmLink(SwarmLinkRules):
     def _post_extpos(self, sel: list[int], pos: np.ndarray, quat: np.ndarray | None) -> int:
         posted = 0
         for row, d in self._streamable(sel, setpoints=False):
-            ext = d.cf.extpos
-            x, y, z = (float(v) for v in pos[row])
+            loc = d.stream_localization
+            p = [float(v) for v in pos[row]]
             if quat is None:
-                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z: ext.send_extpos(x, y, z))
+                d.sender.post_stream("extpos", lambda loc=loc, p=p: loc.send_extpos(p))
             else:
                 q = [float(c) for c in quat[row]]
-                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z, q=q:
-                                     ext.send_extpose(x, y, z, *q))
+                d.sender.post_stream("extpos", lambda loc=loc, p=p, q=q: loc.send_extpose(p, q))
             posted += 1
         return posted
 
@@ -479,14 +478,13 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 def _stop_cflib_pings(cfs: Sequence[Crazyflie]) -> None:
     """Stop cflib's per-drone 10 Hz ping threads (the watchdog pings instead: DroneLink.ping_if_due).
 
-    Every stop event is set before any thread is joined: each thread sleeps 0.1 s between pings,
-    so stopping them one by one would take 0.1 s per drone. Only the latency pings stop: the
-    radio driver's link-quality callbacks (link_statistics itself) keep running.
+    Only the stop event is set (what cflib 0.1.34's ``Latency.stop()`` does before it joins): each
+    thread sleeps 0.1 s between pings and ends by itself, and connect() must not wait for that
+    (0.1 s per drone one by one); closing the link joins it. The radio driver's link-quality
+    callbacks (link_statistics itself) keep running.
     """
     for cf in cfs:
-        cf.link_statistics.latency._stop_event.set()  # cflib's Latency.stop() sets it, then joins
-    for cf in cfs:
-        cf.link_statistics.latency.stop()
+        cf.link_statistics.latency._stop_event.set()
 
 
 def _register_exit_landing(link: CrazyflieSwarmLink) -> Callable[[], None]:
