@@ -64,3 +64,35 @@ def test_a_closed_link_drops_stream_packets_quietly(udp_drone):
     d.cf.link = None
     d.stream_commander.send_position_setpoint(0.0, 0.0, 0.5, 0.0)
     assert d.counters().packets_sent == 0
+
+
+def test_the_links_stream_carries_each_drones_row_as_cflib_would_encode_it(udp_drone):
+    """send_setpoints / send_extpos (rows to Python floats once per call) against cflib's own calls."""
+    import numpy as np
+
+    from swarmtouch.links.crazyflie import CrazyflieSwarmLink
+    from swarmtouch.links.crazyflie.link_rules import _yaw_quaternion
+
+    d, rx = udp_drone
+    link = CrazyflieSwarmLink([d.uri, "udp://127.0.0.1:1"])
+    link._drones[1] = d  # the second row's drone; the first is not connected and is skipped
+    link._workers["udp"] = d.sender._worker
+    pos = np.array([[9.0, 9.0, 9.0], [0.5, -0.25, 1.125]])
+    vel, acc = np.array([[0.0] * 3, [0.1, 0.2, -0.3]]), np.array([[0.0] * 3, [0.0, 0.5, 1.0]])
+    quat = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.38268343, 0.92387953]])
+    expected = []
+    for stream, cflib_send in [
+            (lambda: link.send_setpoints(pos, yaw_deg=np.array([0.0, 45.0])),
+             lambda: d.cf.commander.send_position_setpoint(0.5, -0.25, 1.125, 45.0)),
+            (lambda: link.send_setpoints(pos, yaw_deg=30.0, velocities_mps=vel, accelerations_mps2=acc),
+             lambda: d.cf.commander.send_full_state_setpoint([0.5, -0.25, 1.125], [0.1, 0.2, -0.3], [0.0, 0.5, 1.0],
+                                                             _yaw_quaternion(30.0), 0.0, 0.0, 0.0)),
+            (lambda: link.send_extpos(pos), lambda: d.cf.extpos.send_extpos(0.5, -0.25, 1.125)),
+            (lambda: link.send_extpos(pos, quaternions_xyzw=quat),
+             lambda: d.cf.extpos.send_extpose(0.5, -0.25, 1.125, 0.0, 0.0, 0.38268343, 0.92387953))]:
+        assert stream() == 1
+        assert d.sender.flush(2.0)
+        cflib_send()
+        expected.append((rx.recv(64), rx.recv(64)))
+    for ours, theirs in expected:
+        assert ours == theirs

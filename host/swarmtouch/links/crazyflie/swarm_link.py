@@ -333,18 +333,22 @@ class CrazyflieSwarmLink(SwarmLinkRules):
     def _post_setpoints(self, sel: list[int], pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray | None,
                         acc: np.ndarray | None) -> int:
         posted = 0
+        # Python floats once per call (tolist), not per element: numpy scalars cost ~1 us each here.
+        pos_l, yaw_l = pos.tolist(), yaw.tolist()
+        vel_l = None if vel is None else vel.tolist()
+        acc_l = None if acc is None else acc.tolist()
         for row, d in self._streamable(sel, setpoints=True):
             d.streaming = True
             d.phase = AIRBORNE
             cmd = d.stream_commander
-            x, y, z = (float(v) for v in pos[row])
-            w = float(yaw[row])
-            if vel is None:
+            x, y, z = pos_l[row]
+            w = yaw_l[row]
+            if vel_l is None:
                 d.sender.post_stream("setpoint", lambda cmd=cmd, x=x, y=y, z=z, w=w:
                                      cmd.send_position_setpoint(x, y, z, w))
             else:
-                v = [float(c) for c in vel[row]]
-                a = [0.0, 0.0, 0.0] if acc is None else [float(c) for c in acc[row]]
+                v = vel_l[row]
+                a = [0.0, 0.0, 0.0] if acc_l is None else acc_l[row]
                 q = _yaw_quaternion(w)
                 d.sender.post_stream("setpoint", lambda cmd=cmd, p=[x, y, z], v=v, a=a, q=q:
                                      cmd.send_full_state_setpoint(p, v, a, q, 0.0, 0.0, 0.0))
@@ -368,13 +372,15 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _post_extpos(self, sel: list[int], pos: np.ndarray, quat: np.ndarray | None) -> int:
         posted = 0
+        pos_l = pos.tolist()
+        quat_l = None if quat is None else quat.tolist()
         for row, d in self._streamable(sel, setpoints=False):
             loc = d.stream_localization
-            p = [float(v) for v in pos[row]]
-            if quat is None:
+            p = pos_l[row]
+            if quat_l is None:
                 d.sender.post_stream("extpos", lambda loc=loc, p=p: loc.send_extpos(p))
             else:
-                q = [float(c) for c in quat[row]]
+                q = quat_l[row]
                 d.sender.post_stream("extpos", lambda loc=loc, p=p, q=q: loc.send_extpose(p, q))
             posted += 1
         return posted

@@ -177,10 +177,11 @@ class LinkHost:
         drones = {}
         for d in link.drones:
             g = self._global[d.index]
-            counters = dataclasses.asdict(d.counters())
-            counters["index"], counters["uri"] = g, d.uri
-            drones[str(g)] = {"phase": d.phase, "streaming": d.streaming,
-                              "telemetry": dataclasses.asdict(d.telemetry()), "counters": counters}
+            # vars(), not dataclasses.asdict: their fields are flat, and asdict's deep copy made this
+            # 20 Hz message cost 0.33 ms a host at 12 drones (bench/bench_runtime.py's hosts).
+            counters = {**vars(d.counters()), "index": g, "uri": d.uri}
+            drones[str(g)] = {"phase": d.phase, "streaming": d.streaming, "telemetry": vars(d.telemetry()),
+                              "counters": counters}
         return {"op": "state", "epoch": self._epoch, "acked": self._acked, "drones": drones,
                 "runtime_lost": self.core.runtime_lost}
 

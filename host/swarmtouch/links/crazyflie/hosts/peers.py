@@ -29,8 +29,10 @@ class RemoteDrone(PhaseRules):
         self.phase = GROUNDED
         self.streaming = False
         self.local_seq = 0  # the host's state counts only once it has seen this message
-        self._telemetry = Telemetry((math.nan,) * 3, math.nan, None, math.inf)
-        self._telemetry_at_s = time.monotonic()
+        # (the host's latest telemetry, when it came): one attribute, so a reader sees a matching pair
+        self._telemetry_in: tuple[dict[str, Any] | None, float] = (None, time.monotonic())
+        self._telemetry: tuple[dict[str, Any] | None, Telemetry] = (None, Telemetry((math.nan,) * 3, math.nan, None,
+                                                                                   math.inf))  # (made from, made)
         self._counters: dict[str, Any] | None = None
 
     def set_phase(self, phase: str, seq: int) -> None:
@@ -40,15 +42,20 @@ class RemoteDrone(PhaseRules):
     def update(self, state: dict[str, Any], acked: int, now_s: float) -> None:
         if acked >= self.local_seq and self.phase not in (LOST, CLOSED):
             self.phase, self.streaming = state["phase"], bool(state["streaming"])
-        fields = {k: v for k, v in state["telemetry"].items() if k in Telemetry.__dataclass_fields__}
-        fields["pos_m"] = tuple(fields.get("pos_m", (math.nan,) * 3))
-        self._telemetry, self._telemetry_at_s = Telemetry(**fields), now_s
+        # Kept raw: states come at 20 Hz per drone, the runtime reads telemetry at 10 Hz.
+        self._telemetry_in = (state["telemetry"], now_s)
         self._counters = state["counters"]
 
     def telemetry(self) -> Telemetry:
         """The latest telemetry the host sent (its age includes the trip)."""
-        t = self._telemetry  # replace(): fields added to Telemetry (flightday's pm.state ...) pass through
-        return dataclasses.replace(t, age_s=t.age_s + time.monotonic() - self._telemetry_at_s)
+        raw, at_s = self._telemetry_in
+        made = self._telemetry
+        if raw is not None and raw is not made[0]:
+            fields = {k: v for k, v in raw.items() if k in Telemetry.__dataclass_fields__}
+            fields["pos_m"] = tuple(fields.get("pos_m", (math.nan,) * 3))
+            made = self._telemetry = (raw, Telemetry(**fields))
+        t = made[1]  # replace(): fields added to Telemetry (flightday's pm.state ...) pass through
+        return dataclasses.replace(t, age_s=t.age_s + time.monotonic() - at_s)
 
     def counters(self) -> DroneCounters:
         """The host's latest counters of this drone."""
