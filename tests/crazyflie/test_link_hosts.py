@@ -110,10 +110,13 @@ def hosted(make_swarm):
                 h.stop()
 
 
-def stream_for(link, swarm, goals, seconds):
+def stream_for(link, swarm, goals, seconds, *, tick=False):
     for _ in range(int(seconds * 80)):
-        link.send_setpoints(goals)
-        link.send_extpos(swarm.states().pos_m)
+        if tick:  # as the runtime streams: one message per host and tick
+            link.send_tick({"positions_m": goals}, {"positions_m": swarm.states().pos_m})
+        else:
+            link.send_setpoints(goals)
+            link.send_extpos(swarm.states().pos_m)
         time.sleep(1 / 80)
 
 
@@ -150,13 +153,42 @@ def test_hosts_fly_their_drones_with_one_message_per_host_and_kind(hosted):
     assert [h.lost_runtime_events for h in hosts] == [0, 0]
 
 
+def test_a_tick_goes_to_each_host_as_one_message_with_its_setpoints_and_extpos(hosted):
+    swarm, link, hosts = hosted(4, [[0, 1], [2, 3]])
+    kinds = {h.name: [] for h in link._hosts}
+    publish = link._send
+
+    def recording(h, message):
+        if message["op"] == "stream":
+            kinds[h.name].append(message["kind"])
+        return publish(h, message)
+
+    link._send = recording
+    link.takeoff(0.5, 1.0)
+    goals = swarm.config.start_positions_m().copy()
+    goals[:, 2] = 0.7
+    before = link.counters()
+    for _ in range(160):
+        assert link.send_tick({"positions_m": goals}, {"positions_m": swarm.states().pos_m}) == (4, 4)
+        time.sleep(1 / 80)
+    assert link.send_tick(None, {"positions_m": swarm.states().pos_m[2:], "indices": [2, 3]}) == (0, 2)
+    time.sleep(0.3)
+    assert kinds == {"h0": ["tick"] * 160, "h1": ["tick"] * 161}  # one message per host and tick
+    assert swarm.states().pos_m[:, 2] == pytest.approx(0.7, abs=0.1)
+    for b, c in zip(before, link.counters()):
+        # Both streams reached every drone (a starved sender may replace one queued packet by the next).
+        assert c.setpoints_sent - b.setpoints_sent + c.stream_superseded >= 150, c
+        assert c.extpos_sent - b.extpos_sent + c.stream_superseded >= 150 and c.send_errors == 0, c
+    link.land_all()
+
+
 def test_a_host_that_stops_hearing_the_runtime_lands_its_drones(hosted):
     swarm, link, hosts = hosted(2, [[0, 1]], lost_runtime_timeout_s=0.5)
     link.takeoff(0.5, 1.0)
     time.sleep(1.2)
     goals = swarm.config.start_positions_m().copy()
     goals[:, 2] = 0.8
-    stream_for(link, swarm, goals, 1.5)
+    stream_for(link, swarm, goals, 1.5, tick=True)  # the hold re-sends a tick message's setpoints
     assert (swarm.states().pos_m[:, 2] > 0.7).all()
     link._stop.set()            # the runtime freezes: no heartbeat, no setpoints
     link._watchdog.join(2.0)

@@ -96,3 +96,22 @@ def test_the_links_stream_carries_each_drones_row_as_cflib_would_encode_it(udp_d
         expected.append((rx.recv(64), rx.recv(64)))
     for ours, theirs in expected:
         assert ours == theirs
+
+
+def test_send_tick_sends_the_setpoint_then_the_extpos_as_the_two_calls_would(udp_drone):
+    import numpy as np
+
+    from swarmtouch.links.crazyflie import CrazyflieSwarmLink
+
+    d, rx = udp_drone
+    link = CrazyflieSwarmLink([d.uri])
+    link._drones[0] = d
+    link._workers["udp"] = d.sender._worker
+    pos = np.array([[0.5, -0.25, 1.125]])
+    assert link.send_tick({"positions_m": pos, "yaw_deg": 10.0}, {"positions_m": pos + 0.5}) == (1, 1)
+    assert d.sender.flush(2.0)
+    got = rx.recv(64), rx.recv(64)
+    d.cf.commander.send_position_setpoint(0.5, -0.25, 1.125, 10.0)
+    d.cf.extpos.send_extpos(1.0, 0.25, 1.625)
+    assert got == (rx.recv(64), rx.recv(64))
+    assert link.send_tick(None, None) == (0, 0)

@@ -7,6 +7,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import Sequence
 
 from cflib.crazyflie import Crazyflie
 from cflib.crazyflie.commander import Commander
@@ -244,3 +245,14 @@ class DroneLink(PhaseRules):
             send_errors=s.errors, last_contact_age_s=time.monotonic() - self.last_contact_s,
             link_quality=self.link_quality, latency_ms=float(latency))
 
+
+def stop_cflib_pings(cfs: Sequence[Crazyflie]) -> None:
+    """Stop cflib's per-drone 10 Hz ping threads (the watchdog pings instead: DroneLink.ping_if_due).
+
+    Only the stop event is set (what cflib 0.1.34's ``Latency.stop()`` does before it joins): each
+    thread sleeps 0.1 s between pings and ends by itself, and connect() must not wait for that
+    (0.1 s per drone one by one); closing the link joins it. The radio driver's link-quality
+    callbacks (link_statistics itself) keep running.
+    """
+    for cf in cfs:
+        cf.link_statistics.latency._stop_event.set()

@@ -70,6 +70,18 @@ class SwarmLinkRules:
             raise ValueError(f"URIs must be distinct, got {list(uris)}")
         return tuple(uris)
 
+    def send_tick(self, setpoints: dict[str, Any] | None = None,
+                  extpos: dict[str, Any] | None = None) -> tuple[int, int]:
+        """One tick's stream: ``send_setpoints(**setpoints)``, then ``send_extpos(**extpos)``.
+
+        The same as the two calls, but a link may carry both together: link hosts get one Zenoh
+        message per host per tick instead of two, and in-process senders wake once. Either may be
+        None. Returns how many drones each was queued for.
+        """
+        posted_setpoints = self.send_setpoints(**setpoints) if setpoints is not None else 0
+        posted_extpos = self.send_extpos(**extpos) if extpos is not None else 0
+        return posted_setpoints, posted_extpos
+
     def _selected(self, indices: Sequence[int] | None) -> list[int]:
         if indices is None:
             return list(range(len(self.uris)))

@@ -29,7 +29,7 @@ from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError
                                                SwarmLinkError)
 from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, connect_all
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED,
-                                              LANDING, LOST, DroneLink)
+                                              LANDING, LOST, DroneLink, stop_cflib_pings)
 from swarmtouch.links.crazyflie.link_rules import (LinkLostEvent, SwarmLinkRules, _check_positive, _rows,
                                                    _yaw_quaternion)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
@@ -139,7 +139,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
                 if self.config.telemetry_period_ms:
                     drone.start_telemetry(self.config.telemetry_period_ms)
                 self._drones[k] = drone
-        _stop_cflib_pings([d.cf for d in self.drones])
+        stop_cflib_pings([d.cf for d in self.drones])
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="swarm-link-watchdog",
                                           daemon=True)
@@ -323,6 +323,11 @@ class CrazyflieSwarmLink(SwarmLinkRules):
         with self._batch():
             return self._post_setpoints(sel, pos, yaw, vel, acc)
 
+    def send_tick(self, setpoints: dict | None = None, extpos: dict | None = None) -> tuple[int, int]:
+        """Setpoints then extpos (see :meth:`SwarmLinkRules.send_tick`), waking each sender once."""
+        with self._batch():
+            return super().send_tick(setpoints, extpos)
+
     def _batch(self) -> contextlib.ExitStack:
         """Hold every sender thread's wake-up until the block ends (one per tick, measured in bench/)."""
         stack = contextlib.ExitStack()
@@ -479,18 +484,6 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _sleep(self, duration_s: float) -> None:
         self._stop.wait(duration_s)
-
-
-def _stop_cflib_pings(cfs: Sequence[Crazyflie]) -> None:
-    """Stop cflib's per-drone 10 Hz ping threads (the watchdog pings instead: DroneLink.ping_if_due).
-
-    Only the stop event is set (what cflib 0.1.34's ``Latency.stop()`` does before it joins): each
-    thread sleeps 0.1 s between pings and ends by itself, and connect() must not wait for that
-    (0.1 s per drone one by one); closing the link joins it. The radio driver's link-quality
-    callbacks (link_statistics itself) keep running.
-    """
-    for cf in cfs:
-        cf.link_statistics.latency._stop_event.set()
 
 
 def _register_exit_landing(link: CrazyflieSwarmLink) -> Callable[[], None]:

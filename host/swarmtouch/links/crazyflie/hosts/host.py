@@ -214,9 +214,10 @@ class LinkHost:
         if op == "stream":
             if link is not None:
                 self._stream(link, m)
-            if m["kind"] == "setpoints":
+            setpoints = m if m["kind"] == "setpoints" else m.get("setpoints") if m["kind"] == "tick" else None
+            if setpoints is not None:
                 with self._lock:
-                    self._last_setpoints = (m, self._clock())
+                    self._last_setpoints = ({"kind": "setpoints", **setpoints}, self._clock())
         elif op == "call":
             with self._lock:
                 self._last_setpoints = None  # a command takes over from the stream
@@ -231,16 +232,26 @@ class LinkHost:
         return [self._local[i] for i in indices]
 
     def _stream(self, link: CrazyflieSwarmLink, m: dict[str, Any]) -> None:
-        rows = self._rows(m["indices"])
-        pos = np.asarray(m["pos"], dtype=float)
-        if m["kind"] == "setpoints":
-            vel, acc = m.get("vel"), m.get("acc")
-            link.send_setpoints(pos, yaw_deg=np.asarray(m["yaw"], dtype=float), indices=rows,
-                                velocities_mps=None if vel is None else np.asarray(vel, dtype=float),
-                                accelerations_mps2=None if acc is None else np.asarray(acc, dtype=float))
+        kind = m["kind"]
+        if kind == "tick":  # both of a tick's streams, the senders woken once
+            sp, ex = m.get("setpoints"), m.get("extpos")
+            link.send_tick(None if sp is None else self._setpoint_args(sp), None if ex is None else self._extpos_args(ex))
+        elif kind == "setpoints":
+            link.send_setpoints(**self._setpoint_args(m))
         else:
-            quat = m.get("quat")
-            link.send_extpos(pos, indices=rows, quaternions_xyzw=None if quat is None else np.asarray(quat, dtype=float))
+            link.send_extpos(**self._extpos_args(m))
+
+    def _setpoint_args(self, m: dict[str, Any]) -> dict[str, Any]:
+        vel, acc = m.get("vel"), m.get("acc")
+        return {"positions_m": np.asarray(m["pos"], dtype=float), "yaw_deg": np.asarray(m["yaw"], dtype=float),
+                "indices": self._rows(m["indices"]),
+                "velocities_mps": None if vel is None else np.asarray(vel, dtype=float),
+                "accelerations_mps2": None if acc is None else np.asarray(acc, dtype=float)}
+
+    def _extpos_args(self, m: dict[str, Any]) -> dict[str, Any]:
+        quat = m.get("quat")
+        return {"positions_m": np.asarray(m["pos"], dtype=float), "indices": self._rows(m["indices"]),
+                "quaternions_xyzw": None if quat is None else np.asarray(quat, dtype=float)}
 
     def _serve_calls(self) -> None:
         while True:

@@ -311,43 +311,69 @@ class HostedSwarmLink(SwarmLinkRules):
                        accelerations_mps2: np.ndarray | None = None,
                        indices: Sequence[int] | None = None) -> int:
         """One message per host with its drones' setpoints; see ``CrazyflieSwarmLink.send_setpoints``."""
+        parts = self._setpoint_parts(positions_m, yaw_deg, velocities_mps, accelerations_mps2, indices)
+        for h, part in parts.items():
+            self._sent_setpoints(part, self._send(h, {"op": "stream", "kind": "setpoints", **part}))
+        return sum(len(p["indices"]) for p in parts.values())
+
+    def send_extpos(self, positions_m: np.ndarray, *, quaternions_xyzw: np.ndarray | None = None,
+                    indices: Sequence[int] | None = None) -> int:
+        """One message per host with its drones' measured poses; see ``CrazyflieSwarmLink.send_extpos``."""
+        parts = self._extpos_parts(positions_m, quaternions_xyzw, indices)
+        for h, part in parts.items():
+            self._send(h, {"op": "stream", "kind": "extpos", **part})
+        return sum(len(p["indices"]) for p in parts.values())
+
+    def send_tick(self, setpoints: dict | None = None, extpos: dict | None = None) -> tuple[int, int]:
+        """Setpoints and extpos of one tick in one message per host (Zenoh costs about 0.1 ms of CPU a
+        message over both ends at load, more than its contents: bench/bench_runtime.py)."""
+        sp = self._setpoint_parts(**setpoints) if setpoints is not None else {}
+        ex = self._extpos_parts(**extpos) if extpos is not None else {}
+        for h in [h for h in self._hosts if h in sp or h in ex]:
+            seq = self._send(h, {"op": "stream", "kind": "tick", "setpoints": sp.get(h), "extpos": ex.get(h)})
+            if h in sp:
+                self._sent_setpoints(sp[h], seq)
+        return sum(len(p["indices"]) for p in sp.values()), sum(len(p["indices"]) for p in ex.values())
+
+    def _setpoint_parts(self, positions_m: np.ndarray, yaw_deg: np.ndarray | float | None = None,
+                        velocities_mps: np.ndarray | None = None, accelerations_mps2: np.ndarray | None = None,
+                        indices: Sequence[int] | None = None) -> dict[_Host, dict[str, Any]]:
+        """Each host's part of a setpoint message (its drones that take setpoints now)."""
         sel, pos, yaw, vel, acc = self._setpoint_rows(positions_m, yaw_deg, velocities_mps, accelerations_mps2, indices)
-        posted = 0
+        parts = {}
         for h, rows, ix in self._by_host([i for i in sel]):
             keep = [(r, i) for r, i in zip(rows, ix) if self._drones[i].active and self._drones[i].accepts_setpoints]
             if not keep:
                 continue
             rows, ix = [r for r, _ in keep], [i for _, i in keep]
-            message = {"op": "stream", "kind": "setpoints", "indices": ix, "pos": pos[rows].tolist(),
-                       "yaw": yaw[rows].tolist()}
+            part = {"indices": ix, "pos": pos[rows].tolist(), "yaw": yaw[rows].tolist()}
             if vel is not None:
-                message["vel"] = vel[rows].tolist()
-                message["acc"] = None if acc is None else acc[rows].tolist()
-            seq = self._send(h, message)
-            for i in ix:
-                d = self._drones[i]
-                d.streaming = True
-                if d.phase != AIRBORNE:
-                    d.set_phase(AIRBORNE, seq)
-            posted += len(ix)
-        return posted
+                part["vel"] = vel[rows].tolist()
+                part["acc"] = None if acc is None else acc[rows].tolist()
+            parts[h] = part
+        return parts
 
-    def send_extpos(self, positions_m: np.ndarray, *, quaternions_xyzw: np.ndarray | None = None,
-                    indices: Sequence[int] | None = None) -> int:
-        """One message per host with its drones' measured poses; see ``CrazyflieSwarmLink.send_extpos``."""
+    def _sent_setpoints(self, part: dict[str, Any], seq: int) -> None:
+        for i in part["indices"]:
+            d = self._drones[i]
+            d.streaming = True
+            if d.phase != AIRBORNE:
+                d.set_phase(AIRBORNE, seq)
+
+    def _extpos_parts(self, positions_m: np.ndarray, quaternions_xyzw: np.ndarray | None = None,
+                      indices: Sequence[int] | None = None) -> dict[_Host, dict[str, Any]]:
+        """Each host's part of an extpos message (its active drones)."""
         sel, pos, quat = self._extpos_rows(positions_m, quaternions_xyzw, indices)
-        posted = 0
+        parts = {}
         for h, rows, ix in self._by_host(sel):
             keep = [(r, i) for r, i in zip(rows, ix) if self._drones[i].active]
             if not keep:
                 continue
             rows, ix = [r for r, _ in keep], [i for _, i in keep]
-            message = {"op": "stream", "kind": "extpos", "indices": ix, "pos": pos[rows].tolist()}
+            parts[h] = {"indices": ix, "pos": pos[rows].tolist()}
             if quat is not None:
-                message["quat"] = quat[rows].tolist()
-            self._send(h, message)
-            posted += len(ix)
-        return posted
+                parts[h]["quat"] = quat[rows].tolist()
+        return parts
 
     def stop_streaming(self, indices: Sequence[int] | None = None) -> None:
         """Hand streamed drones back to the high-level commander."""
