@@ -7,8 +7,11 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import Sequence
 
 from cflib.crazyflie import Crazyflie
+from cflib.crazyflie.commander import Commander
+from cflib.crazyflie.localization import Localization
 from cflib.crazyflie.log import LogConfig
 
 from swarmtouch.links.crazyflie.sender import DroneSender
@@ -26,6 +29,12 @@ LANDING = "landing"
 EMERGENCY = "emergency"
 LOST = "lost"
 CLOSED = "closed"
+
+#: A drone is pinged at least this often, for cflib's latency figure [s] (cflib pings every 0.1 s:
+#: with 50 drones its 500 pings and replies a second took 22 % of a core, bench/bench_swarm_link.py).
+PING_PERIOD_S = 1.0
+#: Sender kinds that are not commands (counted apart in :class:`DroneCounters`).
+STREAM_KINDS = ("setpoint", "extpos", "ping")
 
 _TELEMETRY_VARIABLES = (("stateEstimate.x", "float"), ("stateEstimate.y", "float"),
                         ("stateEstimate.z", "float"), ("pm.vbat", "float"),
@@ -80,6 +89,38 @@ class DroneCounters:
     latency_ms: float
 
 
+class _StreamSink:
+    """Where a drone's stream packets go: cflib's own encoders (``Commander``, ``Localization``)
+    hand them here, and this puts them straight on the cflib link driver.
+
+    It skips ``Crazyflie.send_packet``'s lock and its ``packet_sent`` callbacks (counted here
+    instead): the driver's ``send_packet`` is thread-safe on its own (UDP: one ``socket.send``;
+    radio: a queue), and stream packets expect no reply. Other traffic (params, logs, high-level
+    commands) still goes through ``Crazyflie.send_packet``. Same bytes on the wire (tests). Only
+    for the drivers whose ``send_packet`` is known thread-safe (UDP, Crazyradio); any other link
+    (USB, TCP, cflinkcpp) keeps cflib's lock. Saves 1-2 us of about 10 per packet (bench).
+    """
+
+    DIRECT = ("udp", "radio")
+
+    def __init__(self, drone: "DroneLink") -> None:
+        self._drone = drone
+        self._cf = drone.cf
+        self._direct = drone.uri.split("://", 1)[0] in self.DIRECT
+
+    def send_packet(self, pk: object) -> None:
+        if not self._direct:
+            self._cf.send_packet(pk)
+            return
+        link = self._cf.link
+        if link is not None:  # closed: dropped, as Crazyflie.send_packet does
+            link.send_packet(pk)
+            self._drone._packets_sent += 1
+
+    def add_port_callback(self, _port: int, _cb: object) -> None:
+        """Localization registers for incoming packets; the drone's own ``cf.loc`` gets them."""
+
+
 class PhaseRules:
     """What a drone's phase allows; shared by in-process drones and those behind link hosts."""
 
@@ -111,6 +152,7 @@ class DroneLink(PhaseRules):
         self._packets_sent = 0
         self._packets_received = 0
         self.last_contact_s = time.monotonic()
+        self.last_ping_s = -math.inf
         self.link_quality: float | None = None
         self._telemetry_pos = (math.nan, math.nan, math.nan)
         self._telemetry_vbat = math.nan
@@ -119,6 +161,10 @@ class DroneLink(PhaseRules):
         self._telemetry_time_s = -math.inf
         self._telemetry_config: LogConfig | None = None
         self.connection_lost = threading.Event()
+        sink = _StreamSink(self)
+        #: cflib's encoders for the per-tick stream, on the fast path (:class:`_StreamSink`).
+        self.stream_commander = Commander(sink)
+        self.stream_localization = Localization(sink)
         cf.packet_sent.add_callback(self._on_sent)
         cf.packet_received.add_callback(self._on_received)
         cf.connection_lost.add_callback(self._on_connection_lost)
@@ -139,6 +185,20 @@ class DroneLink(PhaseRules):
 
     def _on_quality(self, quality: float) -> None:
         self.link_quality = float(quality)
+
+    def ping_if_due(self, now_s: float, silent_after_s: float) -> bool:
+        """Ping the drone (through its sender) if it has been silent for ``silent_after_s`` or was
+        last pinged :data:`PING_PERIOD_S` ago; True if a ping was posted.
+
+        Replaces cflib's ping thread (one per drone, 10 Hz, stopped by the link after connect):
+        a drone that streams telemetry is heard anyway, so it is pinged once a second for the
+        latency figure; a silent one as often as cflib would, so loss detection is unchanged.
+        """
+        if now_s - self.last_contact_s < silent_after_s and now_s - self.last_ping_s < PING_PERIOD_S:
+            return False
+        self.last_ping_s = now_s
+        self.sender.post_stream("ping", self.cf.link_statistics.latency.ping)
+        return True
 
     def start_telemetry(self, period_ms: int) -> None:
         """Start the telemetry log block (variables missing from the TOC are left out)."""
@@ -180,8 +240,19 @@ class DroneLink(PhaseRules):
             index=self.index, uri=self.uri, phase=self.phase,
             packets_sent=self._packets_sent, packets_received=self._packets_received,
             setpoints_sent=s.sent["setpoint"], extpos_sent=s.sent["extpos"],
-            commands_sent=sum(v for k, v in s.sent.items() if k not in ("setpoint", "extpos")),
+            commands_sent=sum(v for k, v in s.sent.items() if k not in STREAM_KINDS),
             stream_superseded=s.superseded["setpoint"] + s.superseded["extpos"],
             send_errors=s.errors, last_contact_age_s=time.monotonic() - self.last_contact_s,
             link_quality=self.link_quality, latency_ms=float(latency))
 
+
+def stop_cflib_pings(cfs: Sequence[Crazyflie]) -> None:
+    """Stop cflib's per-drone 10 Hz ping threads (the watchdog pings instead: DroneLink.ping_if_due).
+
+    Only the stop event is set (what cflib 0.1.34's ``Latency.stop()`` does before it joins): each
+    thread sleeps 0.1 s between pings and ends by itself, and connect() must not wait for that
+    (0.1 s per drone one by one); closing the link joins it. The radio driver's link-quality
+    callbacks (link_statistics itself) keep running.
+    """
+    for cf in cfs:
+        cf.link_statistics.latency._stop_event.set()

@@ -29,7 +29,7 @@ from swarmtouch.links.crazyflie.config import (PreflightError, SwarmConnectError
                                                SwarmLinkError)
 from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, connect_all
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED,
-                                              LANDING, LOST, DroneLink)
+                                              LANDING, LOST, DroneLink, stop_cflib_pings)
 from swarmtouch.links.crazyflie.link_rules import (LinkLostEvent, SwarmLinkRules, _check_positive, _rows,
                                                    _yaw_quaternion)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
@@ -139,6 +139,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
                 if self.config.telemetry_period_ms:
                     drone.start_telemetry(self.config.telemetry_period_ms)
                 self._drones[k] = drone
+        stop_cflib_pings([d.cf for d in self.drones])
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="swarm-link-watchdog",
                                           daemon=True)
@@ -322,6 +323,11 @@ class CrazyflieSwarmLink(SwarmLinkRules):
         with self._batch():
             return self._post_setpoints(sel, pos, yaw, vel, acc)
 
+    def send_tick(self, setpoints: dict | None = None, extpos: dict | None = None) -> tuple[int, int]:
+        """Setpoints then extpos (see :meth:`SwarmLinkRules.send_tick`), waking each sender once."""
+        with self._batch():
+            return super().send_tick(setpoints, extpos)
+
     def _batch(self) -> contextlib.ExitStack:
         """Hold every sender thread's wake-up until the block ends (one per tick, measured in bench/)."""
         stack = contextlib.ExitStack()
@@ -332,18 +338,22 @@ class CrazyflieSwarmLink(SwarmLinkRules):
     def _post_setpoints(self, sel: list[int], pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray | None,
                         acc: np.ndarray | None) -> int:
         posted = 0
+        # Python floats once per call (tolist), not per element: numpy scalars cost ~1 us each here.
+        pos_l, yaw_l = pos.tolist(), yaw.tolist()
+        vel_l = None if vel is None else vel.tolist()
+        acc_l = None if acc is None else acc.tolist()
         for row, d in self._streamable(sel, setpoints=True):
             d.streaming = True
             d.phase = AIRBORNE
-            cmd = d.cf.commander
-            x, y, z = (float(v) for v in pos[row])
-            w = float(yaw[row])
-            if vel is None:
+            cmd = d.stream_commander
+            x, y, z = pos_l[row]
+            w = yaw_l[row]
+            if vel_l is None:
                 d.sender.post_stream("setpoint", lambda cmd=cmd, x=x, y=y, z=z, w=w:
                                      cmd.send_position_setpoint(x, y, z, w))
             else:
-                v = [float(c) for c in vel[row]]
-                a = [0.0, 0.0, 0.0] if acc is None else [float(c) for c in acc[row]]
+                v = vel_l[row]
+                a = [0.0, 0.0, 0.0] if acc_l is None else acc_l[row]
                 q = _yaw_quaternion(w)
                 d.sender.post_stream("setpoint", lambda cmd=cmd, p=[x, y, z], v=v, a=a, q=q:
                                      cmd.send_full_state_setpoint(p, v, a, q, 0.0, 0.0, 0.0))
@@ -367,15 +377,16 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _post_extpos(self, sel: list[int], pos: np.ndarray, quat: np.ndarray | None) -> int:
         posted = 0
+        pos_l = pos.tolist()
+        quat_l = None if quat is None else quat.tolist()
         for row, d in self._streamable(sel, setpoints=False):
-            ext = d.cf.extpos
-            x, y, z = (float(v) for v in pos[row])
-            if quat is None:
-                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z: ext.send_extpos(x, y, z))
+            loc = d.stream_localization
+            p = pos_l[row]
+            if quat_l is None:
+                d.sender.post_stream("extpos", lambda loc=loc, p=p: loc.send_extpos(p))
             else:
-                q = [float(c) for c in quat[row]]
-                d.sender.post_stream("extpos", lambda ext=ext, x=x, y=y, z=z, q=q:
-                                     ext.send_extpose(x, y, z, *q))
+                q = quat_l[row]
+                d.sender.post_stream("extpos", lambda loc=loc, p=p, q=q: loc.send_extpose(p, q))
             posted += 1
         return posted
 
@@ -410,11 +421,14 @@ class CrazyflieSwarmLink(SwarmLinkRules):
 
     def _watch(self) -> None:
         period = self.config.watchdog_period_s
+        # Three pings into a silence before it counts as a loss (cflib's own 10 Hz pings gave five).
+        ping_after_s = self.config.lost_link_timeout_s / 3
         while not self._stop.wait(period):
             now = time.monotonic()
             for d in self.drones:
                 if not d.active:
                     continue
+                d.ping_if_due(now, ping_after_s)
                 silent = now - d.last_contact_s
                 if d.connection_lost.is_set():
                     self._declare_lost(d, d.lost_reason or "cflib reported the link lost", silent)
