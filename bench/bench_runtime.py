@@ -9,6 +9,10 @@ Targets (issue 16): 50 drones p99 <= 5 ms and 0 overruns; CPU of the SwarmTouch 
 complete; 4 drones p99 <= 2 ms.
 
     python bench/bench_runtime.py [--guidance 30] [--sizes 4 16 50 100] [--hosts 0 4] [--json] [--loss-timeout-s 2]
+    python bench/bench_runtime.py --micro [--ticks 800] [--sizes 4 16 50 100] [--json]
+
+``--micro`` times one tick of the runtime's own code stage by stage, in this process, without the
+simulator or the links (bench/tick_micro.py): per-drone microseconds and ratios within one run.
 """
 
 from __future__ import annotations
@@ -117,6 +121,20 @@ def measure(n: int, hosts: int, guidance_s: float, loss_timeout_s: float | None 
     return row
 
 
+def micro(args) -> int:
+    sys.path.insert(0, str(ROOT / "bench"))
+    from tick_micro import measure as measure_tick, print_table
+
+    rows = [measure_tick(FORMATIONS[n], n, args.ticks) for n in args.sizes]
+    load = round(os.getloadavg()[0], 2)
+    if args.json:
+        print(json.dumps({"machine_cpus": os.cpu_count(), "load_avg_1min": load, "micro": rows}))
+    else:
+        print_table(rows)
+        print(f"median us per tick per stage (one thread, in-process; load {load}); CPU: the thread's, all stages")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--guidance", type=float, default=30.0, help="seconds of guidance per size")
@@ -127,7 +145,11 @@ def main() -> int:
     parser.add_argument("--loss-timeout-s", type=float, default=None,
                         help="lost_link/lost_runtime/lost_host timeouts (default: the config's 0.5 s); a shared "
                              "machine at load 15 stalls processes past 0.5 s and the runs end in losses")
+    parser.add_argument("--micro", action="store_true", help="time one tick's stages in-process (bench/tick_micro.py)")
+    parser.add_argument("--ticks", type=int, default=800, help="--micro: ticks per size")
     args = parser.parse_args()
+    if args.micro:
+        return micro(args)
     rows = []
     head = (f"{'drones':>6} {'hosts':>5} {'lat p50':>8} {'lat p99':>8} {'lat max':>8} {'jit p99':>8} {'work p99':>8} "
             f"{'overruns':>8} {'CPU rt %':>8} {'CPU hosts %':>11} {'%/drone':>8} {'sim CPU %':>9} {'load':>5}")

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import platform
 import queue
 import threading
@@ -38,6 +37,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from mcap.writer import Writer as McapWriter
+
+from swarmtouch.runlog.tick_format import TickFormat, json_value
 
 TICK_TOPIC = "/swarmtouch/tick"
 EVENT_TOPIC = "/swarmtouch/event"
@@ -81,12 +82,6 @@ def versions() -> dict[str, Any]:
     return {**out, **software_versions()}
 
 
-def _json_value(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 class RunLogWriter:
     """Appends ticks and events to a run directory.
 
@@ -124,6 +119,7 @@ class RunLogWriter:
         self._ticks_file = open(self.path / "ticks.csv", "w", newline="")
         self._ticks = csv.writer(self._ticks_file)
         self._ticks.writerow(self.columns)
+        self._format = TickFormat(self.columns)
         self._ticks_file.flush()
         self._events_file = open(self.path / "events.jsonl", "w")
         self._mcap_file = open(self.path / "run.mcap", "wb")
@@ -193,7 +189,7 @@ class RunLogWriter:
     def event(self, t_s: float, kind: str, **fields: Any) -> None:
         """Queue one event (``kind`` like ``"phase"``, ``"pattern"``, ``"fault"``)."""
         self._check()
-        record = {"t_s": round(t_s, 6), "kind": kind, **{k: _json_value(v) for k, v in fields.items()}}
+        record = {"t_s": round(t_s, 6), "kind": kind, **{k: json_value(v) for k, v in fields.items()}}
         self._queue.put(("event", self._clock_ns(), record))
 
     def flush(self) -> None:
@@ -223,12 +219,7 @@ class RunLogWriter:
             try:
                 for kind, stamp, item in batch:
                     if kind == "tick":
-                        values, extra = item
-                        self._ticks.writerow(values)
-                        self._publish(self._tick_channel, stamp, {c: _json_value(v) for c, v in zip(self.columns, values)})
-                        if self._scene is not None and extra is not None:
-                            self._guarded(self._publish_scene, values, extra, stamp)
-                        self.ticks_written += 1
+                        self._write_tick(stamp, *item)
                     elif kind == "event":
                         self._events_file.write(json.dumps(item) + "\n")
                         self._publish(self._event_channel, stamp, item)
@@ -249,6 +240,16 @@ class RunLogWriter:
                     item.set()
             if stop:
                 return
+
+    def _write_tick(self, stamp: int, values: Sequence[Any], extra: Any) -> None:
+        """One tick to ``ticks.csv``, ``/swarmtouch/tick`` and the Foxglove channels (writer thread)."""
+        line, record = self._format.line_and_json(values)
+        self._ticks_file.write(line)
+        self._sequence += 1
+        self._mcap.add_message(self._tick_channel, stamp, record.encode(), stamp, self._sequence)
+        if self._scene is not None and extra is not None:
+            self._guarded(self._publish_scene, values, extra, stamp)
+        self.ticks_written += 1
 
     def _publish_scene(self, values: Sequence[Any], extra: Any, stamp: int) -> None:
         for topic, message in self._scene.messages(values, extra, stamp):
