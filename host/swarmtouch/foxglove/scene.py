@@ -198,6 +198,7 @@ class SceneBuilder:
         self._goal_get = _getter([i for d in self.drones for i in xyz(f"goal_{d}")])
         slot = {d: i for i, d in enumerate(self.drones)}
         self._links = [(slot.get(c), slot.get(p), xyz(f"imp_{c}_{p}")) for c, p in links]  # None: the hand
+        self._imp_get = _getter([i for _, _, imp in self._links for i in imp])
         lo, hi = geofence_m
         self._geofence = fm.CubePrimitive(
             pose=_pose([(a + b) / 2 for a, b in zip(lo, hi)]),
@@ -252,14 +253,16 @@ class SceneBuilder:
                 timestamp=ts, frame_id=WORLD, id=f"goal/{name}",
                 spheres=[fm.SpherePrimitive(pose=g, size=_GOAL_SIZE, color=_GOAL_COLOUR)] if g is not None else []))
         hand_ok = _finite(*hand)
-        lines, stretches = [], []
-        for child, parent, imp in self._links:
-            d = pick(imp)
-            stretch = math.sqrt(sum(v * v for v in d)) if _finite(*d) else None
-            stretches.append(stretch)
+        lines = []
+        # Each link's |x_imp| from one numpy pass (the same squares summed in the same order, the same
+        # correctly rounded root as math.sqrt: the same floats; tests/runlog/test_foxglove_scene_bytes.py).
+        imp_a = _floats(self._imp_get(row) if self._links else ()).reshape(len(self._links), 3)
+        stretches = [x if ok else None for x, ok in zip(np.sqrt((imp_a * imp_a).sum(axis=1)).tolist(),
+                                                         np.isfinite(imp_a).all(axis=1).tolist())]
+        for (child, parent, _), stretch in zip(self._links, stretches) if draw else ():
             a = hand if child is None else pos[child]
             b = hand if parent is None else pos[parent]
-            if draw and (hand_ok if child is None else pos_ok[child]) and (hand_ok if parent is None else pos_ok[parent]):
+            if (hand_ok if child is None else pos_ok[child]) and (hand_ok if parent is None else pos_ok[parent]):
                 lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
                                               points=[fm.Point3(x=a[0], y=a[1], z=a[2]), fm.Point3(x=b[0], y=b[1], z=b[2])],
                                               color=stretch_color(stretch if stretch is not None else math.nan)))
@@ -304,10 +307,7 @@ class SceneBuilder:
             (TF_TOPIC, fm.FrameTransforms(transforms=transforms)),
             (GOALS_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=[g for g in goal_poses if g is not None])),
             (MEASURED_TOPIC, fm.PosesInFrame(timestamp=ts, frame_id=WORLD, poses=measured)),
-            (DRONE_STATE_TOPIC, {"t_s": row[self._t], "drones": {
-                name: {"vbat_v": (v if _finite(v) else None) if k < len(extra.vbat_v) else None,
-                       "link": extra.link[k] if k < len(extra.link) else "unknown", "tracked": pos_ok[k]}
-                for k, (name, v) in enumerate(zip(self.drones, list(extra.vbat_v) + [math.nan] * len(self.drones)))}}),
+            (DRONE_STATE_TOPIC, {"t_s": row[self._t], "drones": self._drone_state(extra, pos_ok)}),
         ]
         if draw:
             out.insert(1, (SCENE_TOPIC, fm.SceneUpdate(entities=entities)))
@@ -319,6 +319,18 @@ class SceneBuilder:
         if row[self._pattern]:
             out.append((GLOVE_TOPIC, {"t_s": row[self._t], "pattern_sent": row[self._pattern]}))
         return out
+
+
+    def _drone_state(self, extra: TickExtra, tracked: list[bool]) -> dict:
+        """``/drones/state``'s per-drone part: battery (None unless a finite number), link, tracked."""
+        vbat = list(extra.vbat_v)[:len(self.drones)]
+        vbat += [None] * (len(self.drones) - len(vbat))
+        link = list(extra.link)[:len(self.drones)]
+        link += ["unknown"] * (len(self.drones) - len(link))
+        # v - v == 0 holds for exactly the finite floats; anything else takes the general check.
+        vbat = [v if (v - v == 0.0 if v.__class__ is float else v is not None and _finite(v)) else None for v in vbat]
+        return {name: {"vbat_v": v, "link": state, "tracked": ok}
+                for name, v, state, ok in zip(self.drones, vbat, link, tracked)}
 
 
 def json_schema(topic: str) -> dict:
