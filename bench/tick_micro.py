@@ -19,6 +19,7 @@ figures across runs); ``cpu_ms`` is the thread's CPU time for all ticks and stag
 
 from __future__ import annotations
 
+import gc
 import math
 import tempfile
 import time
@@ -32,6 +33,7 @@ from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_for
 from swarmtouch.mocap.natnet_frame import read_frame
 from swarmtouch.mocap.natnet_source import NatNetConfig, NatNetSource
 from swarmtouch.runlog import RunLogWriter, new_run_dir
+from swarmtouch.runlog.writer import MCAP_FLUSH_S
 from swarmtouch.runtime import record
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch.runtime.core import TELEMETRY_EVERY_TICKS, DroneTelemetry, MocapInput, Phase, PhaseMachine, TickInputs
@@ -94,7 +96,13 @@ def measure(formation: str, n: int, ticks: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         columns = record.columns(cfg.formation)
         log = RunLogWriter(new_run_dir(Path(tmp), "micro"), columns, cfg.text, scene=scene_for(cfg, columns))
+        # The writer's work runs on this thread instead of its own (which would flush run.mcap under
+        # it): its thread is stopped, and the chunk is flushed here as often as it would flush it.
+        log._queue.put(("stop", 0, None))
+        log._thread.join()
+        flush_every = round(MCAP_FLUSH_S / PERIOD_S)
         try:
+            gc.freeze()  # as the runtime does once connected: the cyclic collector skips what is built so far
             cpu0 = time.thread_time()
             for k, payload in enumerate(payloads):
                 now = 0.05 + k * PERIOD_S
@@ -112,6 +120,8 @@ def measure(formation: str, n: int, ticks: int) -> dict:
                                        machine.link_lost, machine.vbat_v)
                 t4 = clock()
                 log._write_tick(time.time_ns(), values, extra)
+                if k % flush_every == flush_every - 1:
+                    log._mcap.flush()
                 t5 = clock()
                 machine_state(machine, now)
                 t6 = clock()
@@ -120,6 +130,7 @@ def measure(formation: str, n: int, ticks: int) -> dict:
             cpu_s = time.thread_time() - cpu0
         finally:
             log.close()
+            gc.unfreeze()
     if machine.phase != Phase.GUIDANCE or log.scene_error is not None:
         raise RuntimeError(f"micro-bench left guidance ({machine.phase}) or the scene failed ({log.scene_error!r})")
     med = {name: float(np.median(v)) for name, v in samples.items()}
