@@ -30,7 +30,7 @@ import numpy as np
 import tomli_w
 
 from swarmtouch.foxglove.publisher import FoxglovePublisher, scene_for
-from swarmtouch.mocap.natnet_frame import read_frame
+from swarmtouch.mocap.natnet_frame import read_bodies
 from swarmtouch.mocap.natnet_source import NatNetConfig, NatNetSource
 from swarmtouch.runlog import RunLogWriter, new_run_dir
 from swarmtouch.runlog.writer import MCAP_FLUSH_S
@@ -107,7 +107,7 @@ def measure(formation: str, n: int, ticks: int) -> dict:
             for k, payload in enumerate(payloads):
                 now = 0.05 + k * PERIOD_S
                 t0 = clock()
-                source._on_frame(read_frame(payload, version), now)
+                source._on_bodies(read_bodies(payload, version), now)
                 received = source.latest()
                 t1 = clock()
                 telemetry = vbat if k % TELEMETRY_EVERY_TICKS == 0 else None

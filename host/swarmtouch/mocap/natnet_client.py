@@ -57,13 +57,17 @@ class FilteringNatNetClient(natnet.NatNetClient):
         Least time between two keep-alives.
     clock : callable
         Monotonic time [s] for the keep-alive schedule.
+    on_bodies : callable, optional
+        ``on_bodies(BodyRows)`` for each frame of data (protocol 3.0 and later) instead of natnet's
+        frame event: the rigid bodies only (:func:`swarmtouch.mocap.natnet_frame.read_bodies`).
     **client_args
         ``natnet.NatNetClient``'s arguments.
     """
 
     def __init__(self, *, on_foreign_packet: Callable[[tuple[str, int]], None],
                  keepalive_period_s: float = KEEPALIVE_PERIOD_S,
-                 clock: Callable[[], float] = time.monotonic, **client_args: object) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_bodies: Callable[[natnet_frame.BodyRows], None] | None = None, **client_args: object) -> None:
         missing = [name for name in _OVERRIDDEN if not hasattr(natnet.NatNetClient, name)]
         if missing:
             raise MocapConnectError(
@@ -73,6 +77,7 @@ class FilteringNatNetClient(natnet.NatNetClient):
             )
         super().__init__(**client_args)  # type: ignore[arg-type]
         self._on_foreign_packet = on_foreign_packet
+        self._on_bodies = on_bodies
         self._keepalive_period_s = keepalive_period_s
         self._clock = clock
         self._next_keepalive_s = -math.inf
@@ -150,7 +155,10 @@ class FilteringNatNetClient(natnet.NatNetClient):
                 and version >= natnet_frame.MIN_VERSION:
             # natnet's parse of a 50-body frame took 1.2-1.9 ms, ours a fraction of it (the same
             # DataFrame: swarmtouch.mocap.natnet_frame); natnet's header-size print is skipped.
-            self.on_data_frame_received_event.call(natnet_frame.read_frame(memoryview(data)[4:], version))
+            if self._on_bodies is not None:  # no object per body or marker (the runtime reads the bodies only)
+                self._on_bodies(natnet_frame.read_bodies(memoryview(data)[4:], version))
+            else:
+                self.on_data_frame_received_event.call(natnet_frame.read_frame(memoryview(data)[4:], version))
             return True
         self._NatNetClient__process_message(PacketBuffer(data))  # type: ignore[attr-defined]
         return True

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import fields
+from typing import NamedTuple
 
 import natnet
 from natnet.data_frame import DataFrame, LabeledMarker, MarkerSet, RigidBody
@@ -30,13 +31,13 @@ _UINT32 = struct.Struct("<I")
 _FIELDS = [(f.name, f.type) for f in fields(DataFrame)]
 
 
-def _records(buffer: PacketBuffer, record: struct.Struct, count: int) -> list[tuple]:
+def _records(buffer: PacketBuffer, record: struct.Struct, count: int, keep: bool = True) -> list[tuple]:
     start = buffer.pointer
     end = start + record.size * count
     if end > len(buffer.data):
         raise struct.error(f"NatNet frame truncated: {count} records of {record.size} bytes do not fit")
     buffer.pointer = end
-    return list(record.iter_unpack(buffer.data[start:end]))
+    return list(record.iter_unpack(buffer.data[start:end])) if keep else []
 
 
 def _rigid_bodies(buffer: PacketBuffer, count: int) -> tuple[RigidBody, ...]:
@@ -58,7 +59,61 @@ def _marker_sets(buffer: PacketBuffer, count: int) -> tuple[MarkerSet, ...]:
     return tuple(out)
 
 
+def _skip_marker_sets(buffer: PacketBuffer, count: int) -> tuple:
+    for _ in range(count):
+        buffer.read_string()
+        (markers,) = _UINT32.unpack_from(buffer.data, buffer.pointer)
+        buffer.pointer += 4
+        _records(buffer, _VEC3, markers, keep=False)
+    return ()
+
+
 _FAST = {"rigid_bodies": _rigid_bodies, "labeled_markers": _labeled_markers, "marker_sets": _marker_sets}
+#: What the runtime reads of a frame: the rigid bodies as plain rows; the markers are skipped.
+_BODIES = {"rigid_bodies": lambda buffer, count: _records(buffer, _RIGID_BODY, count),
+           "labeled_markers": lambda buffer, count: _records(buffer, _LABELED_MARKER, count, keep=False),
+           "marker_sets": _skip_marker_sets,
+           "unlabeled_marker_pos": lambda buffer, count: _records(buffer, _VEC3, count, keep=False)}
+
+
+class BodyRows(NamedTuple):
+    """A frame's rigid bodies, as :func:`read_bodies` reads them (no object per body).
+
+    Attributes
+    ----------
+    frame_number : int
+    timestamp_s : float
+        Motive's frame timestamp (the suffix's).
+    rows : list of tuple
+        Per rigid body ``(id, x, y, z, qx, qy, qz, qw, tracking_valid)`` as NatNet streamed them.
+    """
+
+    frame_number: int
+    timestamp_s: float
+    rows: list
+
+
+def body_rows(frame: DataFrame) -> BodyRows:
+    """The rigid bodies of a ``natnet.DataFrame`` as :func:`read_bodies` gives them."""
+    return BodyRows(frame.prefix.frame_number, frame.suffix.timestamp,
+                    [(rb.id_num, *rb.pos, *rb.rot, rb.tracking_valid is not False) for rb in frame.rigid_bodies])
+
+
+def read_bodies(payload: bytes | memoryview, version: natnet.Version) -> BodyRows:
+    """The rigid bodies of a ``NAT_FRAMEOFDATA`` payload, without building natnet's objects for them
+    or for the markers (which are checked for length and skipped): what the runtime needs of a
+    frame, equal to :func:`body_rows` of :func:`read_frame` (tests/mocap/test_natnet_frame.py).
+
+    Raises
+    ------
+    struct.error
+        The payload is shorter than its counts say.
+    """
+    if version < MIN_VERSION:
+        return body_rows(read_frame(payload, version))
+    kwargs = _read_sections(PacketBuffer(payload), version, _BODIES)
+    return BodyRows(kwargs["prefix"].frame_number, kwargs["suffix"].timestamp,
+                    [(*r[:8], (r[9] & 0x01) != 0) for r in kwargs["rigid_bodies"]])
 
 
 def read_frame(payload: bytes | memoryview, version: natnet.Version) -> DataFrame:
@@ -72,6 +127,10 @@ def read_frame(payload: bytes | memoryview, version: natnet.Version) -> DataFram
     buffer = PacketBuffer(payload)
     if version < MIN_VERSION:
         return DataFrame.read_from_buffer(buffer, version)
+    return DataFrame(**_read_sections(buffer, version, _FAST))
+
+
+def _read_sections(buffer: PacketBuffer, version: natnet.Version, fast: dict) -> dict:
     sized = version >= natnet.Version(4, 1)
     kwargs = {}
     for name, kind in _FIELDS:
@@ -82,12 +141,12 @@ def read_frame(payload: bytes | memoryview, version: natnet.Version) -> DataFram
         else:
             (count,) = _UINT32.unpack_from(buffer.data, buffer.pointer)
             buffer.pointer += 8 if sized else 4  # 4.1 and later: the section's byte size follows
-            fast = _FAST.get(name)
-            if fast is not None:
-                kwargs[name] = fast(buffer, count)
+            read = fast.get(name)
+            if read is not None:
+                kwargs[name] = read(buffer, count)
             elif kind.__args__[0] == Vec3:
                 kwargs[name] = tuple(_records(buffer, _VEC3, count))
             else:
                 element = kind.__args__[0]
                 kwargs[name] = tuple(element.read_from_buffer(buffer, version) for _ in range(count))
-    return DataFrame(**kwargs)
+    return kwargs

@@ -38,6 +38,7 @@ import natnet
 from swarmtouch.mocap.config import require
 from swarmtouch.mocap.frame import BodyPose, MocapFrame, pose_is_finite
 from swarmtouch.mocap.natnet_client import FilteringNatNetClient
+from swarmtouch.mocap.natnet_frame import BodyRows, body_rows
 from swarmtouch.mocap.quat import y_up_to_z_up
 from swarmtouch.mocap.source import Clock, MocapConnectError, MocapSource
 from swarmtouch.paramsets import check_ranges, ranged
@@ -137,7 +138,7 @@ class NatNetSource(MocapSource):
         self._unknown_ids: set[int] = set()
         self._last_modeldef_request = -math.inf
         self._modeldefs_received = 0
-        self._held: tuple["natnet.DataFrame", float] | None = None  # newest frame before the definitions
+        self._held: tuple[BodyRows, float] | None = None  # newest frame before the definitions
         self._foreign_senders: set[tuple[str, int]] = set()
         self._sockets: list[socket.socket] = []
 
@@ -173,8 +174,9 @@ class NatNetSource(MocapSource):
             command_port=cfg.command_port,
             data_port=cfg.data_port,
             use_multicast=cfg.multicast,
+            on_bodies=self._on_bodies,
         )
-        client.on_data_frame_received_event.handlers.append(self._on_frame)
+        client.on_data_frame_received_event.handlers.append(self._on_frame)  # frames older than NatNet 3.0
         client.on_data_description_received_event.handlers.append(self._on_model_def)
         mode = "multicast" if cfg.multicast else "unicast"
         try:
@@ -285,9 +287,12 @@ class NatNetSource(MocapSource):
         self._modeldefs_received += 1
         held, self._held = self._held, None
         if held is not None:
-            self._on_frame(*held)
+            self._on_bodies(*held)
 
     def _on_frame(self, data: "natnet.DataFrame", arrival_s: float | None = None) -> None:
+        self._on_bodies(body_rows(data), arrival_s)
+
+    def _on_bodies(self, data: BodyRows, arrival_s: float | None = None) -> None:
         if arrival_s is None:
             arrival_s = self._clock()
         if self._modeldefs_received == 0:
@@ -296,14 +301,18 @@ class NatNetSource(MocapSource):
         convert = self.config.up_axis == "y"
         bodies: dict[str, BodyPose] = {}
         names = self._names
-        for rb in data.rigid_bodies:
-            name = names.get(rb.id_num)
+        for row in data.rows:
+            name = names.get(row[0])
             if name is None:
-                self._unknown_ids.add(rb.id_num)
+                self._unknown_ids.add(row[0])
                 continue
-            pos, quat = tuple(rb.pos), tuple(rb.rot)
+            pos, quat = row[1:4], row[4:8]
             if convert:
                 pos, quat = y_up_to_z_up(pos, quat)  # type: ignore[arg-type]
-            valid = rb.tracking_valid is not False and pose_is_finite(pos, quat)  # type: ignore[arg-type]
+                valid = row[8] and pose_is_finite(pos, quat)  # type: ignore[arg-type]
+            else:
+                # NatNet's values are float32: their sum cannot overflow a float64, so it is finite
+                # exactly when every one of them is (pose_is_finite's answer, without its generators).
+                valid = row[8] and math.isfinite(pos[0] + pos[1] + pos[2] + quat[0] + quat[1] + quat[2] + quat[3])
             bodies[name] = BodyPose(pos, quat, valid)  # type: ignore[arg-type]
-        self._publish(MocapFrame(data.prefix.frame_number, data.suffix.timestamp, bodies), arrival_s)
+        self._publish(MocapFrame(data.frame_number, data.timestamp_s, bodies), arrival_s)
