@@ -131,7 +131,8 @@ def micro(args) -> int:
         print(json.dumps({"machine_cpus": os.cpu_count(), "load_avg_1min": load, "micro": rows}))
     else:
         print_table(rows)
-        print(f"median us per tick per stage (one thread, in-process; load {load}); CPU: the thread's, all stages")
+        print(f"CPU us per tick per stage, mean over the ticks (one thread, in-process; load {load}); "
+              "CPU ms/tick: the whole tick")
     return 0
 
 

@@ -12,14 +12,21 @@ The stages are the real code on the real objects, in the order a guidance tick r
   Foxglove channels, ``/scene`` at its rate), into a real run directory;
 - ``live``: a live-state copy (the console takes one at up to 20 Hz; not in ``total``).
 
-Times are medians over the ticks (wall clock of one thread, which on a loaded machine includes
-waits for the CPU: compare the ratios between sizes and stages within one run, not absolute
-figures across runs); ``cpu_ms`` is the thread's CPU time for all ticks and stages.
+Times are this thread's CPU time (``CLOCK_THREAD_CPUTIME_ID``), the mean per tick over all
+ticks (so ``/scene``'s ticks and run.mcap's chunk flushes count at their rate): preemption by
+other processes does not count, but on a busy machine caches and shared cores still make every
+figure larger, so compare ratios between sizes, stages and versions within one run (or the
+minimum over alternating runs), not absolute figures across runs. ``cpu_ms_per_tick`` is the
+thread's CPU for the whole tick, ``core_pct_at_80hz`` the same as a share of one core.
+``reference_us`` is a fixed piece of work (formatting 200 floats as JSON) timed after every
+tick, under the same conditions: ``total_per_reference`` (the tick in units of it) compares
+across runs and machines far better than microseconds do.
 """
 
 from __future__ import annotations
 
 import gc
+import json
 import math
 import tempfile
 import time
@@ -42,6 +49,8 @@ from swarmtouch_sim.demo import demo_config_text
 from swarmtouch_sim.mocap import natnet_wire as wire
 
 STAGES = ("natnet", "step", "row", "extra", "writer")
+#: The reference work timed after every tick (see the module's docstring).
+REFERENCE = [k * 0.1234567 for k in range(200)]
 PERIOD_S = 1.0 / 80.0
 VERSION = (4, 1)
 
@@ -71,7 +80,7 @@ def _source(cfg) -> NatNetSource:
 
 
 def measure(formation: str, n: int, ticks: int) -> dict:
-    """Median microseconds per stage for ``ticks`` guidance ticks of ``n`` drones."""
+    """Mean CPU microseconds per stage for ``ticks`` guidance ticks of ``n`` drones."""
     cfg = config_for(formation, n)
     machine = PhaseMachine(cfg)
     machine.prepare(0.0)
@@ -91,8 +100,8 @@ def measure(formation: str, n: int, ticks: int) -> dict:
         hand = (0.4 * math.sin(2.1 * t), 0.6 * math.sin(0.7 * t), 1.0)
         pos = pos + 0.1 * (nominal + np.array(hand) - (0.0, 0.0, 1.0) - pos)
         payloads.append(_payload(k, hand, pos.tolist(), quat))
-    samples = {name: [] for name in (*STAGES, "live")}
-    clock = time.perf_counter_ns
+    samples = {name: [] for name in (*STAGES, "live", "reference")}
+    clock = time.thread_time_ns
     with tempfile.TemporaryDirectory() as tmp:
         columns = record.columns(cfg.formation)
         log = RunLogWriter(new_run_dir(Path(tmp), "micro"), columns, cfg.text, scene=scene_for(cfg, columns))
@@ -125,7 +134,10 @@ def measure(formation: str, n: int, ticks: int) -> dict:
                 t5 = clock()
                 machine_state(machine, now)
                 t6 = clock()
-                for name, a, b in zip((*STAGES, "live"), (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):
+                json.dumps(REFERENCE)
+                t7 = clock()
+                for name, a, b in zip((*STAGES, "live", "reference"), (t0, t1, t2, t3, t4, t5, t6),
+                                      (t1, t2, t3, t4, t5, t6, t7)):
                     samples[name].append((b - a) / 1e3)
             cpu_s = time.thread_time() - cpu0
         finally:
@@ -133,20 +145,21 @@ def measure(formation: str, n: int, ticks: int) -> dict:
             gc.unfreeze()
     if machine.phase != Phase.GUIDANCE or log.scene_error is not None:
         raise RuntimeError(f"micro-bench left guidance ({machine.phase}) or the scene failed ({log.scene_error!r})")
-    med = {name: float(np.median(v)) for name, v in samples.items()}
-    total = sum(med[s] for s in STAGES)
-    return {"drones": n, "formation": formation, "ticks": ticks, **{f"{s}_us": round(med[s], 1) for s in med},
+    mean = {name: float(np.mean(v)) for name, v in samples.items()}
+    total = sum(mean[s] for s in STAGES)
+    return {"drones": n, "formation": formation, "ticks": ticks, **{f"{s}_us": round(mean[s], 1) for s in mean},
             "total_us": round(total, 1), "total_us_per_drone": round(total / n, 2),
+            "total_per_reference": round(total / mean["reference"], 2),
             "cpu_ms_per_tick": round(cpu_s / ticks * 1e3, 3),
             "core_pct_at_80hz": round(cpu_s / ticks * 80 * 100, 2)}
 
 
 def print_table(rows: list[dict]) -> None:
-    head = " ".join(f"{s + ' us':>10}" for s in (*STAGES, "live"))
-    print(f"{'drones':>6} {head} {'total us':>9} {'us/drone':>9} {'CPU ms/tick':>11} {'% core@80Hz':>11}")
+    head = " ".join(f"{s + ' us':>10}" for s in (*STAGES, "live", "reference"))
+    print(f"{'drones':>6} {head} {'total us':>9} {'us/drone':>9} {'x ref':>6} {'CPU ms/tick':>11} {'% core@80Hz':>11}")
     for r in rows:
-        cells = " ".join(f"{r[s + '_us']:10.1f}" for s in (*STAGES, "live"))
-        print(f"{r['drones']:>6} {cells} {r['total_us']:9.1f} {r['total_us_per_drone']:9.2f} "
+        cells = " ".join(f"{r[s + '_us']:10.1f}" for s in (*STAGES, "live", "reference"))
+        print(f"{r['drones']:>6} {cells} {r['total_us']:9.1f} {r['total_us_per_drone']:9.2f} {r['total_per_reference']:6.1f} "
               f"{r['cpu_ms_per_tick']:11.3f} {r['core_pct_at_80hz']:11.2f}")
     base = rows[0]
     for r in rows[1:]:
