@@ -48,6 +48,16 @@ def test_same_text_as_csv_and_json_on_generated_rows(values, data):
     assert TickFormat(columns).line_and_json(values) == _reference(columns, values)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(VALUES, min_size=5, max_size=5), min_size=2, max_size=30))
+def test_one_formatter_keeps_the_same_text_row_after_row(rows):
+    """What it keeps between rows (the columns' types, the texts of strings) never shows."""
+    columns = ["a", "b", "c", "d", "e"]
+    fmt = TickFormat(columns)
+    for values in rows + rows[::-1]:
+        assert fmt.line_and_json(values) == _reference(columns, values)
+
+
 def test_same_text_on_the_runtimes_rows_of_fifty_drones():
     formation = grid(5, 10, spacing_m=0.3)
     columns = record.columns(formation)

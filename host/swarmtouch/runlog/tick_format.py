@@ -5,8 +5,8 @@ drones (826 columns) ``csv.writer.writerow`` took 0.21 ms and ``json.dumps`` of 
 (non-finite values as null) 0.43 ms a tick, each formatting every float again
 (bench/bench_runtime.py --micro). Here every value is turned into text once (``str``, in C);
 only the few values that are not plain ints or finite floats (strings, None, NaN, booleans)
-are formatted one by one, as ``csv`` and ``json`` would; the JSON object is the constant keys
-interleaved with the values. The text is the same, byte for byte, as ``csv.writer`` (the
+are formatted one by one, as ``csv`` and ``json`` would (a string's two texts are kept: the
+same few recur every tick); the JSON object is the constant keys interleaved with the values. The text is the same, byte for byte, as ``csv.writer`` (the
 default dialect: minimal quoting, ``\\r\\n``) and ``json.dumps`` give
 (tests/runlog/test_tick_format.py compares them on generated rows).
 """
@@ -21,6 +21,8 @@ from typing import Any, Sequence
 
 #: What ``str`` gives for the floats JSON writes as null (``math.nan``, ``math.inf``).
 _NON_FINITE = frozenset({"nan", "inf", "-inf"})
+#: Most strings whose CSV and JSON texts are kept (then the cache starts afresh).
+MAX_CACHED_STRINGS = 4096
 #: Characters that make ``csv``'s minimal quoting quote a field (default dialect).
 _CSV_SPECIAL = (",", '"', "\r", "\n")
 
@@ -65,6 +67,9 @@ class TickFormat:
         keys = [json.dumps(c) + ": " for c in self.columns]
         self._parts: list = [None] * (2 * len(keys))
         self._parts[0::2] = ["{" + k if i == 0 else ", " + k for i, k in enumerate(keys)]
+        self._types: list = []
+        self._special: list[int] = []
+        self._texts_of: dict[str, tuple[str, str]] = {}
 
     def line_and_json(self, values: Sequence[Any]) -> tuple[str, str]:
         """``values`` (one per column) as its CSV line (with ``\\r\\n``) and its JSON object."""
@@ -76,10 +81,23 @@ class TickFormat:
         texts = list(map(str, values))
         csv_texts = texts[:]
         json_texts = texts[:]
-        for i in [i for i, t in enumerate(map(type, values)) if t is not float and t is not int]:
+        types = list(map(type, values))
+        if types != self._types:  # the columns' types are mostly the same from one tick to the next
+            self._types = types
+            self._special = [i for i, t in enumerate(types) if t is not float and t is not int]
+        texts_of = self._texts_of
+        for i in self._special:
             value = values[i]
-            csv_texts[i] = _csv_field(value)
-            json_texts[i] = json.dumps(json_value(value))
+            if value.__class__ is str:  # the same few strings tick after tick ('', the phase...)
+                both = texts_of.get(value)
+                if both is None:
+                    if len(texts_of) >= MAX_CACHED_STRINGS:
+                        texts_of.clear()
+                    both = texts_of[value] = (_csv_field(value), json.dumps(value))
+                csv_texts[i], json_texts[i] = both
+            else:
+                csv_texts[i] = _csv_field(value)
+                json_texts[i] = json.dumps(json_value(value))
         if "nan" in texts or "inf" in texts or "-inf" in texts:
             for i, text in enumerate(texts):
                 if text in _NON_FINITE and type(values[i]) is float:
