@@ -26,6 +26,9 @@ NOMINAL_GUIDANCE_S = 12.0
 #: ``[flight]`` overrides for tests whose assertions are about guidance, not the way up: take off
 #: and reach the formation quicker than the demo's 2.0 s + 2.5 s (the fault matrix flies the same).
 QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
+#: A drone landed gently never came down faster than this [m/s] (the fault matrix's bound; a
+#: drop from 5 cm hits the floor at 1 m/s).
+GENTLE_LANDING_MPS = 1.0
 
 
 @dataclass

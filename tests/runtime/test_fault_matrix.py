@@ -146,8 +146,7 @@ def _check_drones(row: Row, truth) -> None:
         assert z.max() > 0.1, f"{drone} never flew"
         assert z[-1] < 0.05, f"{drone} is still up ({z[-1]:.2f} m)"
         if how == LANDED:
-            # Gently down to the landed height (flight.landed_height_m), where the link stops the
-            # motors (from a takeoff cut short that is ~8 cm up: a drop of a few cm).
+            # Gently down (a land during takeoff, to the floor: test_land_during_takeoff_flight.py).
             descent = fastest_descent_mps(truth, drone, above_m=0.1)
             assert descent < 1.0, f"{drone} dropped ({descent:.1f} m/s), it should have landed"
             assert not truth[f"{drone}_crashed"].any(), f"{drone} crashed"

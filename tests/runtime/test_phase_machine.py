@@ -132,7 +132,7 @@ ROWS = [
     Row("console-land-all", _command(LandAll("console")), ExitCode.INTERRUPTED,
         r"stop_requested: interrupt request_stop console guidance"),
     Row("interrupt-during-takeoff", _command(LandAll("terminal", "SIGINT")), ExitCode.INTERRUPTED,
-        r"stop_requested: .*interrupt.*takeoff", phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), DOWN),
+        r"stop_requested: .*interrupt.*takeoff", phase=Phase.TAKEOFF, drones=dict.fromkeys(range(4), LANDED),
         check=_not_crashed),
     Row("glove-killed", _glove("lost", reason="port vanished"), ExitCode.COMPLETED, r"fault: glove link lost",
         ends_run=False, check=_one_glove_fault("flight goes on without feedback")),

@@ -74,7 +74,10 @@ class SwarmLinkConfig(ParamSet):
     param_timeout_s
         How long a confirmed parameter write may take.
     landing_speed_mps, min_landing_duration_s
-        Landing durations are ``height / landing_speed`` but at least the minimum. The speed is
+        Landing durations are ``height / landing_speed`` but at least the minimum (2.5 s, as
+        Crazyswarm2's ``land(0.04, 2.5)``: the firmware stops the motors when the plan ends, and a
+        drone lags a shorter plan: from 0.5 m, 1.0 s ended 21 cm up; the height is the
+        firmware's setpoint's during a takeoff, see ``link_rules.landing_duration_s``). The speed is
         the landing's average: the firmware's plan (a 7th-order polynomial, at rest at both ends)
         peaks at 35/16 of it: 0.875 m/s for the default 0.4 m/s, which lies in the 0.38-0.5 m/s
         of Crazyswarm2's and cflib's examples from 1 m (``land(0.04, 2.5)``, ``1 + Z`` s;
@@ -120,7 +123,7 @@ class SwarmLinkConfig(ParamSet):
     use_kalman_estimator: bool = True
     param_timeout_s: float = ranged(2.0, gt=0, le=60)
     landing_speed_mps: float = ranged(0.4, gt=0, le=2)
-    min_landing_duration_s: float = ranged(1.0, gt=0, le=60)
+    min_landing_duration_s: float = ranged(2.5, gt=0, le=60)
     notify_stop_remain_valid_ms: int = ranged(200, ge=0, le=5000)
     emergency_stop_repeats: int = ranged(3, ge=1, le=100)
     watchdog_period_s: float = ranged(0.05, gt=0, le=1)

@@ -84,6 +84,10 @@ class PhaseRules:
     """What a drone's phase allows; shared by in-process drones and those behind link hosts."""
 
     phase: str
+    #: The z [m] of the last high-level takeoff or go_to, and until when (monotonic [s]) the
+    #: firmware's setpoint may still be on its way there (``link_rules.note_high_level_goal``).
+    hl_goal_z_m: float = math.nan
+    hl_goal_until_s: float = -math.inf
 
     @property
     def accepts_setpoints(self) -> bool:

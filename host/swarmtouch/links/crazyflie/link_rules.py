@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -124,6 +125,45 @@ class SwarmLinkRules:
 
 def _telemetry_says_flying(t: Telemetry) -> bool:
     return t.supervisor_bits is not None and bool(t.supervisor_bits & (1 << 4))
+
+
+#: How long after a high-level takeoff or go_to's planned end its goal still bounds the firmware's
+#: setpoint from above [s]: the drone lags its plan by about 1 / posCtlPid.zKp = 0.5 s.
+HL_GOAL_SETTLE_S = 1.0
+
+
+def note_high_level_goal(drone: Any, z_m: float, duration_s: float) -> None:
+    """Remember a high-level takeoff's or go_to's goal height for the landing duration."""
+    drone.hl_goal_z_m = float(z_m)
+    drone.hl_goal_until_s = time.monotonic() + float(duration_s) + HL_GOAL_SETTLE_S
+
+
+def landing_duration_s(measured_z_m: float, height_m: float, speed_mps: float, min_s: float,
+                       plan_z_m: float = math.nan) -> float:
+    """How long a high-level landing to ``height_m`` must take for the drone to reach the floor.
+
+    The firmware plans the landing from its current setpoint, at rest, and stops the motors the
+    moment the plan ends, wherever the drone is (``planner.c``: a finished landing is IDLE, and
+    IDLE asks for motors off). Mid-takeoff the setpoint (at most the takeoff's goal,
+    ``plan_z_m``) is well above the drone, which still climbs towards it: the drone first has to
+    make up that gap, so it counts twice. The minimum covers the drone's lag behind a short plan
+    (in the simulator's firmware PID a 1.0 s landing from 0.5 m ends 21 cm up, a 2.5 s one
+    below 4 cm: ``tests/crazyflie/test_land_during_takeoff.py``).
+
+    Parameters
+    ----------
+    measured_z_m : float
+        The drone's height [m] (NaN: unknown, taken as 1 m).
+    height_m, speed_mps, min_s : float
+        The landing's target height [m], average speed [m/s] and shortest duration [s].
+    plan_z_m : float
+        Where the firmware's setpoint may be [m] (a high-level goal still being flown), or NaN.
+    """
+    z = measured_z_m if math.isfinite(measured_z_m) else 1.0
+    distance = z - height_m
+    if math.isfinite(plan_z_m) and plan_z_m > z:
+        distance = (plan_z_m - height_m) + (plan_z_m - z)
+    return max(distance / speed_mps, min_s)
 
 
 def _check_positive(**values: float) -> None:

@@ -31,7 +31,7 @@ from swarmtouch.links.crazyflie.connect import ConnectReport, close_quietly, con
 from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUNDED, LANDED,
                                               LANDING, LOST, DroneLink)
 from swarmtouch.links.crazyflie.link_rules import (LinkLostEvent, SwarmLinkRules, _check_positive, _rows,
-                                                   _yaw_quaternion)
+                                                   _yaw_quaternion, landing_duration_s, note_high_level_goal)
 from swarmtouch.links.crazyflie.preflight import PreflightFailed, preflight_drone
 from swarmtouch.links.crazyflie.sender import DroneSender, SendWorker, worker_key
 from swarmtouch.links.crazyflie.toc_cache import install_toc_cache, open_toc_cache
@@ -216,6 +216,7 @@ class CrazyflieSwarmLink(SwarmLinkRules):
             d.streaming = False
             hl = d.cf.high_level_commander
             d.sender.post_command("takeoff", lambda hl=hl: hl.takeoff(height_m, duration_s))
+            note_high_level_goal(d, height_m, duration_s)
         if wait:
             self._sleep(duration_s)
 
@@ -235,6 +236,8 @@ class CrazyflieSwarmLink(SwarmLinkRules):
             hl = d.cf.high_level_commander
             d.sender.post_command("go_to", lambda hl=hl, x=x, y=y, z=z: hl.go_to(
                 x, y, z, yaw_rad, duration_s, relative=relative, linear=linear))
+            if not relative:
+                note_high_level_goal(d, z, duration_s)
         if wait:
             self._sleep(duration_s)
 
@@ -246,10 +249,9 @@ class CrazyflieSwarmLink(SwarmLinkRules):
             d.streaming = False
 
     def _landing_duration(self, d: DroneLink, height_m: float) -> float:
-        z = d.telemetry().pos_m[2]
-        if not math.isfinite(z):
-            z = 1.0
-        return max((z - height_m) / self.config.landing_speed_mps, self.config.min_landing_duration_s)
+        plan_z = d.hl_goal_z_m if time.monotonic() < d.hl_goal_until_s else math.nan
+        return landing_duration_s(d.telemetry().pos_m[2], height_m, self.config.landing_speed_mps,
+                                  self.config.min_landing_duration_s, plan_z)
 
     def land(self, duration_s: float | None = None, height_m: float = 0.0, *,
              indices: Sequence[int] | None = None, wait: bool = True) -> float:

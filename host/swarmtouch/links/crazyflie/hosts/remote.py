@@ -28,7 +28,8 @@ from swarmtouch.links.crazyflie.drone import (AIRBORNE, CLOSED, EMERGENCY, GROUN
 from swarmtouch.links.crazyflie.hosts import wire
 from swarmtouch.links.crazyflie.hosts.host import link_config_fields
 from swarmtouch.links.crazyflie.hosts.peers import RemoteDrone, _Host, _spawn_host, _stop_process, _why_not_joined
-from swarmtouch.links.crazyflie.link_rules import LinkLostEvent, SwarmLinkRules, _check_positive, _rows
+from swarmtouch.links.crazyflie.link_rules import (LinkLostEvent, SwarmLinkRules, _check_positive, _rows,
+                                                   note_high_level_goal)
 from swarmtouch.links.crazyflie.swarm_link import CrazyflieSwarmLink, _register_exit_landing
 
 logger = logging.getLogger(__name__)
@@ -269,6 +270,7 @@ class HostedSwarmLink(SwarmLinkRules):
         self._command("takeoff", ix, {"height_m": height_m, "duration_s": duration_s}, phase=AIRBORNE)
         for i in ix:
             self._drones[i].streaming = False
+            note_high_level_goal(self._drones[i], height_m, duration_s)
         if wait:
             self._stop.wait(duration_s)
 
@@ -283,6 +285,9 @@ class HostedSwarmLink(SwarmLinkRules):
             self._send(h, {"op": "call", "method": "go_to", "id": None, "args": {
                 "indices": ix, "positions_m": pos[rows].tolist(), "duration_s": duration_s, "yaw_rad": yaw_rad,
                 "relative": relative, "linear": linear}})
+            for row, i in zip(rows, ix):
+                if not relative:
+                    note_high_level_goal(self._drones[i], float(pos[row][2]), duration_s)
         if wait:
             self._stop.wait(duration_s)
 
