@@ -91,6 +91,6 @@ def write_session_csvs(directory: Path) -> list[Path]:
                 rt_ms = 900.0 + 40.0 * PATTERNS.index(pattern) + 7.0 * s + (number % 5) * 11.0
                 writer.writerow([subject, "1", number, pattern, response, int(pattern == response), f"{rt_ms:.1f}",
                                  f"2018-03-01T10:{number // 60:02d}:{number % 60:02d}", PATTERNS.index(response) + 1,
-                                 PATTERNS.index(pattern) + 1, 1, ""])
+                                 PATTERNS.index(pattern) + 1, 1, "", 0])
         paths.append(path)
     return paths

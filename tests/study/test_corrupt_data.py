@@ -45,7 +45,7 @@ def test_a_line_truncated_by_a_crash_is_refused_with_file_and_line(tmp_path, cap
     # The process died while writing trial 6: "...,900.0,..." was cut after "9".
     with open(path, "a", encoding="utf-8") as f:
         f.write("S1,1,6,EC,EC,1,9")
-    with pytest.raises(StudyDataError, match=rf"^{path}:7: 7 cells where the header has 12: an incomplete line"):
+    with pytest.raises(StudyDataError, match=rf"^{path}:7: 7 cells where the header has {len(CSV_COLUMNS)}: an incomplete line"):
         load_trials([path])
     code, out, err = analyze_cli(capsys, path)
     assert code == 1 and out == ""

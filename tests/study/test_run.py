@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmtouch import cli
+from swarmtouch import cli, protocol
 from swarmtouch.study.design import trial_order
 from swarmtouch.study.patterns import study_patterns
 from swarmtouch_sim.glove import GloveEmulator
@@ -212,6 +212,63 @@ def test_lost_glove_link_pauses_the_session_until_the_glove_is_back(commands, gl
     rows = read_csv(tmp_path / "data" / "S06_1.csv")
     assert tuple(r["pattern"] for r in rows) == order
     assert [r["presentations"] for r in rows] == ["1", "2", "1", "1"]
+
+
+class _LoseRepliesToPlay:
+    """Line rewrites that lose every reply (Ack, Nack, events) to the ``nth`` Play frame the host
+    sends, its resends included (same sequence number), until the next Play: the glove plays it,
+    the host never hears so."""
+
+    def __init__(self, nth: int, events: bool = True) -> None:
+        self.nth, self.events, self.plays, self.lost = nth, events, 0, 0
+        self._losing = False
+
+    def to_glove(self, encoded: bytes) -> bytes:
+        frame = protocol.decode_frame(encoded)
+        if isinstance(frame.message, protocol.Play) and frame.seq != getattr(self, "_seq", None):
+            self.plays += 1
+            self._seq, self._losing = frame.seq, self.plays == self.nth
+        return encoded
+
+    def to_host(self, encoded: bytes) -> bytes | None:
+        message = protocol.decode_frame(encoded).message
+        replies = (self.events and isinstance(message, protocol.Event)) or (
+            isinstance(message, (protocol.Ack, protocol.Nack)) and message.msg_id == protocol.Play.MSG_ID)
+        if self._losing and replies:
+            self.lost += 1
+            return None
+        return encoded
+
+
+@pytest.mark.parametrize("events_lost", [True, False], ids=["every-reply-lost", "only-acks-lost"])
+def test_a_play_whose_replies_are_lost_is_counted_once_never_dropped(commands, glove, pattern_file, short_patterns,
+                                                                     tmp_path, events_lost):
+    # Trial 2's first Play reaches the glove, which plays it, but its Ack (and the link's resends'
+    # Acks) are lost. With its events lost too the runner cannot know it was felt: it says so,
+    # plays the trial again once a key is pressed, and the CSV counts that Play apart, as
+    # unconfirmed. With its STARTED event come, it was played: one more presentation.
+    lose = _LoseRepliesToPlay(nth=2, events=events_lost)
+    with SerialLineProxy(glove.port, to_glove=lose.to_glove, to_host=lose.to_host) as line:
+        run, order, key_of = start_session(commands, line.port, pattern_file, "S07", ["rise", "flat"], seed=3)
+        answer_trials(run, lambda n: key_of[order[n - 1]], count=1)
+        screen = run.expect(r"the glove (did not|played) \w+.*Press any key to go on", timeout_s=15).group(0)
+        run.type(" ")
+        assert answer_trials(run, lambda n: key_of[order[n - 1]]) == [2, 3, 4]
+        assert run.wait() == 0, run.stderr()
+    assert lose.lost >= 2  # the Ack of the Play and of the link's resends at least
+    rows = read_csv(tmp_path / "data" / "S07_1.csv")
+    assert tuple(r["pattern"] for r in rows) == order
+    # What the participant felt: trial 2 twice; the CSV counts both, one of them as unconfirmed.
+    played = presentations(glove.motor_events(), [p for p in short_patterns if p.name in ("rise", "flat")])
+    assert [p.name for p in played] == [order[0], order[1], order[1], order[2], order[3]]
+    assert [int(r["presentations"]) + int(r.get("unconfirmed_plays", 0)) for r in rows] == [1, 2, 1, 1]
+    trial_2 = ("1", "1") if events_lost else ("2", "0")
+    assert [(r["presentations"], r["unconfirmed_plays"]) for r in rows] == [("1", "0"), trial_2, ("1", "0"),
+                                                                           ("1", "0")]
+    assert ("it may have been felt, and is recorded as unconfirmed" if events_lost else
+            "but its reply was lost") in screen, screen
+    # The onset of trial 2 is that of its confirmed play (the second), not the lost one's.
+    assert int(rows[1]["glove_onset_ms"]) == played[2].start_ms
 
 
 def test_bad_options_are_refused_before_anything_is_written(commands, pattern_file, tmp_path):

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 
 import pytest
 
 from swarmtouch.study.design import trial_order
 from swarmtouch.study.patterns import study_patterns
-from swarmtouch.study.session import CSV_COLUMNS, SessionError, SessionLog, SessionPlan, TrialRecord, session_paths
+from swarmtouch.study.session import (CSV_COLUMNS, CSV_COLUMNS_V1, SessionError, SessionLog, SessionPlan, TrialRecord,
+                                     session_paths)
 
 
 def make_plan(subject="S1", session="1") -> SessionPlan:
@@ -117,3 +119,27 @@ def test_a_damaged_plan_is_reported(paths):
 def test_ids_that_cannot_name_a_file_are_refused(tmp_path, subject):
     with pytest.raises(SessionError, match="use 1-64 letters, digits"):
         session_paths(tmp_path, subject, "1")
+
+
+def test_unconfirmed_plays_are_kept_and_a_session_of_the_earlier_columns_goes_on_in_them(paths):
+    plan = make_plan()
+    log = SessionLog.create(*paths, plan)
+    log.append(replace(record(plan, 1), presentations=1, unconfirmed_plays=2))
+    log.close()
+    resumed = SessionLog.resume(*paths)
+    assert resumed.completed[0].unconfirmed_plays == 2 and resumed.notes == []
+    resumed.close()
+    # A session started by a version without the column: read as it is, continued in its columns.
+    rows = paths[0].read_text().splitlines()
+    v1 = [",".join(CSV_COLUMNS_V1)] + [line.rsplit(",", 1)[0] for line in rows[1:]]
+    paths[0].write_text("\n".join(v1) + "\n")
+    resumed = SessionLog.resume(*paths)
+    assert resumed.completed[0].unconfirmed_plays == 0
+    assert any("without the unconfirmed_plays column" in note for note in resumed.notes)
+    resumed.append(record(plan, 2))
+    resumed.close()
+    lines = paths[0].read_text().splitlines()
+    assert all(line.count(",") == len(CSV_COLUMNS_V1) - 1 for line in lines), lines
+    again = SessionLog.resume(*paths)
+    assert [r.trial for r in again.completed] == [1, 2]
+    again.close()

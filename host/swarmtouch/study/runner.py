@@ -58,6 +58,21 @@ class RunOptions:
         check_ranges(self)  # "iti_ms: must be >= 0, got -1", the one format
 
 
+@dataclass
+class _Plays:
+    """The Plays of one trial so far: ``started`` by the glove (it said so), ``unconfirmed``
+    (sent and not refused, but every reply lost)."""
+
+    started: int = 0
+    unconfirmed: int = 0
+
+    def count_failed(self, exc: StimulusError) -> None:
+        if exc.started:
+            self.started += 1
+        elif exc.sent:
+            self.unconfirmed += 1
+
+
 def progress_bar(done: int, total: int, width: int = 24) -> str:
     """``[#########---------------]  9/24`` (``done`` of ``total`` trials recorded)."""
     filled = 0 if total <= 0 else min(width, round(width * done / total))
@@ -220,12 +235,20 @@ class StudyRunner:
         self._say(f"{progress_bar(total, total)}  {end}")
 
     def _run_trial(self, number: int, total: int, pattern: StudyPattern) -> None:
-        presentations = 0
+        plays = _Plays()
+        try:
+            self._play_trial(number, total, pattern, plays)
+        except StudyStopped:
+            if plays.unconfirmed:  # not in the CSV (unanswered), so said here: --resume plays it afresh
+                self._say(f"{self._label} {number} was not answered: {plays.started} play(s) confirmed, "
+                          f"{plays.unconfirmed} sent without any reply (they may have been felt).")
+            raise
+
+    def _play_trial(self, number: int, total: int, pattern: StudyPattern, plays: "_Plays") -> None:
         while True:
             self._idle(self._options.iti_ms / 1000.0)
             self._discard_keys()
-            onset = self._present(pattern)
-            presentations += 1
+            onset = self._present(pattern, plays)
             self._discard_keys()  # a key typed before the onset must not answer it
             self._say(f"{progress_bar(number - 1, total)}  {self._label} {number}/{total}: which pattern? ", end="")
             answer = self._answer(onset, pattern)
@@ -235,8 +258,9 @@ class StudyRunner:
             record = TrialRecord(self._log.plan.subject, self._log.plan.session, number, pattern.name, response.name,
                                  rt_ms=(press.t_s - onset.t_s) * 1000.0,
                                  timestamp=self._now().isoformat(timespec="milliseconds"), key=press.key,
-                                 pattern_id=pattern.pattern_id, presentations=presentations,
-                                 glove_onset_ms=self._stimulus.started_ms(onset, pattern, timeout_s=0.5))
+                                 pattern_id=pattern.pattern_id, presentations=plays.started,
+                                 glove_onset_ms=self._stimulus.started_ms(onset, pattern, timeout_s=0.5),
+                                 unconfirmed_plays=plays.unconfirmed)
             self._log.append(record)
             feedback = ""
             if self._options.feedback:
@@ -321,16 +345,31 @@ class StudyRunner:
                 raise StudyStopped("stopped with q while the glove link was lost")
         self._pause("The glove is back.")
 
-    def _present(self, pattern: StudyPattern) -> Onset:
-        """Play ``pattern``; on a lost link or a refusal, pause and try again."""
+    def _present(self, pattern: StudyPattern, plays: "_Plays | None" = None) -> Onset:
+        """Play ``pattern``; on a lost link or a refusal, pause and try again.
+
+        ``plays`` counts every Play sent: started (acknowledged, or only its STARTED event came),
+        or unconfirmed (sent, not refused, no reply at all: the participant may have felt it).
+        """
+        plays = plays if plays is not None else _Plays()
         while True:
             self._check_stop()
             try:
-                return self._stimulus.present(pattern)
-            except LinkDown:
-                self._wait_for_link()
+                onset = self._stimulus.present(pattern)
+                plays.started += 1
+                return onset
             except StimulusError as exc:
-                self._pause(f"the glove did not play {pattern.name}: {exc}.")
+                plays.count_failed(exc)
+                if isinstance(exc, LinkDown):
+                    self._wait_for_link()
+                elif exc.started:
+                    self._pause(f"the glove played {pattern.name} but its reply was lost ({exc}); it counts as "
+                                "presented, and is played again.")
+                elif exc.sent:
+                    self._pause(f"the glove did not confirm {pattern.name} ({exc}); it may have been felt, and "
+                                "is recorded as unconfirmed.")
+                else:
+                    self._pause(f"the glove did not play {pattern.name}: {exc}.")
 
     # ------------------------------------------------------------------ keys
 

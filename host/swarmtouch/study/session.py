@@ -22,8 +22,10 @@ from swarmtouch.study.patterns import StudyPattern
 
 PLAN_FORMAT = 1
 CSV_COLUMNS = ("subject", "session", "trial", "pattern", "response", "correct", "rt_ms", "timestamp",
-               "key", "pattern_id", "presentations", "glove_onset_ms")
+               "key", "pattern_id", "presentations", "glove_onset_ms", "unconfirmed_plays")
 """The session CSV's columns; the first eight are what ``study analyze`` needs."""
+CSV_COLUMNS_V1 = CSV_COLUMNS[:-1]
+"""The columns of sessions started before ``unconfirmed_plays`` (read, and continued, as they are)."""
 
 ONSET_DEFINITION = ("rt_ms runs from the host's receipt of the glove's Ack of the Play command, which the "
                     "firmware sends right after switching on the pattern's first motors")
@@ -146,10 +148,14 @@ class TrialRecord:
     pattern_id : int
         What the glove was told to play.
     presentations : int
-        Times this trial's pattern was started: more than 1 when a pause or a lost link
-        interrupted it before the answer.
+        Times the glove started this trial's pattern (it acknowledged the Play, or reported it
+        STARTED): more than 1 when a pause, a lost link or a lost reply interrupted it before
+        the answer.
     glove_onset_ms : int or None
         The glove's clock in its STARTED event (None if the event did not arrive).
+    unconfirmed_plays : int
+        Plays of this trial sent to the glove that it neither acknowledged nor reported started
+        (every reply lost): the participant may have felt them. Not in ``presentations``.
     """
 
     subject: str
@@ -163,6 +169,7 @@ class TrialRecord:
     pattern_id: int
     presentations: int = 1
     glove_onset_ms: int | None = None
+    unconfirmed_plays: int = 0
 
     @property
     def correct(self) -> bool:
@@ -171,7 +178,7 @@ class TrialRecord:
     def row(self) -> list[Any]:
         return [self.subject, self.session, self.trial, self.pattern, self.response, int(self.correct),
                 f"{self.rt_ms:.1f}", self.timestamp, self.key, self.pattern_id, self.presentations,
-                "" if self.glove_onset_ms is None else self.glove_onset_ms]
+                "" if self.glove_onset_ms is None else self.glove_onset_ms, self.unconfirmed_plays]
 
 
 def session_paths(data_dir: Path, subject: str, session: str) -> tuple[Path, Path]:
@@ -219,6 +226,7 @@ class SessionLog:
     csv_path: Path
     completed: list[TrialRecord] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    v1_columns: bool = False  # a session started before unconfirmed_plays: its rows keep its header's columns
     _file: io.TextIOWrapper | None = None
 
     @property
@@ -279,7 +287,11 @@ class SessionLog:
             notes.append(f"{csv_path}: removed an incomplete last line (written when the run was stopped): "
                          f"{data[keep:].decode('utf-8', 'replace')!r}")
             data = data[:keep]
-        log = cls(plan, csv_path, _read_records(data.decode("utf-8"), csv_path, plan), notes)
+        text = data.decode("utf-8")
+        log = cls(plan, csv_path, _read_records(text, csv_path, plan), notes, has_v1_header(text))
+        if log.v1_columns:
+            log.notes.append(f"{csv_path}: a session of an earlier version: its new trials are written without the "
+                             "unconfirmed_plays column (plays whose every reply was lost), as its header has none")
         log._open()
         return log
 
@@ -289,7 +301,8 @@ class SessionLog:
             raise SessionError(f"trial {record.trial} ({record.pattern}) does not follow the plan: expected trial "
                                f"{self.next_trial} ({self.plan.order[self.next_trial - 1]})")
         buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerow(record.row())
+        row = record.row()
+        csv.writer(buffer, lineterminator="\n").writerow(row[:len(CSV_COLUMNS_V1)] if self.v1_columns else row)
         assert self._file is not None
         self._file.write(buffer.getvalue())  # one write of the whole line
         self._file.flush()
@@ -305,9 +318,14 @@ class SessionLog:
         self._file = open(self.csv_path, "a", encoding="utf-8", newline="")
 
 
+def has_v1_header(text: str) -> bool:
+    """Whether a session CSV's header is :data:`CSV_COLUMNS_V1` (new rows then keep its columns)."""
+    return text.split("\n", 1)[0].rstrip("\r") == ",".join(CSV_COLUMNS_V1)
+
+
 def _read_records(text: str, path: Path, plan: SessionPlan) -> list[TrialRecord]:
     reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+    if tuple(reader.fieldnames or ()) not in (CSV_COLUMNS, CSV_COLUMNS_V1):
         raise SessionError(f"{path}: its header is {reader.fieldnames}, expected {','.join(CSV_COLUMNS)}: "
                            "it is not a session file of this version")
     records: list[TrialRecord] = []
@@ -318,7 +336,8 @@ def _read_records(text: str, path: Path, plan: SessionPlan) -> list[TrialRecord]
             record = TrialRecord(row["subject"], row["session"], int(row["trial"]), row["pattern"], row["response"],
                                  float(row["rt_ms"]), row["timestamp"], row["key"], int(row["pattern_id"]),
                                  int(row["presentations"]),
-                                 int(row["glove_onset_ms"]) if row["glove_onset_ms"] else None)
+                                 int(row["glove_onset_ms"]) if row["glove_onset_ms"] else None,
+                                 int(row.get("unconfirmed_plays") or 0))
         except (TypeError, ValueError) as exc:
             raise SessionError(f"{path} line {line} cannot be read ({exc}): move the file aside to start over") from None
         expected = plan.order[number - 1] if number <= len(plan.order) else None

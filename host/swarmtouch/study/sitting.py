@@ -23,7 +23,8 @@ from typing import Any, Callable
 
 from swarmtouch import provenance
 from swarmtouch.study.design import trial_order
-from swarmtouch.study.session import CSV_COLUMNS, SessionLog, SessionPlan, _read_records, _write_synced
+from swarmtouch.study.session import (CSV_COLUMNS, SessionLog, SessionPlan, _read_records, _write_synced,
+                                     has_v1_header)
 from swarmtouch.study.trials import PRACTICE_SUFFIX
 
 TRAINING_SUFFIX = ".training.jsonl"
@@ -150,12 +151,14 @@ def open_practice(csv_path: Path, plan: SessionPlan) -> SessionLog | None:
         return None
     path = practice_path(csv_path)
     practice_plan = replace(plan, order=plan.practice_order, practice_order=())
+    v1 = False
     if path.exists():
-        records = _read_records(path.read_text(encoding="utf-8"), path, practice_plan)
+        text = path.read_text(encoding="utf-8")
+        records, v1 = _read_records(text, path, practice_plan), has_v1_header(text)
     else:
         _write_synced(path, ",".join(CSV_COLUMNS) + "\n")
         records = []
-    log = SessionLog(practice_plan, path, records)
+    log = SessionLog(practice_plan, path, records, v1_columns=v1)
     if log.done:
         return None
     log._open()

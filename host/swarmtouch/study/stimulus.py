@@ -33,7 +33,20 @@ _REPLY_TIMEOUT_S = 5.0
 
 
 class StimulusError(Exception):
-    """The glove did not play a pattern (refused, no answer); the message says why."""
+    """The glove did not confirm a pattern (refused, no answer); the message says why.
+
+    Attributes
+    ----------
+    sent : bool
+        The Play left the host and the glove did not refuse it: it may have played it.
+    started : bool
+        ... and the glove's STARTED event of it came (only its Ack was lost): it played it.
+    """
+
+    def __init__(self, message: str, *, sent: bool = False, started: bool = False) -> None:
+        super().__init__(message)
+        self.sent = sent
+        self.started = started
 
 
 class LinkDown(StimulusError):
@@ -135,7 +148,14 @@ class GloveStimulus:
         if result is not None and result.nack_reason is protocol.NackReason.EMPTY_SLOT and _retry:
             self.upload()  # the glove restarted without the link noticing: its RAM slots are empty
             return self.present(pattern, _retry=False)
-        self._require(result, f"play {pattern.name}")
+        try:
+            self._require(result, f"play {pattern.name}")
+        except StimulusError as exc:
+            # Sent, not refused, no Ack (every reply lost, or the link went down on the way):
+            # the glove may have played it; its STARTED event, if it came, says it did.
+            exc.sent = result is None or (result.attempts > 0 and result.outcome is not Outcome.NACKED)
+            exc.started = exc.sent and self._started(Onset(0.0, mark), pattern) is not None
+            raise
         return Onset(handle.submitted_s + result.latency_s, mark)
 
     def started_ms(self, onset: Onset, pattern: StudyPattern, timeout_s: float = 0.0) -> int | None:

@@ -22,6 +22,7 @@ from typing import Iterable, Sequence
 
 from swarmtouch.protocol import BUILTIN_PATTERNS
 from swarmtouch.study.session import CSV_COLUMNS as SESSION_COLUMNS
+from swarmtouch.study.session import CSV_COLUMNS_V1
 from swarmtouch.study.session import SessionError, SessionPlan
 
 REQUIRED_COLUMNS = ("subject", "session", "trial", "pattern", "response", "correct", "rt_ms")
@@ -153,7 +154,7 @@ def _rows(reader: csv.DictReader, path: Path, text: str, allowed: frozenset[str]
     width = len(reader.fieldnames or ())
     # A session file is written whole lines at a time, each ending in a newline: a last line
     # without one was cut off by a crash, even when its cells look complete.
-    session_file = tuple(reader.fieldnames or ()) == SESSION_COLUMNS
+    session_file = tuple(reader.fieldnames or ()) in (SESSION_COLUMNS, CSV_COLUMNS_V1)
     trials = []
     for row in reader:
         where = f"{path}:{reader.line_num}"
