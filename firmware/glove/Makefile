@@ -38,7 +38,9 @@ UNO_BUILD   := $(BUILD)/uno
 MCU         := atmega328p
 # Flags follow Debian's Arduino platform.txt; DECIMAL_DIG is missing from gcc-avr 5.4's float.h.
 AVR_DEFS    := -mmcu=$(MCU) -DF_CPU=16000000L -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
-               -DDECIMAL_DIG=__DECIMAL_DIG__
+               -DDECIMAL_DIG=__DECIMAL_DIG__ $(TEST_DEFS)
+# TEST_DEFS: test-only builds into their own BUILD (e.g. -DSWARMTOUCH_TEST_HANG_AT_MS=600 for the
+# MCU watchdog's simavr test); never for a board.
 AVR_INCS    := -I$(CORE_DIR) -I$(VARIANT_DIR) -Iinclude -Isrc
 AVR_CFLAGS  := -g -Os -std=gnu11 -ffunction-sections -fdata-sections -flto -fno-fat-lto-objects $(AVR_DEFS) $(AVR_INCS)
 AVR_CXXFLAGS:= -g -Os -std=gnu++11 -fno-exceptions -fno-rtti -ffunction-sections -fdata-sections \

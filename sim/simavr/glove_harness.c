@@ -225,6 +225,25 @@ static avr_cycle_count_t feeder_wake(struct avr_t *avr, avr_cycle_count_t when, 
 	return due > when ? due : when + 1;
 }
 
+/* A reset (the watchdog's; simavr's avr_reset) drops every cycle timer and the UART's state:
+ * say so, lose the byte that was on the wire, and wait for RXEN0 again before going on. */
+static void after_reset(harness_t *h, avr_t *avr, uint32_t uart_flags, size_t lines)
+{
+	feeder_t *f = &h->feeder;
+	fprintf(h->out, "{\"type\":\"reset\",\"cycle\":%llu,\"t_us\":%.4f}\n", (unsigned long long)avr->cycle,
+			t_us(h, avr->cycle));
+	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &uart_flags);
+	if (f->pending && ++f->index == f->script->lines[f->line].n) {
+		f->index = 0;
+		f->line++;
+	}
+	f->pending = 0;
+	f->ready = 0;
+	avr_cycle_timer_cancel(avr, feeder_wake, h);
+	if (f->line < lines)
+		avr_cycle_timer_register(avr, 1, feeder_wake, h);
+}
+
 /* ---------------------------------------------------------------- motor pins */
 
 static void on_segment(void *ctx, int channel, const duty_segment_t *s)
@@ -582,6 +601,8 @@ int main(int argc, char **argv)
 	uint16_t lowest_sp = avr->ramend;
 	while (avr->cycle < end_cycle) {
 		int state = avr_run(avr);
+		if (avr->pc == 0 && avr->cycle > 1)
+			after_reset(h, avr, uart_flags, script.count);
 		if (state == cpu_Done || state == cpu_Crashed) {
 			fprintf(h->out, "{\"type\":\"error\",\"message\":\"the firmware %s at cycle %llu, pc 0x%x\"}\n",
 					state == cpu_Done ? "stopped (sleep with interrupts off)" : "crashed",

@@ -55,8 +55,8 @@ class Artifacts:
     harness: Path
 
 
-def _make(directory: Path, target: str | None, build_dir: Path) -> None:
-    command = ["make", "-s", "-C", str(directory), f"BUILD={build_dir}"]
+def _make(directory: Path, target: str | None, build_dir: Path, *variables: str) -> None:
+    command = ["make", "-s", "-C", str(directory), f"BUILD={build_dir}", *variables]
     if target:
         command.append(target)
     try:
@@ -69,13 +69,16 @@ def _make(directory: Path, target: str | None, build_dir: Path) -> None:
         )
 
 
-def build(build_dir: Path | None = None) -> Artifacts:
+def build(build_dir: Path | None = None, test_defs: Sequence[str] = ()) -> Artifacts:
     """Build (or bring up to date) the UNO firmware ELF and the simavr harness.
 
     Parameters
     ----------
     build_dir : Path, optional
         Where build outputs go; ``<repo>/build`` by default.
+    test_defs : sequence of str
+        Test-only defines of the firmware (``-DSWARMTOUCH_TEST_HANG_AT_MS=600``); give such a
+        build its own ``build_dir``.
 
     Raises
     ------
@@ -87,7 +90,7 @@ def build(build_dir: Path | None = None) -> Artifacts:
     harness_dir = REPO_ROOT / "sim" / "simavr"
     if not (firmware_dir / "Makefile").is_file() or not (harness_dir / "Makefile").is_file():
         raise SimavrBuildError(f"{REPO_ROOT} is not a SwarmTouch source checkout: the simavr glove needs firmware/ and sim/simavr/")
-    _make(firmware_dir, "uno", build_dir)
+    _make(firmware_dir, "uno", build_dir, *([f"TEST_DEFS={' '.join(test_defs)}"] if test_defs else []))
     _make(harness_dir, None, build_dir)
     return Artifacts(build_dir / "uno" / "glove.elf", build_dir / "simavr" / "glove_harness")
 
@@ -269,6 +272,8 @@ class GloveRun:
         Deepest stack the firmware used (RAMEND minus the lowest stack pointer seen).
     eeprom : bytes
         The EEPROM at the end: pass it to the next :func:`run_glove` to simulate a power cycle.
+    resets_us : tuple of float
+        When the MCU reset during the run (its watchdog), simulated time [us].
     """
 
     segments: tuple[tuple[DutySegment, ...], ...]
@@ -284,6 +289,7 @@ class GloveRun:
     rx_backlog: int = 0
     stack_bytes: int = 0
     eeprom: bytes = b""
+    resets_us: tuple[float, ...] = ()
 
     def arrival(self, transmission: Transmission) -> Arrival:
         """The arrival of ``transmission`` (the object :class:`GloveScript` returned)."""
@@ -328,6 +334,7 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
     warnings: list[str] = []
     probes: dict = {}
     calls: list[tuple[str, float]] = []
+    resets_us: list[float] = []
     uart_ready_us = end_us = wall_s = None
     rx_backlog = stack_bytes = 0
     for text in lines:
@@ -343,7 +350,9 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
         elif kind == "tx":
             tx.append((record["t_us"], record["byte"]))
         elif kind == "uart_ready":
-            uart_ready_us = record["t_us"]
+            uart_ready_us = record["t_us"] if uart_ready_us is None else uart_ready_us  # the first; again after a reset
+        elif kind == "reset":
+            resets_us.append(record["t_us"])
         elif kind == "warning":
             warnings.append(record["message"])
         elif kind == "probe":
@@ -374,6 +383,7 @@ def parse_output(lines: Iterable[str], script: GloveScript, pin_count: int) -> G
         calls=tuple(calls),
         rx_backlog=rx_backlog,
         stack_bytes=stack_bytes,
+        resets_us=tuple(resets_us),
     )
 
 

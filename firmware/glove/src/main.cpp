@@ -3,8 +3,10 @@
 // Everything else lives in core/, which never touches the hardware.
 #include <Arduino.h>
 #include <avr/eeprom.h>
+#include <avr/wdt.h>
 
 #include "core/glove.h"
+#include "core/main_loop.h"
 
 namespace {
 
@@ -13,7 +15,33 @@ using swarmtouch::glove::Glove;
 using swarmtouch::glove::MotorOutput;
 using swarmtouch::glove::Storage;
 using swarmtouch::glove::SupplySensor;
+using swarmtouch::glove::Watchdog;
 namespace proto = swarmtouch::proto;
+
+// Why the MCU last reset (MCUSR: power-on, external, brown-out, watchdog), kept before anything
+// runs. After a watchdog reset the ATmega328P keeps its watchdog running at the shortest timeout
+// (15 ms) until WDRF is cleared: without this the board would reset again before setup() ends
+// (datasheet 10.9.2; avr-libc's <avr/wdt.h> recipe). Optiboot does the same, a bare chip does not.
+uint8_t reset_flags __attribute__((section(".noinit")));
+void keepResetCause() __attribute__((naked, used, section(".init3")));
+void keepResetCause() {
+  reset_flags = MCUSR;
+  MCUSR = 0;
+  wdt_disable();
+}
+
+// The AVR watchdog in system-reset mode: the step at or below the timeout (15 ms .. 8 s).
+class AvrWatchdog final : public Watchdog {
+ public:
+  void start(uint16_t timeout_ms) override {
+    uint8_t step = WDTO_15MS;
+    for (uint16_t ms = 30; step < WDTO_8S && ms <= timeout_ms; ms = static_cast<uint16_t>(ms * 2)) ++step;
+    wdt_enable(step);
+  }
+  void feed() override { wdt_reset(); }
+};
+
+uint32_t nowMs();
 
 class PwmMotors : public MotorOutput {
  public:
@@ -67,6 +95,7 @@ SerialSink sink;
 EepromStorage storage;
 BandgapSupply supply;
 Glove glove(motors, sink, storage, supply);
+AvrWatchdog watchdog;
 
 // Arduino's init() leaves Timer1 and Timer2 in phase-correct PWM (~490 Hz) and Timer0 in fast
 // PWM (~977 Hz, also millis()). Put Timer1 and Timer2 in 8-bit fast PWM with the same /64
@@ -110,10 +139,16 @@ void setup() {
   Serial.begin(proto::UART_BAUD);
   last_us = micros();
   supply.begin();
-  glove.begin(nowMs());
+  swarmtouch::glove::bootGlove(glove, nowMs, watchdog);
 }
 
 void loop() {
-  while (Serial.available() > 0) glove.onByte(static_cast<uint8_t>(Serial.read()), nowMs());
-  glove.tick(nowMs());
+#ifdef SWARMTOUCH_TEST_HANG_AT_MS
+  // Test builds only (tests/simavr/test_mcu_watchdog.py): this loop hangs once, that long after
+  // a start that was not a watchdog reset, with whatever the motors were doing still on.
+  if (!(reset_flags & _BV(WDRF)) && true_ms >= SWARMTOUCH_TEST_HANG_AT_MS) {
+    for (;;) __asm__ __volatile__("");
+  }
+#endif
+  swarmtouch::glove::loopPass(glove, Serial, nowMs, watchdog);
 }

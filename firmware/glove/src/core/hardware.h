@@ -40,6 +40,21 @@ class SupplySensor {
   ~SupplySensor() {}
 };
 
+/// The MCU's watchdog timer: it resets the whole MCU unless fed within its timeout, so a main
+/// loop that hangs (a stuck peripheral, a bug) cannot leave the motors running. The board's
+/// setup() starts it once the motors are off, its loop() feeds it once per pass
+/// (core/main_loop.h); after the reset, boot turns every motor off again (Glove::begin).
+class Watchdog {
+ public:
+  /// Start it with a timeout of about @p timeout_ms (the hardware's nearest step below).
+  virtual void start(uint16_t timeout_ms) = 0;
+  /// Restart its count.
+  virtual void feed() = 0;
+
+ protected:
+  ~Watchdog() {}
+};
+
 /// Persistent storage that survives power-off.
 class Storage {
  public:
