@@ -15,7 +15,7 @@ import pytest
 
 from swarmtouch.links.crazyflie import CrazyflieSwarmLink
 from swarmtouch.links.crazyflie.config import SwarmLinkConfig
-from swarmtouch.links.crazyflie.drone import GROUNDED, LANDED, PhaseRules, Telemetry
+from swarmtouch.links.crazyflie.drone import AIRBORNE, GROUNDED, LANDED, LANDING, PhaseRules, Telemetry
 from swarmtouch_sim.swarm.config import SwarmConfig
 from swarmtouch_sim.swarm.model import SwarmModel
 from tests.runtime.runtime_testkit import GENTLE_LANDING_MPS
@@ -92,7 +92,7 @@ def _fly(takeoff_height_m: float, takeoff_s: float, land_after_s: np.ndarray):
         for t in link._landing_timers:
             t.join(timeout=2.0)
     z, on = np.array(z), np.array(on)
-    assert all(d.phase in (LANDED, "landing") for d in drones)
+    assert all(d.phase in (LANDED, LANDING) for d in drones)
     return [(z[landed_at[k]:, k], on[landed_at[k]:, k], durations[k]) for k in range(n)], model.dt_s
 
 
@@ -133,7 +133,7 @@ def test_a_landing_from_a_settled_hover_is_not_made_longer():
     link = CrazyflieSwarmLink(["udp://model"], SwarmLinkConfig())
     drone = _ModelDrone(model, 0)
     link._drones = [drone]
-    drone.phase, drone.hl_goal_z_m, drone.hl_goal_until_s = "airborne", 1.0, -np.inf
+    drone.phase, drone.hl_goal_z_m, drone.hl_goal_until_s = AIRBORNE, 1.0, -np.inf
     model.body.pos_m[0, 2] = 1.0
     model.estimator.reset(0, model.body.pos_m[0])
     try:
