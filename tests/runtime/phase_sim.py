@@ -7,7 +7,8 @@ and of a sweeping hand, and records what the world saw (``truth``) and what the 
 (events, faults, orders). Faults are injected by time (``at(t_s, action)``). With ``vbat_v`` set
 (one voltage per drone, changed by an action to drain a battery) the machine gets telemetry every
 ``TELEMETRY_EVERY_TICKS`` ticks and on the tick the preflight ends, as the shell hands it in;
-``hand_before_m`` puts the hand somewhere else until guidance starts.
+``hand_before_m`` puts the hand somewhere else until guidance starts; ``hand`` replaces the sweep by
+another hand (a recorded one), held at its first pose until guidance starts as the demo's world does.
 
 The drones' fate is judged the way the end-to-end fault matrix judges the simulated world's
 record: landed (never faster than 1 m/s down), cut (faster than 2 m/s), down (on the ground).
@@ -42,9 +43,12 @@ WATCHDOG_STOP_S = 2.0
 
 
 def sim_config(*, guidance_s: float = 3.0, flight: dict | None = None, loop: dict | None = None, glove: bool = True,
-               obstacles: list[dict] | None = None):
-    """The paper lab's config with the demo's quicker flight (what the fault matrix flew)."""
+               obstacles: list[dict] | None = None, safety: dict | None = None):
+    """The paper lab's config with the demo's quicker flight (what the fault matrix flew);
+    ``safety`` replaces its ``[controller.safety]`` table (``{}``: the defaults, the demo's)."""
     doc = tomllib.loads((REPO / "host/swarmtouch/configs/paper_lab.toml").read_text())
+    if safety is not None:
+        doc["controller"]["safety"] = safety
     if obstacles:
         doc["obstacles"] = obstacles
     doc["loop"].update({"guidance_s": guidance_s, **(loop or {})})
@@ -85,6 +89,8 @@ class SimFlight:
     actions: list[tuple[float, Callable]] = field(default_factory=list)
     vbat_v: list[float] | None = None
     hand_before_m: tuple[float, float, float] | None = None
+    #: The hand ``t_s`` into guidance (None: not tracked); by default :func:`hand_at`'s sweep.
+    hand: Callable[[float], np.ndarray | None] | None = None
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -106,6 +112,7 @@ class SimFlight:
         self.events: list[tuple[float, str, dict]] = []
         self.orders: list[tuple[float, object]] = []
         self.rows: list = []
+        self.states: list = []  # every tick's TickState (the controller's terms: impedance, safety)
         self.truth_t: list[float] = []
         self.truth_z: list[list[float]] = []
         self.timer = TickTimer(self.period_s)
@@ -155,6 +162,7 @@ class SimFlight:
                 self.timer.frame(out.frame_arrival_s)
             self._record(out)
             if out.row is not None:
+                self.states.append(out.row)
                 self.rows.append((self.now, out.row.phase, None if out.row.goals_m is None else out.row.goals_m.copy(),
                                   out.row.pattern_sent))
                 if out.setpoints is not None:
@@ -249,10 +257,13 @@ class SimFlight:
         if self.mocap != "on":
             return
         cfg = self.config
-        hand = hand_at(self.now, self.guidance_from_s)
+        if self.hand is not None:
+            hand = self.hand(0.0 if self.guidance_from_s is None else self.now - self.guidance_from_s)
+        else:
+            hand = hand_at(self.now, self.guidance_from_s)
         if self.hand_before_m is not None and self.guidance_from_s is None:
             hand = np.asarray(self.hand_before_m, float)
-        bodies = {cfg.hand_body: BodyPose(tuple(hand))}
+        bodies = {cfg.hand_body: BodyPose(tuple(hand))} if hand is not None else {}
         for d, drone in zip(self.drones, cfg.drones):
             bodies[drone.body] = BodyPose(tuple(d.pos))
         bodies.update({name: BodyPose(pos) for name, pos in self.extra_bodies.items()})

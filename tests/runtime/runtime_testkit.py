@@ -26,6 +26,11 @@ NOMINAL_GUIDANCE_S = 12.0
 #: ``[flight]`` overrides for tests whose assertions are about guidance, not the way up: take off
 #: and reach the formation quicker than the demo's 2.0 s + 2.5 s (the fault matrix flies the same).
 QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
+#: ``[swarm_link]`` overrides for tests that do not judge how gently the drones land: 1.5x the
+#: link's 0.4 m/s, ~1 s less a flight. The simulated drones then come down at 1.1 m/s at most
+#: (measured), under half the simulator's 2.5 m/s crash speed (0.8 m/s reached 2.2 m/s and once
+#: crashed one). The fault matrix and the nominal flight keep the default: faster than 1 m/s is a drop.
+QUICK_LANDING = {"landing_speed_mps": 0.6}
 
 
 @dataclass
