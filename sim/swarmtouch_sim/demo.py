@@ -23,9 +23,9 @@ def _present(values: dict) -> dict:
 
 
 def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", flight: dict | None = None,
-                     swarm_link: dict | None = None) -> str:
+                     swarm_link: dict | None = None, glove: dict | None = None) -> str:
     """The runtime config (TOML) that reaches the simulated world described by ``info``;
-    ``flight`` and ``swarm_link`` override keys of those tables."""
+    ``flight``, ``swarm_link`` and ``glove`` override keys of those tables."""
     from swarmtouch_sim.world import formation_table
 
     document = {
@@ -39,7 +39,7 @@ def demo_config_text(info: dict, *, guidance_s: float, name: str = "demo", fligh
                                 **(swarm_link or {})}),
     }
     if info.get("glove"):
-        document["glove"] = _present(info["glove"])
+        document["glove"] = _present({**info["glove"], **(glove or {})})
     if info.get("obstacles"):
         # The simulated Crazyflie lags its setpoint by ~0.2 s and cuts inside an arc: at the
         # sweep's 1.5 m/s it came 10 cm inside a goal held 0.1 m off a 0.15 m post (measured).
@@ -55,7 +55,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
              run_root: Path = Path("runs"), console: Callable[[str], None] | None = print,
              world_actions: Callable | None = None, flight: dict | None = None,
              foxglove: tuple[str, int] | None = None, console_server=None, keys: bool = False,
-             swarm_link: dict | None = None) -> tuple[RunResult, str]:
+             swarm_link: dict | None = None, glove_link: dict | None = None) -> tuple[RunResult, str]:
     """Start the simulated world, run the runtime against it, stop the world.
 
     Parameters
@@ -86,6 +86,8 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
         Overrides of the config's ``[flight]`` table (e.g. a shorter ``takeoff_s`` for tests).
     swarm_link : dict, optional
         Overrides of its ``[swarm_link]`` table (e.g. ``{"hosts": 4}``: the links in link hosts).
+    glove_link : dict, optional
+        Overrides of its ``[glove]`` table (e.g. a shorter ``supply_check_period_ms`` for tests).
     console_server : swarmtouch.console.server.ConsoleServer, optional
         A running operator console to feed and take commands from.
     keys : bool
@@ -114,7 +116,7 @@ def run_demo(*, guidance_s: float = 20.0, hand: str = "sweep", peak_speed_mps: f
 
     def make_config(info: dict, cache: Path):
         text = demo_config_text({**info, "toc_cache_dir": str(cache)}, guidance_s=guidance_s, flight=flight,
-                                swarm_link=swarm_link)
+                                swarm_link=swarm_link, glove=glove_link)
         return load_runtime_config(__import__("tomllib").loads(text), text=text)
 
     result = fly_in_world(world, make_config, run_root, out_dir, console=console, world_actions=world_actions,
