@@ -14,13 +14,16 @@ from pathlib import Path
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 
+from tests.runtime.runtime_testkit import QUICK_DEMO_ARGS
+
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 
 
 class DemoWithConsole:
-    """``swarmtouch demo --console 0`` in a child process; :attr:`url` once the console is up."""
+    """``swarmtouch demo --console 0`` in a child process (with the tests' quicker takeoff);
+    :attr:`url` once the console is up."""
 
     def __init__(self, runs: Path, *extra: str, guidance_s: float = 40.0) -> None:
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "host"), str(ROOT / "sim")]),
@@ -28,7 +31,7 @@ class DemoWithConsole:
         self.runs = runs
         self.process = subprocess.Popen(
             [sys.executable, "-m", "swarmtouch", "demo", "--console", "0", "--guidance", str(guidance_s),
-             "--runs", str(runs), *extra],
+             "--runs", str(runs), *QUICK_DEMO_ARGS, *extra],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         self.lines: list[str] = []
         self._queue: queue.Queue[str] = queue.Queue()

@@ -31,6 +31,8 @@ QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
 #: (measured), under half the simulator's 2.5 m/s crash speed (0.8 m/s reached 2.2 m/s and once
 #: crashed one). The fault matrix and the nominal flight keep the default: faster than 1 m/s is a drop.
 QUICK_LANDING = {"landing_speed_mps": 0.6}
+#: QUICK_FLIGHT as ``swarmtouch demo`` options, for the tests that run the command.
+QUICK_DEMO_ARGS = ("--takeoff", str(QUICK_FLIGHT["takeoff_s"]), "--approach", str(QUICK_FLIGHT["approach_s"]))
 
 
 @dataclass
@@ -114,10 +116,11 @@ def wait(condition, timeout_s: float = 10.0) -> bool:
 
 
 def demo_process(tmp_path: Path, guidance_s: float) -> subprocess.Popen:
-    """``swarmtouch demo`` as its own process (for signals and exit codes); kill it in ``finally``."""
+    """``swarmtouch demo`` as its own process (for signals and exit codes), with QUICK_FLIGHT's
+    takeoff; kill it in ``finally``."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     return subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", str(guidance_s),
-                             "--runs", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             *QUICK_DEMO_ARGS, "--runs", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env=env)
 
 

@@ -87,6 +87,8 @@ DEMO_ERRORS = [
     (["--guidance", "-1"], 2, r"--guidance: must be >= 0 and <= 86400, got -1\.0 \(0 = until Ctrl-C\)"),
     (["--guidance", "inf"], 2, r"--guidance: must be a finite number"),
     (["--peak-speed", "0"], 2, r"--peak-speed: must be > 0 and <= 5"),
+    (["--takeoff", "0"], 2, r"--takeoff: must be > 0 and <= 60, got 0\.0"),
+    (["--approach", "nan"], 2, r"--approach: must be a finite number"),
     (["--hand", "binary.csv"], 1, r"--hand: binary.csv: not a UTF-8 text CSV"),
     (["--hand", "notes.csv"], 1, r"--hand: notes.csv: not a recording format this version reads"),
     (["--runs", "/proc/swarmtouch-runs"], 1, r"--runs: cannot write to /proc/swarmtouch-runs"),

@@ -13,6 +13,7 @@ from swarmtouch.mocap.trajectory import hand_trajectory
 from swarmtouch.runlog.reader import load_run
 
 from tests.crazyflie.flights_data import BAG_FLIGHT, flights_dir
+from tests.runtime.runtime_testkit import QUICK_DEMO_ARGS
 
 
 def _hand_csv() -> np.ndarray:
@@ -40,7 +41,8 @@ def test_demo_flies_the_hand_of_a_real_flight_bag(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     bag = flights_dir() / BAG_FLIGHT / "recording.bag"
     process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", "3", "--no-glove",
-                                "--hand", str(bag), "--hand-topic", "/vicon/glove/glove", "--runs", str(tmp_path)],
+                                "--hand", str(bag), "--hand-topic", "/vicon/glove/glove", "--runs", str(tmp_path),
+                                "--no-plots", *QUICK_DEMO_ARGS],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     try:
         output, _ = process.communicate(timeout=300)
@@ -48,6 +50,7 @@ def test_demo_flies_the_hand_of_a_real_flight_bag(tmp_path):
         process.kill()
     assert process.returncode == 0, output
     (run_dir,) = [p for p in tmp_path.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    assert "figures:" not in output and not (run_dir / "plots").exists()  # --no-plots
     run = load_run(run_dir)
     guidance = run.column("phase") == "guidance"
     hand = np.stack([run.column(f"hand_{a}_m") for a in "xyz"], axis=1)[guidance]

@@ -18,6 +18,8 @@ import pytest
 from swarmtouch.runtime.keys import KeyCore, KeyShell
 from swarmtouch.runtime.outcome import ExitCode
 
+from tests.runtime.runtime_testkit import QUICK_DEMO_ARGS
+
 
 def test_core_maps_keys_and_guards_the_emergency_stop():
     core = KeyCore()
@@ -118,7 +120,7 @@ def test_demo_in_a_pty_holds_resumes_and_stops_on_the_double_e(tmp_path):
     master, slave = os.openpty()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", "60", "--no-glove",
-                                "--runs", str(tmp_path)], stdin=slave, stdout=slave, stderr=slave, env=env,
+                                *QUICK_DEMO_ARGS, "--runs", str(tmp_path)], stdin=slave, stdout=slave, stderr=slave, env=env,
                                start_new_session=True)
     os.close(slave)
     out: list[str] = []

@@ -17,7 +17,7 @@ import time
 import numpy as np
 from websockets.sync.client import connect
 
-from tests.runtime.runtime_testkit import DRONES, read_truth, only_run_dir
+from tests.runtime.runtime_testkit import DRONES, QUICK_DEMO_ARGS, read_truth, only_run_dir
 
 TICK_HZ = 80.0
 #: foxglove-sdk 0.30 speaks this subprotocol (it refuses the older foxglove.websocket.v1 alone).
@@ -69,7 +69,7 @@ def test_a_foxglove_client_sees_the_flight_and_lands_it(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "PYTHONUNBUFFERED": "1"}
     with open(out, "w") as sink:
         process = subprocess.Popen([sys.executable, "-m", "swarmtouch", "demo", "--guidance", "60", "--runs",
-                                    str(tmp_path / "runs"), "--foxglove", "0"], stdout=sink, stderr=subprocess.STDOUT,
+                                    str(tmp_path / "runs"), "--foxglove", "0", *QUICK_DEMO_ARGS], stdout=sink, stderr=subprocess.STDOUT,
                                    env=env)
     try:
         port = int(_wait_for_output(out, r"ws://127\.0\.0\.1:(\d+)", process).group(1))

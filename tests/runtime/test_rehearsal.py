@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests.runtime.runtime_testkit import QUICK_DEMO_ARGS
+
 EXAMPLE = Path(__file__).resolve().parents[2] / "host" / "swarmtouch" / "configs" / "paper_lab.toml"
 
 
@@ -51,7 +53,8 @@ def test_sim_options_without_sim_are_a_usage_error(tmp_path):
 
 
 def test_demo_flies_another_formation_by_name(tmp_path):
-    done = run_cli(tmp_path, "demo", "--formation", "triangle", "--guidance", "2", "--no-glove", "--runs", str(tmp_path))
+    done = run_cli(tmp_path, "demo", "--formation", "triangle", "--guidance", "2", "--no-glove", "--runs", str(tmp_path),
+                   "--no-plots", *QUICK_DEMO_ARGS)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert "3 drones in formation 'triangle'" in done.stdout
 

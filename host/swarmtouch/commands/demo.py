@@ -19,6 +19,9 @@ from pathlib import Path
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="run the whole system in simulation")
     parser.add_argument("--guidance", type=float, default=20.0, help="seconds of guidance (default 20)")
+    parser.add_argument("--takeoff", type=float, help="seconds of the takeoff (flight.takeoff_s, default 2)")
+    parser.add_argument("--approach", type=float,
+                        help="seconds from takeoff to the formation (flight.approach_s, default 2.5)")
     parser.add_argument("--hand", default="sweep",
                         help="sweep (paper, back and forth), figure8, hold, or a recorded hand: "
                              "a hand CSV, a flight folder, or a ROS bag")
@@ -29,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="rhombus (the paper's four drones), triangle, line:N or grid:RxC")
     parser.add_argument("--obstacles", type=Path, help="obstacle CSV (name,x_m,y_m[,radius_m,height_m]) to fly round")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="where run directories go")
+    parser.add_argument("--no-plots", action="store_true", help="do not draw the figures at the end")
     from swarmtouch.foxglove.cli_options import add_options
 
     add_options(parser)
@@ -49,16 +53,18 @@ def usage_problem(args: argparse.Namespace) -> str | None:
     from swarmtouch.mocap.replay_source import SyntheticConfig
     from swarmtouch.mocap.trajectory import HAND_PROFILES
     from swarmtouch.paramsets import field_range
-    from swarmtouch.runtime.config import LoopParams
+    from swarmtouch.runtime.config import FlightParams, LoopParams
 
     # The same rules as the config keys these options become.
     problem = console_problem(args)
     if problem:
         return problem
     checks = (("--guidance", args.guidance, field_range(LoopParams, "guidance_s")),
-              ("--peak-speed", args.peak_speed, field_range(SyntheticConfig, "peak_speed_mps")))
+              ("--peak-speed", args.peak_speed, field_range(SyntheticConfig, "peak_speed_mps")),
+              ("--takeoff", args.takeoff, field_range(FlightParams, "takeoff_s")),
+              ("--approach", args.approach, field_range(FlightParams, "approach_s")))
     for option, value, rule in checks:
-        if not rule.contains(value):
+        if value is not None and not rule.contains(value):
             return rule.message(option, value)
     from swarmtouch_sim.world import formation_table
 
@@ -129,14 +135,14 @@ def run(args: argparse.Namespace) -> int:
     with open_console(args.console, args.console_host) as console_server:
         result, _ = run_demo(guidance_s=args.guidance, hand=hand, peak_speed_mps=args.peak_speed,
                              glove=not args.no_glove, run_root=args.runs, obstacles=args.obstacles,
-                             formation=args.formation, keys=True,
+                             formation=args.formation, keys=True, flight=flight_overrides(args),
                              foxglove=live_address(args), console_server=console_server)
     print()
     print(describe(result.summary))
     if result.exit_code in (ExitCode.INTERRUPTED, ExitCode.EMERGENCY_STOP):
         # Ctrl-C means "stop now": the figures would keep the user waiting seconds longer.
         print(f"figures: not drawn after Ctrl-C (swarmtouch plot {result.run_dir})")
-    elif result.summary.get("guidance_s"):
+    elif not args.no_plots and result.summary.get("guidance_s"):
         plots = plot_run(result.run_dir)
         print(f"figures: {plots[0].parent}")
     print(f"run directory: {result.run_dir}")
@@ -145,6 +151,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"obstacle collisions (the world's flags): {collisions}")
     # A drone inside an obstacle is a fault of the flight, even if it landed on command.
     return ExitCode.FAULT if collisions and result.exit_code == ExitCode.COMPLETED else result.exit_code
+
+
+def flight_overrides(args: argparse.Namespace) -> dict:
+    """The ``[flight]`` keys ``--takeoff`` and ``--approach`` set (a quicker start, e.g. for tests)."""
+    options = {"takeoff_s": args.takeoff, "approach_s": args.approach}
+    return {key: value for key, value in options.items() if value is not None}
 
 
 def _obstacle_collisions(truth_csv: Path) -> int:
