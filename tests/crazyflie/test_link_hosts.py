@@ -79,8 +79,9 @@ def test_bad_host_tables_get_one_line_naming_the_key(table, message):
 def remote_config(endpoint: str, groups: list[list[int]], **overrides) -> SwarmLinkConfig:
     # Generous timeouts where a test is not about them: runtime and hosts share this process (one
     # GIL), and a loaded 2-core box stalled it past 0.5 s.
+    # Landings at 0.6 m/s (the link's default is 0.4): no test here judges how gently they come down.
     settings = dict(connect_timeout_s=10.0, estimator_settle_timeout_s=10.0, host_start_timeout_s=20.0,
-                    lost_runtime_timeout_s=2.0, lost_host_timeout_s=2.0)
+                    lost_runtime_timeout_s=2.0, lost_host_timeout_s=2.0, landing_speed_mps=0.6)
     return SwarmLinkConfig(listen=endpoint, host=tuple(LinkHostSpec(f"h{k}", tuple(g), True) for k, g in enumerate(groups)),
                            **{**settings, **overrides})
 
@@ -233,8 +234,10 @@ def test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes(
     from swarmtouch.runlog import load_run
     from swarmtouch_sim.demo import run_demo
 
+    from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LANDING
+
     result, _ = run_demo(guidance_s=3.0, glove=False, run_root=tmp_path, console=None,
-                         flight={"takeoff_s": 1.5, "approach_s": 1.5}, swarm_link={"hosts": 2})
+                         flight=QUICK_FLIGHT, swarm_link={"hosts": 2, **QUICK_LANDING})
     assert result.summary["completed"], result.summary["faults"]
     run = load_run(result.run_dir)
     guidance = run.column("phase") == "guidance"
