@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -31,6 +32,20 @@ QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
 #: (measured), under half the simulator's 2.5 m/s crash speed (0.8 m/s reached 2.2 m/s and once
 #: crashed one). The fault matrix and the nominal flight keep the default: faster than 1 m/s is a drop.
 QUICK_LANDING = {"landing_speed_mps": 0.6}
+
+
+def quick_lab_config(text: str, *, approach: bool = True) -> str:
+    """A lab config's TOML (the shipped paper_lab.toml's ``[flight]`` and ``[swarm_link]``) with
+    QUICK_FLIGHT's takeoff (and approach, unless ``approach=False``) and QUICK_LANDING, for
+    rehearsals whose assertions are not about those."""
+    quick = {"takeoff_s": QUICK_FLIGHT["takeoff_s"], **({"approach_s": QUICK_FLIGHT["approach_s"]} if approach else {})}
+    for key, value in quick.items():
+        text, n = re.subn(rf"(?m)^{key} = [0-9.]+", f"{key} = {value}", text)
+        assert n == 1, f"no {key} in the lab config"
+    assert text.count("\n[swarm_link]\n") == 1, "no [swarm_link] table in the lab config"
+    return text.replace("\n[swarm_link]\n", f"\n[swarm_link]\nlanding_speed_mps = {QUICK_LANDING['landing_speed_mps']}\n")
+
+
 #: QUICK_FLIGHT as ``swarmtouch demo`` options, for the tests that run the command.
 QUICK_DEMO_ARGS = ("--takeoff", str(QUICK_FLIGHT["takeoff_s"]), "--approach", str(QUICK_FLIGHT["approach_s"]))
 

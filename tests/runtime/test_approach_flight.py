@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tests.runtime.runtime_testkit import read_truth
+from tests.runtime.runtime_testkit import quick_lab_config, read_truth
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch_sim.rehearsal import rehearse
 
@@ -28,7 +28,9 @@ def hand_csv(path: Path, pos) -> Path:
 
 
 def test_hand_at_the_edge_drones_keep_their_distance_and_fly_in_layers(tmp_path):
-    config = load_runtime_config(EXAMPLE)
+    # The lab's approach as shipped (it is what is tested), with the tests' quicker takeoff and landing.
+    (tmp_path / "lab.toml").write_text(quick_lab_config(EXAMPLE.read_text(), approach=False))
+    config = load_runtime_config(tmp_path / "lab.toml")
     # Where the formation would stand around a hand at (1.0, 1.5), with cf2 and cf3 swapped:
     # on straight lines they would meet head on.
     floor = np.array([1.0, 1.5, 0.0]) + config.formation.nominal_m

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tests.runtime.runtime_testkit import read_truth
+from tests.runtime.runtime_testkit import quick_lab_config, read_truth
 from swarmtouch.runtime.config import load_runtime_config
 from swarmtouch.runtime.outcome import ExitCode
 from swarmtouch.runtime.runner import Phase
@@ -22,7 +22,8 @@ ARMED, AUTO_ARMED = 1 << 1, 1 << 2
 
 
 def lab_config(tmp_path: Path):
-    text = EXAMPLE.read_text().replace('body = "cf1"', 'body = "cf1"\ntype = "cf21bl"')
+    # The lab's config with the tests' quicker takeoff, approach and landing: the assertions are about guidance.
+    text = quick_lab_config(EXAMPLE.read_text()).replace('body = "cf1"', 'body = "cf1"\ntype = "cf21bl"')
     text += "\n[drone_types.cf21bl]   # Crazyflie 2.1 Brushless\narming_required = true\n"
     path = tmp_path / "lab.toml"
     path.write_text(text)

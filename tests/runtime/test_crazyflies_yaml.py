@@ -68,7 +68,11 @@ def test_a_bad_file_is_one_message_naming_the_key(tmp_path, change, message):
 
 
 def test_run_sim_rehearses_the_lab_with_the_crazyflies_file(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "swarmtouch", "run", "--config", str(LAB), "--crazyflies", str(YAML),
+    from tests.runtime.runtime_testkit import quick_lab_config
+
+    lab = tmp_path / "lab.toml"  # the lab's config with the tests' quicker takeoff and landing
+    lab.write_text(quick_lab_config(LAB.read_text()))
+    done = subprocess.run([sys.executable, "-m", "swarmtouch", "run", "--config", str(lab), "--crazyflies", str(YAML),
                            "--sim", "--guidance", "2", "--no-plots"], capture_output=True, text=True, timeout=240,
                           cwd=tmp_path, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
