@@ -79,9 +79,11 @@ def test_bad_host_tables_get_one_line_naming_the_key(table, message):
 def remote_config(endpoint: str, groups: list[list[int]], **overrides) -> SwarmLinkConfig:
     # Generous timeouts where a test is not about them: runtime and hosts share this process (one
     # GIL), and a loaded 2-core box stalled it past 0.5 s.
-    # Landings at 0.6 m/s (the link's default is 0.4): no test here judges how gently they come down.
+    # QUICK_LINK's landings and preflight: no test here judges them.
+    from tests.runtime.runtime_testkit import QUICK_LINK
+
     settings = dict(connect_timeout_s=10.0, estimator_settle_timeout_s=10.0, host_start_timeout_s=20.0,
-                    lost_runtime_timeout_s=2.0, lost_host_timeout_s=2.0, landing_speed_mps=0.6)
+                    lost_runtime_timeout_s=2.0, lost_host_timeout_s=2.0, **QUICK_LINK)
     return SwarmLinkConfig(listen=endpoint, host=tuple(LinkHostSpec(f"h{k}", tuple(g), True) for k, g in enumerate(groups)),
                            **{**settings, **overrides})
 
@@ -234,10 +236,10 @@ def test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes(
     from swarmtouch.runlog import load_run
     from swarmtouch_sim.demo import run_demo
 
-    from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LANDING
+    from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LINK
 
     result, _ = run_demo(guidance_s=3.0, glove=False, run_root=tmp_path, console=None,
-                         flight=QUICK_FLIGHT, swarm_link={"hosts": 2, **QUICK_LANDING})
+                         flight=QUICK_FLIGHT, swarm_link={"hosts": 2, **QUICK_LINK})
     assert result.summary["completed"], result.summary["faults"]
     run = load_run(result.run_dir)
     guidance = run.column("phase") == "guidance"

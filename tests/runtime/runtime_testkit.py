@@ -27,23 +27,28 @@ NOMINAL_GUIDANCE_S = 12.0
 #: ``[flight]`` overrides for tests whose assertions are about guidance, not the way up: take off
 #: and reach the formation quicker than the demo's 2.0 s + 2.5 s (the fault matrix flies the same).
 QUICK_FLIGHT = {"takeoff_s": 1.0, "approach_s": 1.5}
-#: ``[swarm_link]`` overrides for tests that do not judge how gently the drones land: 1.5x the
-#: link's 0.4 m/s, ~1 s less a flight. The simulated drones then come down at 1.1 m/s at most
-#: (measured), under half the simulator's 2.5 m/s crash speed (0.8 m/s reached 2.2 m/s and once
-#: crashed one). The fault matrix and the nominal flight keep the default: faster than 1 m/s is a drop.
-QUICK_LANDING = {"landing_speed_mps": 0.6}
+#: ``[swarm_link]`` overrides for tests that do not judge the preflight: the estimator's variance
+#: logged every 50 ms instead of 100, the same 10-sample settling rule over 0.5 s instead of 1 s
+#: (the demo's preflight 1.15 -> 0.7 s, measured).
+QUICK_PREFLIGHT = {"estimator_log_period_ms": 50}
+#: ... and neither how gently the drones land, ~1.5 s less a flight: landing at 1.5x the link's
+#: 0.4 m/s, the simulated drones come down at 1.1 m/s at most (measured), under half the
+#: simulator's 2.5 m/s crash speed (0.8 m/s reached 2.2 m/s and once crashed one). The fault
+#: matrix and the nominal flight land at the default: there faster than 1 m/s is a drop.
+QUICK_LINK = {**QUICK_PREFLIGHT, "landing_speed_mps": 0.6}
 
 
 def quick_lab_config(text: str, *, approach: bool = True) -> str:
     """A lab config's TOML (the shipped paper_lab.toml's ``[flight]`` and ``[swarm_link]``) with
-    QUICK_FLIGHT's takeoff (and approach, unless ``approach=False``) and QUICK_LANDING, for
-    rehearsals whose assertions are not about those."""
+    QUICK_FLIGHT's takeoff (and approach, unless ``approach=False``) and QUICK_LINK's settings,
+    for rehearsals whose assertions are not about those."""
     quick = {"takeoff_s": QUICK_FLIGHT["takeoff_s"], **({"approach_s": QUICK_FLIGHT["approach_s"]} if approach else {})}
     for key, value in quick.items():
         text, n = re.subn(rf"(?m)^{key} = [0-9.]+", f"{key} = {value}", text)
         assert n == 1, f"no {key} in the lab config"
     assert text.count("\n[swarm_link]\n") == 1, "no [swarm_link] table in the lab config"
-    return text.replace("\n[swarm_link]\n", f"\n[swarm_link]\nlanding_speed_mps = {QUICK_LANDING['landing_speed_mps']}\n")
+    link = "".join(f"{key} = {value}\n" for key, value in QUICK_LINK.items())
+    return text.replace("\n[swarm_link]\n", f"\n[swarm_link]\n{link}")
 
 
 #: QUICK_FLIGHT as ``swarmtouch demo`` options, for the tests that run the command.

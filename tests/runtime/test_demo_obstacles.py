@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.runtime.runtime_testkit import DRONES, QUICK_FLIGHT, QUICK_LANDING, demo
+from tests.runtime.runtime_testkit import DRONES, QUICK_FLIGHT, QUICK_LINK, demo
 
 # In the sweep's lanes (drone 1 runs along x = 0.5, drone 4 along x = -0.21, from y = 0.6 to
 # -0.6) and clear of the takeoff spots and the approach.
@@ -20,7 +20,7 @@ def flown(tmp_path_factory):
     path.write_text(OBSTACLES_CSV)
     # The world starts each drone under its formation slot, so the way up passes no post: quick.
     # 8 s of guidance: post_b only pushes a goal on the sweep back (5.5-8 s in; 5 s were too short).
-    return demo(root, guidance_s=8.0, obstacles=path, glove=False, flight=QUICK_FLIGHT, swarm_link=QUICK_LANDING)
+    return demo(root, guidance_s=8.0, obstacles=path, glove=False, flight=QUICK_FLIGHT, swarm_link=QUICK_LINK)
 
 
 def test_the_swarm_flies_round_streamed_obstacles_with_no_collision(flown):

@@ -13,7 +13,8 @@ cut, as documented), by the simulated world's own record; ticks.csv, events.json
 summary.json all parse, and the events name the fault.
 
 Rows marked ``as_process`` run ``swarmtouch demo`` as a process (SIGKILL, and one Ctrl-C for the
-command's own exit code); the others run the demo in this process, with a quicker takeoff, and
+command's own exit code); the others run the demo in this process, with a quicker takeoff and
+preflight (the landings are the link's, judged as above), and
 inject through the world's commands or a signal to this process (the runtime's handlers are
 installed while it runs); their exit code is ``RunResult.exit_code``, the very value
 the demo command returns.
@@ -32,7 +33,7 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from tests.runtime.runtime_testkit import (QUICK_FLIGHT, DRONES, check_run_files, demo, demo_process,
+from tests.runtime.runtime_testkit import (QUICK_FLIGHT, QUICK_PREFLIGHT, DRONES, check_run_files, demo, demo_process,
                                            fastest_descent_mps, only_run_dir, read_truth, wait_for_line)
 from swarmtouch.runlog import mcap_messages
 from swarmtouch.runlog.writer import TICK_TOPIC
@@ -177,7 +178,7 @@ def _run_in_process(row: Row, tmp_path):
             timer.daemon = True
             timer.start()
 
-    run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase, flight=QUICK_FLIGHT)
+    run = demo(tmp_path, guidance_s=row.guidance_s, actions=on_phase, flight=QUICK_FLIGHT, swarm_link=QUICK_PREFLIGHT)
     ended = time.monotonic()
     assert injected, (f"the fault was never injected: phases {run.result.summary['phases']}, "
                       f"faults {run.result.summary['faults']}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LANDING, after_guidance_starts, demo
+from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LINK, after_guidance_starts, demo
 
 #: Guidance [s]: the supply drops 0.5 s into it; the rest shows the flight goes on to its plan's end.
 GUIDANCE_S = 3.0
@@ -12,7 +12,7 @@ SUPPLY_CHECK_PERIOD_MS = 500
 
 
 def test_a_low_glove_supply_is_logged_in_the_events_and_the_flight_goes_on(tmp_path):
-    run = demo(tmp_path, guidance_s=GUIDANCE_S, flight=QUICK_FLIGHT, swarm_link=QUICK_LANDING,
+    run = demo(tmp_path, guidance_s=GUIDANCE_S, flight=QUICK_FLIGHT, swarm_link=QUICK_LINK,
                glove_link={"supply_check_period_ms": SUPPLY_CHECK_PERIOD_MS},
                actions=after_guidance_starts(0.5, lambda runtime, world: world.command("glove-supply 4120")))
     low = run.run.events_of("glove_supply_low")

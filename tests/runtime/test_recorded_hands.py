@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.runtime.phase_sim import SimFlight, sim_config
-from tests.runtime.runtime_testkit import DRONES, QUICK_FLIGHT, QUICK_LANDING, demo
+from tests.runtime.runtime_testkit import DRONES, QUICK_FLIGHT, QUICK_LINK, demo
 from swarmtouch.mocap.trajectory import hand_trajectory
 from swarmtouch_sim.data import hand_trajectory_paths
 
@@ -62,7 +62,7 @@ def test_a_whole_recorded_hand_guides_the_formation_safely_in_simulated_time(rec
 
 def test_a_recorded_hand_replayed_by_the_fake_motive_guides_the_swarm_safely(tmp_path):
     recording = RECORDINGS[IDS.index("tamash-wo-glove")]
-    run = demo(tmp_path, hand=str(recording), guidance_s=6.0, flight=QUICK_FLIGHT, swarm_link=QUICK_LANDING)
+    run = demo(tmp_path, hand=str(recording), guidance_s=6.0, flight=QUICK_FLIGHT, swarm_link=QUICK_LINK)
     summary = run.summary()
     assert summary["phases"] == ["preflight", "takeoff", "guidance", "landing", "done"], summary["faults"]
     assert summary["faults"] == []
