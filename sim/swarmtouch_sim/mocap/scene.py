@@ -11,7 +11,6 @@ by a test while the server runs.
 from __future__ import annotations
 
 import logging
-import math
 import random
 import threading
 from dataclasses import dataclass
@@ -47,7 +46,8 @@ WIRE_LIMIT_M = FLOAT32_MAX / 2.0
 
 def _on_the_wire(values: Sequence[float]) -> bool:
     """True when every value is finite and fits a float32 (with room for marker offsets)."""
-    return all(math.isfinite(v) and abs(v) <= WIRE_LIMIT_M for v in values)
+    # The chained comparison is False for NaN and +-inf too, so it is isfinite and abs in one.
+    return all(-WIRE_LIMIT_M <= v <= WIRE_LIMIT_M for v in values)
 
 
 @dataclass(frozen=True)
@@ -170,7 +170,7 @@ class MocapScene:
                     log.exception("fake mocap: the extra-bodies callback raised; reusing its last answer")
                 extra = dict(self._last_extra)
             for name, (pos, quat) in extra.items():
-                poses[name] = (tuple(float(v) for v in pos), tuple(float(v) for v in quat), True)  # type: ignore[assignment]
+                poses[name] = (tuple(map(float, pos)), tuple(map(float, quat)), True)  # type: ignore[assignment]
         return poses
 
     def _is_lost(self, name: str, t_s: float) -> bool:

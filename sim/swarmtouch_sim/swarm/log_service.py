@@ -110,6 +110,13 @@ class LogService:
         self.blocks[block_id] = block
         return 0
 
+    def next_due_ms(self) -> float:
+        """When the earliest started block falls due next (``inf`` with none started).
+
+        Lets the simulator skip drones with nothing due without asking each one every tick.
+        """
+        return min((b.next_due_ms for b in self.blocks.values() if b.started), default=float("inf"))
+
     def due_packets(self, model: "SwarmModel", now_ms: float) -> list[bytes]:
         """Sample every started block whose period has elapsed; returns encoded datagrams."""
         out = []

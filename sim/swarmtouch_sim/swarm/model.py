@@ -39,6 +39,23 @@ class CollisionEvent:
     distance_m: float
 
 
+def pairwise_distance2_m2(pos_m: np.ndarray) -> np.ndarray:
+    """Squared distances ``(n, n)`` between drones, ``inf`` on the diagonal.
+
+    One axis at a time: the ``(n, n, 3)`` difference array and its reduction cost 6 % of the
+    simulator's CPU at 100 drones (py-spy); this sums the same three squares in the same order.
+    """
+    x, y, z = pos_m[:, 0], pos_m[:, 1], pos_m[:, 2]
+    dx = x[:, None] - x[None, :]
+    d2 = dx * dx
+    dy = y[:, None] - y[None, :]
+    d2 += dy * dy
+    dz = z[:, None] - z[None, :]
+    d2 += dz * dz
+    np.fill_diagonal(d2, np.inf)
+    return d2
+
+
 class SwarmModel:
     """State of ``n`` simulated Crazyflies and the step function that advances them."""
 
@@ -342,10 +359,7 @@ class SwarmModel:
     def _detect_collisions(self, t: float) -> None:
         if self.n < 2:
             return
-        pos = self.body.pos_m
-        diff = pos[:, None, :] - pos[None, :, :]
-        d2 = (diff * diff).sum(axis=2)
-        np.fill_diagonal(d2, np.inf)
+        d2 = pairwise_distance2_m2(self.body.pos_m)
         self.min_distance_m = np.sqrt(d2.min(axis=1))
         close = d2 < self.config.collision_distance_m ** 2
         if not (close.any() or self._pair_close.any()):

@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from swarmtouch_sim.swarm import crtp
 from swarmtouch_sim.swarm.config import SwarmConfig
 from swarmtouch_sim.swarm.firmware import DroneFirmware
 from swarmtouch_sim.swarm.model import CollisionEvent, SwarmModel
@@ -91,6 +92,10 @@ class SimulatedSwarm:
         self._responding = np.ones(n, dtype=bool)
         self._datagrams = np.zeros(n, dtype=np.int64)
         self._dropped = np.zeros(n, dtype=np.int64)
+        # Per drone, when its earliest started log block falls due: the control tick asks only
+        # the drones that have something due (at 100 drones, asking all 100 every 10 ms was
+        # 5 % of the simulator's CPU).
+        self._log_due_ms = np.full(n, np.inf)
         self._front = UdpFrontEnd(self.config.host, self.config.base_port, n, self._on_datagram)
         self.base_port = self._front.base_port
         self.uris: tuple[str, ...] = tuple(f"udp://{self.config.host}:{self.base_port + i}"
@@ -164,11 +169,14 @@ class SimulatedSwarm:
         with self._lock:
             if self._model.is_control_boundary():
                 # Log blocks are sampled on the 10 ms control grid, as the firmware's log task.
-                for i, fw in enumerate(self._firmware):
+                due = np.flatnonzero(self._log_due_ms <= self._model.t_s * 1000.0 + 1e-6)
+                for i in due.tolist():
                     if self._responding[i] and self._front.has_peer(i):
+                        fw = self._firmware[i]
                         packets = fw.due_log_packets()
                         if packets:
                             self._front.send(i, packets)
+                        self._log_due_ms[i] = fw.log.next_due_ms()
             self._model.step()
             if self._listeners:
                 self._notify_listeners()
@@ -238,7 +246,11 @@ class SimulatedSwarm:
             if not self._responding[i]:
                 self._dropped[i] += 1
                 return []
-            return self._firmware[i].handle(raw)
+            fw = self._firmware[i]
+            replies = fw.handle(raw)
+            if raw and (raw[0] >> 4) & 0x0F == crtp.PORT_LOG:
+                self._log_due_ms[i] = fw.log.next_due_ms()
+            return replies
 
     def inject(self, i: int, raw: bytes) -> list[bytes]:
         """Process a datagram for drone ``i`` as if it had arrived over UDP; returns the replies.
@@ -260,6 +272,7 @@ class SimulatedSwarm:
         with self._lock:
             self._model.reboot(i)
             self._firmware[i] = DroneFirmware(i, self._model)
+            self._log_due_ms[i] = np.inf
 
     # ------------------------------------------------------------------------------ state
     def states(self) -> SwarmState:
@@ -300,12 +313,17 @@ class SimulatedSwarm:
         dict
             ``{name: (pos_m, quat_xyzw)}`` with plain float tuples (z up, metres).
         """
-        st = self.states()
-        names = names or tuple(f"cf{i + 1}" for i in range(st.n_drones))
-        if len(names) != st.n_drones:
-            raise ValueError(f"{len(names)} names for {st.n_drones} drones")
-        return {name: (tuple(map(float, st.pos_m[i])), tuple(map(float, st.quat_xyzw[i])))
-                for i, name in enumerate(names)}
+        # The fake Motive server asks for this every frame: read the two arrays it needs, not a
+        # whole snapshot, and convert each with one tolist() (4.5 % of the simulator's CPU at
+        # 100 drones went to converting element by element).
+        with self._lock:
+            pos = self._model.body.pos_m.tolist()
+            quat = self._model.quaternion_xyzw().tolist()
+        n = len(pos)
+        names = names or tuple(f"cf{i + 1}" for i in range(n))
+        if len(names) != n:
+            raise ValueError(f"{len(names)} names for {n} drones")
+        return {name: (tuple(p), tuple(q)) for name, p, q in zip(names, pos, quat)}
 
     def collision_events(self) -> list[CollisionEvent]:
         """Every approach closer than the collision distance so far."""

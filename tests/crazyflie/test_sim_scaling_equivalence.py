@@ -1,0 +1,226 @@
+"""The simulator's per-step shortcuts for large swarms change nothing a client or test can see.
+
+Three shortcuts (issue 16): pairwise distances one axis at a time, log blocks sampled only on the
+drones that have one due, and body poses read without a whole snapshot. Each is checked against
+the code it replaced, kept here as the reference: two swarms with the same seed fly the same
+scripted run (drones flown into each other, one going silent, one rebooted, log blocks started
+and stopped over real UDP), and every state array, every log datagram and every collision event
+must be identical.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+
+import numpy as np
+import pytest
+
+from swarmtouch_sim.mocap import scene as mocap_scene
+from swarmtouch_sim.swarm import SimulatedSwarm, SwarmConfig, crtp
+from swarmtouch_sim.swarm.model import CollisionEvent, pairwise_distance2_m2
+from swarmtouch_sim.swarm.toc import LOG_TOC
+
+N = 8
+_LOG_IDS = {v.name: k for k, v in enumerate(LOG_TOC)}
+
+
+class ReferenceSwarm(SimulatedSwarm):
+    """The simulator as it was: every drone asked for log data on every control tick."""
+
+    def _step_once(self) -> None:
+        with self._lock:
+            if self._model.is_control_boundary():
+                for i, fw in enumerate(self._firmware):
+                    if self._responding[i] and self._front.has_peer(i):
+                        packets = fw.due_log_packets()
+                        if packets:
+                            self._front.send(i, packets)
+            self._model.step()
+            if self._listeners:
+                self._notify_listeners()
+
+
+def _reference_collisions(model, t: float) -> None:
+    """``SwarmModel._detect_collisions`` with the ``(n, n, 3)`` difference array it had."""
+    pos = model.body.pos_m
+    diff = pos[:, None, :] - pos[None, :, :]
+    d2 = (diff * diff).sum(axis=2)
+    np.fill_diagonal(d2, np.inf)
+    model.min_distance_m = np.sqrt(d2.min(axis=1))
+    close = d2 < model.config.collision_distance_m ** 2
+    if not (close.any() or model._pair_close.any()):
+        model.in_collision[:] = False
+        return
+    for a, b in np.argwhere(np.triu(close & ~model._pair_close, k=1)):
+        model.collision_events.append(CollisionEvent(t, int(a), int(b), float(np.sqrt(d2[a, b]))))
+        model.collision_count[[a, b]] += 1
+    model._pair_close = close
+    model.in_collision = close.any(axis=1)
+
+
+def _log_block(block_id: int, names: tuple[str, ...], period_10ms: int) -> list[bytes]:
+    types = {"supervisor.info": 2, "pm.state": 4}
+    spec = b"".join(bytes([types.get(n, 7)]) + struct.pack("<H", _LOG_IDS[n]) for n in names)
+    return [crtp.encode(crtp.PORT_LOG, 1, bytes([6, block_id]) + spec),
+            crtp.encode(crtp.PORT_LOG, 1, bytes([3, block_id, period_10ms]))]
+
+
+def _setpoint(x: float, y: float, z: float) -> bytes:
+    return crtp.encode(crtp.PORT_GENERIC_SETPOINT, 0, bytes([7]) + struct.pack("<ffff", x, y, z, 0.0))
+
+
+def _extpos(pos) -> bytes:
+    return crtp.encode(crtp.PORT_LOCALIZATION, 0, struct.pack("<fff", *pos))
+
+
+def _drain(sock: socket.socket) -> list[bytes]:
+    out = []
+    try:
+        while True:
+            out.append(sock.recv(64))
+    except BlockingIOError:
+        return out
+
+
+class Run:
+    """One swarm, its UDP peers (log blocks on every other drone) and what they received."""
+
+    def __init__(self, cls: type[SimulatedSwarm], reference: bool) -> None:
+        start = [(0.6 * (i % 4), 0.6 * (i // 4), 0.0) for i in range(N)]
+        self.swarm = cls(SwarmConfig(n_drones=N, base_port=0, initial_positions_m=tuple(start),
+                                     disturbance_force_std_n=0.002), clock="lockstep").start()
+        if reference:
+            model = self.swarm._model
+            model._detect_collisions = lambda t: _reference_collisions(model, t)
+        self.peers: list[socket.socket] = []
+        self.received: list[list[bytes]] = [[] for _ in range(N)]
+        for i in range(N):
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.setblocking(False)
+            self.peers.append(sock)
+            packets = [crtp.encode(crtp.PORT_LINK, 0, b"hi")]
+            if i % 2 == 0:
+                packets += _log_block(1, ("stateEstimate.x", "stateEstimate.z", "pm.vbat",
+                                          "supervisor.info", "pm.state"), 1 + i)
+                packets += _log_block(2, ("stateEstimate.y",), 3)
+            self.send(i, packets)
+
+    def send(self, i: int, packets: list[bytes]) -> None:
+        """Send over UDP and wait until the drone has answered every packet."""
+        before = self.swarm.counters(i).datagrams_received
+        for packet in packets:
+            self.peers[i].sendto(packet, ("127.0.0.1", self.swarm.base_port + i))
+        deadline = time.monotonic() + 30.0
+        while self.swarm.counters(i).datagrams_received < before + len(packets):
+            assert time.monotonic() < deadline, "the simulated drone did not receive its packets"
+            time.sleep(0.002)
+        self.collect()
+
+    def collect(self) -> None:
+        for i, sock in enumerate(self.peers):
+            self.received[i] += _drain(sock)
+
+    def close(self) -> None:
+        for sock in self.peers:
+            sock.close()
+        self.swarm.close()
+
+
+def _script(run: Run, states: list) -> None:
+    """3 s: take off, fly drones 0 and 1 into each other, drone 2 silent, drone 4 rebooted."""
+    swarm = run.swarm
+    for k in range(1500):
+        if k % 6 == 0:
+            pos = swarm.states().pos_m
+            for i in range(N):
+                goal = (0.6 * (i % 4), 0.6 * (i // 4), 1.0)
+                if i in (0, 1) and k > 500:
+                    goal = (0.3, 0.0, 1.0)
+                swarm.inject(i, _setpoint(*goal))
+                swarm.inject(i, _extpos(pos[i]))
+        if k == 700:
+            swarm.set_responding(2, False)
+        if k == 1100:
+            swarm.set_responding(2, True)
+        if k == 900:
+            swarm.reboot(4)
+        if k == 1000:  # drone 4 gets a fresh block after its reboot; drone 6 stops block 1
+            run.send(4, _log_block(3, ("stateEstimate.z",), 2))
+            run.send(6, [crtp.encode(crtp.PORT_LOG, 1, bytes([4, 1]))])
+        swarm.step()
+        if k % 10 == 0:
+            states.append(swarm.states())
+    run.collect()
+
+
+def _assert_same_state(a, b) -> None:
+    for name, value in vars(a).items():
+        other = getattr(b, name)
+        if isinstance(value, np.ndarray):
+            assert np.array_equal(value, other, equal_nan=value.dtype.kind == "f"), name
+        else:
+            assert value == other or name == "uris", name
+
+
+def test_large_swarm_shortcuts_match_the_reference_step_for_step():
+    new, ref = Run(SimulatedSwarm, False), Run(ReferenceSwarm, True)
+    try:
+        new_states: list = []
+        ref_states: list = []
+        _script(new, new_states)
+        _script(ref, ref_states)
+        assert len(new_states) == len(ref_states) == 150
+        for a, b in zip(new_states, ref_states):
+            _assert_same_state(a, b)
+        final = new_states[-1]
+        assert final.collision_count[0] > 0 and final.collision_count[1] > 0  # the run did collide
+        assert new.swarm.collision_events() == ref.swarm.collision_events()
+        assert new.received == ref.received
+        log_data = [[d for d in got if d[0] >> 4 == crtp.PORT_LOG and d[0] & 3 == 2] for got in new.received]
+        assert all(len(log_data[i]) > 20 for i in (0, 2, 4, 6))  # log blocks really streamed
+        assert not any(log_data[i] for i in (1, 3, 5, 7))
+        assert new.swarm.counters(2).log_packets_sent == ref.swarm.counters(2).log_packets_sent
+    finally:
+        new.close()
+        ref.close()
+
+
+def test_body_poses_equal_the_snapshot_they_used_to_come_from():
+    swarm = SimulatedSwarm(SwarmConfig(n_drones=5, base_port=0), clock="lockstep").start()
+    try:
+        for i in range(5):
+            swarm.inject(i, _setpoint(0.2 * i, -0.1 * i, 0.8))
+        swarm.advance(1.5)
+        st = swarm.states()
+        names = tuple(f"d{i}" for i in range(5))
+        expected = {name: (tuple(map(float, st.pos_m[i])), tuple(map(float, st.quat_xyzw[i])))
+                    for i, name in enumerate(names)}
+        assert swarm.body_poses(names) == expected
+        assert list(swarm.body_poses()) == [f"cf{i + 1}" for i in range(5)]
+        with pytest.raises(ValueError, match="4 names for 5 drones"):
+            swarm.body_poses(names[:4])
+    finally:
+        swarm.close()
+
+
+@pytest.mark.parametrize("n", [2, 3, 50, 100])
+def test_pairwise_distances_are_bit_identical_to_the_difference_array(n):
+    rng = np.random.default_rng(n)
+    for scale in (1e-3, 1.0, 1e3):
+        pos = rng.normal(0.0, 2.0, (n, 3)) * scale
+        diff = pos[:, None, :] - pos[None, :, :]
+        ref = (diff * diff).sum(axis=2)
+        np.fill_diagonal(ref, np.inf)
+        assert np.array_equal(pairwise_distance2_m2(pos), ref)
+
+
+@pytest.mark.parametrize("value", [0.0, -1.5, 1e30, mocap_scene.WIRE_LIMIT_M, -mocap_scene.WIRE_LIMIT_M,
+                                   math.nextafter(mocap_scene.WIRE_LIMIT_M, math.inf), 3e38, -3.4e38,
+                                   math.inf, -math.inf, math.nan])
+def test_wire_check_agrees_with_isfinite_and_abs(value):
+    values = (0.1, value, -0.2)
+    reference = all(math.isfinite(v) and abs(v) <= mocap_scene.WIRE_LIMIT_M for v in values)
+    assert mocap_scene._on_the_wire(values) is reference
