@@ -182,7 +182,7 @@ def test_large_swarm_shortcuts_match_the_reference_step_for_step():
         log_data = [[d for d in got if d[0] >> 4 == crtp.PORT_LOG and d[0] & 3 == 2] for got in new.received]
         assert all(len(log_data[i]) > 20 for i in (0, 2, 4, 6))  # log blocks really streamed
         assert not any(log_data[i] for i in (1, 3, 5, 7))
-        assert new.swarm.counters(2).log_packets_sent == ref.swarm.counters(2).log_packets_sent
+        assert [new.swarm.counters(i) for i in range(N)] == [ref.swarm.counters(i) for i in range(N)]
     finally:
         new.close()
         ref.close()
@@ -224,3 +224,39 @@ def test_wire_check_agrees_with_isfinite_and_abs(value):
     values = (0.1, value, -0.2)
     reference = all(math.isfinite(v) and abs(v) <= mocap_scene.WIRE_LIMIT_M for v in values)
     assert mocap_scene._on_the_wire(values) is reference
+
+
+def test_scene_streams_unsendable_bodies_as_not_tracked_and_the_rest_as_given():
+    good = ((0.5, -1.0, 1.2), (0.0, 0.0, 0.38268343236, 0.92387953251))
+    bad = {"nan": ((math.nan, 0.0, 1.0), good[1]), "inf": (good[0], (0.0, 0.0, math.inf, 1.0)),
+           "huge": ((3.0e38, 0.0, 0.0), good[1])}
+    feed = {"a": good, **bad, "b": (np.array(good[0]), np.array(good[1]))}
+    scene = mocap_scene.MocapScene(None, extra_bodies=lambda: feed)
+    bodies, changed = scene.sample(0.0, with_markers=False)
+    assert changed and [b.name for b in bodies] == ["a", "nan", "inf", "huge", "b"]
+    by_name = {b.name: b for b in bodies}
+    for name in bad:
+        assert not by_name[name].tracking_valid and by_name[name].pos_m == mocap_scene.LOST_POS_M
+    for name in ("a", "b"):
+        assert by_name[name].tracking_valid and by_name[name].pos_m == good[0] and by_name[name].quat_xyzw == good[1]
+    scene.set_tracking_lost("b")
+    assert [b.tracking_valid for b in scene.sample(0.1, with_markers=False)[0]] == [True, False, False, False, False]
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("kind, fmt, slot", [(7, "<ffff", 2), (10, "<ffff", 3), (1, "<ffff", 0), (11, "<fffHB", 1)])
+def test_a_non_finite_setpoint_is_counted_malformed_and_changes_nothing(kind, fmt, slot, bad):
+    swarm = SimulatedSwarm(SwarmConfig(n_drones=1, base_port=0), clock="lockstep")
+    try:
+        values = [0.0, 0.0, 0.0, 0, 0] if fmt.endswith("HB") else [0.0, 0.0, 1.0, 0.0]
+        values[slot] = bad
+        before = swarm._model.commander.active.copy()
+        assert swarm.inject(0, crtp.encode(crtp.PORT_GENERIC_SETPOINT, 0, bytes([kind]) + struct.pack(fmt, *values))) == []
+        counters = swarm.counters(0)
+        assert counters.malformed_packets == 1 and counters.setpoints_received == 0
+        assert np.array_equal(swarm._model.commander.active.pos_m, before.pos_m)
+        values[slot] = 3.0e38  # large but finite float32 values still pass
+        swarm.inject(0, crtp.encode(crtp.PORT_GENERIC_SETPOINT, 0, bytes([kind]) + struct.pack(fmt, *values)))
+        assert swarm.counters(0).setpoints_received == 1
+    finally:
+        swarm.close()

@@ -11,6 +11,7 @@ by a test while the server runs.
 from __future__ import annotations
 
 import logging
+import math
 import random
 import threading
 from dataclasses import dataclass
@@ -46,8 +47,10 @@ WIRE_LIMIT_M = FLOAT32_MAX / 2.0
 
 def _on_the_wire(values: Sequence[float]) -> bool:
     """True when every value is finite and fits a float32 (with room for marker offsets)."""
-    # The chained comparison is False for NaN and +-inf too, so it is isfinite and abs in one.
-    return all(-WIRE_LIMIT_M <= v <= WIRE_LIMIT_M for v in values)
+    # Three C calls instead of a generator per value (it was a fifth of a 100-body frame): the sum
+    # is NaN or infinite when any value is, and with none of those min and max are exact. A sum
+    # that overflows needs a value far beyond the limit, which min or max rejects anyway.
+    return bool(math.isfinite(sum(values)) and -WIRE_LIMIT_M <= min(values) and max(values) <= WIRE_LIMIT_M)
 
 
 @dataclass(frozen=True)
@@ -198,10 +201,13 @@ class MocapScene:
                 self._id_for(name)
             models_changed = len(self._ids) != known
             ids = dict(self._ids)
-            lost_now = {name for name in poses if self._is_lost(name, t_s)}
+            # Nothing can be lost without a forced loss, a dropout window or a dropout chance
+            # (and then no random number is drawn): skip asking body by body.
+            lost_now = ({name for name in poses if self._is_lost(name, t_s)}
+                        if self._forced_lost or cfg.dropouts or cfg.dropout_probability > 0.0 else set())
         bodies: list[WireBody] = []
         for name, (pos, quat, valid) in sorted(poses.items(), key=lambda item: ids[item[0]]):
-            if valid and not (_on_the_wire(pos) and _on_the_wire(quat)):
+            if valid and not _on_the_wire((*pos, *quat)):
                 valid = False
                 if name not in self._unsendable:
                     self._unsendable.add(name)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 MAX_PAYLOAD = 30
 
@@ -33,9 +33,9 @@ PORT_NAMES = {PORT_CONSOLE: "console", PORT_PARAM: "param", PORT_COMMANDER: "com
 ENOENT, E2BIG, ENOEXEC, ENOMEM, EEXIST, EINVAL = 2, 7, 8, 12, 17, 22
 
 
-@dataclass(frozen=True)
-class Packet:
-    """A decoded CRTP packet."""
+class Packet(NamedTuple):
+    """A decoded CRTP packet (immutable; a named tuple because one is built per received
+    datagram, 16 000 a second at 100 drones, and a frozen dataclass costs 4x as much)."""
 
     port: int
     channel: int
@@ -46,7 +46,8 @@ class Packet:
         """Split a datagram into header fields and payload."""
         if not raw:
             raise ValueError("empty datagram")
-        return cls(port=(raw[0] >> 4) & 0x0F, channel=raw[0] & 0x03, data=bytes(raw[1:]))
+        header = raw[0]
+        return cls((header >> 4) & 0x0F, header & 0x03, bytes(raw[1:]))
 
     def encode(self) -> bytes:
         """The datagram for this packet."""

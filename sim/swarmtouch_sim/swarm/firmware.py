@@ -86,6 +86,10 @@ SETPOINT_DECODERS: dict[int, Callable[[bytes, bool], Setpoint]] = {
 }
 
 
+#: Counter label of every 4-bit port number (built once: looked up per received packet).
+_PORT_LABELS = tuple(crtp.PORT_NAMES.get(port, f"port{port}") for port in range(16))
+
+
 class DroneFirmware:
     """Protocol state of one drone (log blocks, parameters, counters) on top of the model."""
 
@@ -128,7 +132,7 @@ class DroneFirmware:
         except ValueError:
             self.malformed_packets += 1
             return []
-        self.rx_by_port[crtp.PORT_NAMES.get(pk.port, f"port{pk.port}")] += 1
+        self.rx_by_port[_PORT_LABELS[pk.port]] += 1
         handler = self._handlers.get(pk.port)
         if handler is None:
             self.unknown_packets += 1
@@ -216,7 +220,9 @@ class DroneFirmware:
         if decoder is None:
             return self._unknown()
         sp = decoder(pk.data, False)
-        if not all(math.isfinite(v) for v in sp.pos_m + sp.vel_mps + sp.attitude_deg + sp.rate_dps):
+        # One sum instead of twelve isfinite calls: every decoder yields float32 or 16-bit values,
+        # whose sum cannot overflow a double, so it is finite exactly when all of them are.
+        if not math.isfinite(sum(sp.pos_m + sp.vel_mps + sp.attitude_deg + sp.rate_dps)):
             raise ValueError("non-finite setpoint")
         self.setpoints_received += 1
         self.model.apply_setpoint(self.index, sp)

@@ -90,8 +90,10 @@ class SimulatedSwarm:
         n = self.config.n_drones
         self._firmware = [DroneFirmware(i, self._model) for i in range(n)]
         self._responding = np.ones(n, dtype=bool)
-        self._datagrams = np.zeros(n, dtype=np.int64)
-        self._dropped = np.zeros(n, dtype=np.int64)
+        # Plain lists: incremented per datagram (16 000 a second at 100 drones), where a numpy
+        # element update costs several times a list's.
+        self._datagrams = [0] * n
+        self._dropped = [0] * n
         # Per drone, when its earliest started log block falls due: the control tick asks only
         # the drones that have something due (at 100 drones, asking all 100 every 10 ms was
         # 5 % of the simulator's CPU).
