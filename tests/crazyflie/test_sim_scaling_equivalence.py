@@ -260,3 +260,50 @@ def test_a_non_finite_setpoint_is_counted_malformed_and_changes_nothing(kind, fm
         assert swarm.counters(0).setpoints_received == 1
     finally:
         swarm.close()
+
+
+def _reference_supervisor_bits(m, i: int) -> int:
+    """``SwarmModel.supervisor_bits`` as it was, from the whole-swarm properties."""
+    from swarmtouch_sim.swarm import model as mdl
+    hl_state = int(m.planner.state[i])
+    hl_active = hl_state in (mdl.FLYING, mdl.LANDING) and m.commander.priority[i] == mdl.PRIORITY_HIGHLEVEL
+    bits = {mdl.BIT_IS_ARMED: m.armed[i], mdl.BIT_CAN_BE_ARMED: not m.locked[i] and not m.armed[i],
+            mdl.BIT_AUTO_ARMED: m.auto_armed[i], mdl.BIT_CAN_FLY: m.can_fly(i), mdl.BIT_IS_FLYING: m.flying[i],
+            mdl.BIT_TUMBLED: m.tumbled[i], mdl.BIT_LOCKED: m.locked[i], mdl.BIT_CRASHED: m.crashed[i],
+            mdl.BIT_HL_ACTIVE: hl_active,
+            mdl.BIT_HL_FINISHED: hl_active and bool(m.planner.trajectory_finished(m.t_s)[i]),
+            mdl.BIT_HL_DISABLED: hl_state == mdl.DISABLED}
+    return sum(1 << bit for bit, on in bits.items() if on)
+
+
+def test_one_drone_supervisor_bits_and_power_state_match_the_whole_swarm_arrays():
+    n = 6
+    swarm = SimulatedSwarm(SwarmConfig(n_drones=n, base_port=0, arming_required=(False,) * 5 + (True,)),
+                           clock="lockstep")
+    m = swarm._model
+    seen_bits, seen_power = set(), set()
+    try:
+        swarm.set_battery_charge(3, 0.02)
+        for i in (0, 1, 2):  # high-level takeoff, then drone 1 lands and drone 2 is stopped
+            swarm.inject(i, crtp.encode(crtp.PORT_HIGH_LEVEL, 0, bytes([7, 0]) + struct.pack("<ff?f", 0.8, 0.0, True, 1.0)))
+        for k in range(4000):
+            if k % 10 == 0:
+                swarm.inject(3, _setpoint(0.0, 0.0, 0.6))
+                swarm.inject(4, _setpoint(0.5, 0.5, 0.9))
+            if k == 1500:
+                swarm.inject(1, crtp.encode(crtp.PORT_HIGH_LEVEL, 0, bytes([8, 0]) + struct.pack("<ff?f", 0.0, 0.0, True, 1.0)))
+                swarm.inject(2, crtp.encode(crtp.PORT_HIGH_LEVEL, 0, bytes([3, 0])))
+            if k == 2500:
+                swarm.inject(4, crtp.encode(crtp.PORT_LOCALIZATION, 1, bytes([3])))  # emergency stop
+            swarm.step()
+            if k % 25 == 0:
+                ref_power = m.batteries.power_state(m.t_s)
+                for i in range(n):
+                    bits = m.supervisor_bits(i)
+                    assert bits == _reference_supervisor_bits(m, i), (k, i)
+                    assert m.power_state(i) == int(ref_power[i]), (k, i)
+                    seen_bits.add(bits)
+                    seen_power.add(m.power_state(i))
+        assert len(seen_bits) >= 6 and len(seen_power) >= 2  # the run went through many states
+    finally:
+        swarm.close()

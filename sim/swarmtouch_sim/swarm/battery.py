@@ -37,6 +37,13 @@ class Batteries:
         """Charge as the firmware's ``pm.batteryLevel`` percentage."""
         return np.round(self.charge * 100.0)
 
+    def power_state_of(self, i: int, t_s: float, low_duration_s: float = 5.0) -> int:
+        """:meth:`power_state` of drone ``i`` alone (a log packet reads one drone's, 10 times a
+        second per drone: the whole-swarm arrays cost 10x as much at 100 drones)."""
+        if self.vbat_v[i] < self.p.critical_voltage_v:
+            return POWER_SHUTDOWN
+        return POWER_LOW if (t_s - self.low_since_s[i]) >= low_duration_s else POWER_BATTERY
+
     def power_state(self, t_s: float, low_duration_s: float = 5.0) -> np.ndarray:
         """``pm.state`` per drone: battery, or low power after 5 s under the low voltage."""
         state = np.full(self.charge.shape, POWER_BATTERY)

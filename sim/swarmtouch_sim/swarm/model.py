@@ -179,7 +179,7 @@ class SwarmModel:
 
     def power_state(self, i: int) -> int:
         """``pm.state`` of drone ``i``."""
-        return int(self.batteries.power_state(self.t_s)[i])
+        return self.batteries.power_state_of(i, self.t_s)
 
     @property
     def vbat_v(self) -> np.ndarray:
@@ -192,22 +192,21 @@ class SwarmModel:
 
     def supervisor_bits(self, i: int) -> int:
         """The supervisor's state bitfield of drone ``i``."""
-        hl_state = int(self.planner.state[i])
-        hl_active = hl_state in (FLYING, LANDING) and self.commander.priority[i] == PRIORITY_HIGHLEVEL
-        bits = {
-            BIT_IS_ARMED: self.armed[i],
-            BIT_CAN_BE_ARMED: not self.locked[i] and not self.armed[i],
-            BIT_AUTO_ARMED: self.auto_armed[i],
-            BIT_CAN_FLY: self.can_fly(i),
-            BIT_IS_FLYING: self.flying[i],
-            BIT_TUMBLED: self.tumbled[i],
-            BIT_LOCKED: self.locked[i],
-            BIT_CRASHED: self.crashed[i],
-            BIT_HL_ACTIVE: hl_active,
-            BIT_HL_FINISHED: hl_active and bool(self.planner.trajectory_finished(self.t_s)[i]),
-            BIT_HL_DISABLED: hl_state == DISABLED,
-        }
-        return sum(1 << bit for bit, on in bits.items() if on)
+        # Read drone i's values only: the telemetry block asks for this 10 times a second per
+        # drone, and the whole-swarm properties (flying, trajectory_finished) cost 10x as much.
+        planner = self.planner
+        hl_state = int(planner.state[i])
+        hl_active = hl_state in (FLYING, LANDING) and bool(self.commander.priority[i] == PRIORITY_HIGHLEVEL)
+        armed, locked = bool(self.armed[i]), bool(self.locked[i])
+        flying = bool(self.thrust_cmd_pwm[i] > 0.0) and not bool(self.body.on_ground[i])
+        finished = hl_active and bool((self.t_s - planner.t_begin_s[i]) >= planner.duration_s[i])
+        bits = ((armed << BIT_IS_ARMED) | ((not locked and not armed) << BIT_CAN_BE_ARMED)
+                | (bool(self.auto_armed[i]) << BIT_AUTO_ARMED) | (self.can_fly(i) << BIT_CAN_FLY)
+                | (flying << BIT_IS_FLYING) | (bool(self.tumbled[i]) << BIT_TUMBLED)
+                | (locked << BIT_LOCKED) | (bool(self.crashed[i]) << BIT_CRASHED)
+                | (hl_active << BIT_HL_ACTIVE) | (finished << BIT_HL_FINISHED)
+                | ((hl_state == DISABLED) << BIT_HL_DISABLED))
+        return int(bits)
 
     # ------------------------------------------------------------- commands (one drone each)
     def apply_setpoint(self, i: int, sp: Setpoint) -> bool:
