@@ -39,6 +39,23 @@ class CollisionEvent:
     distance_m: float
 
 
+def pairwise_distance2_m2(pos_m: np.ndarray) -> np.ndarray:
+    """Squared distances ``(n, n)`` between drones, ``inf`` on the diagonal.
+
+    One axis at a time: the ``(n, n, 3)`` difference array and its reduction cost 6 % of the
+    simulator's CPU at 100 drones (py-spy); this sums the same three squares in the same order.
+    """
+    x, y, z = pos_m[:, 0], pos_m[:, 1], pos_m[:, 2]
+    dx = x[:, None] - x[None, :]
+    d2 = dx * dx
+    dy = y[:, None] - y[None, :]
+    d2 += dy * dy
+    dz = z[:, None] - z[None, :]
+    d2 += dz * dz
+    np.fill_diagonal(d2, np.inf)
+    return d2
+
+
 class SwarmModel:
     """State of ``n`` simulated Crazyflies and the step function that advances them."""
 
@@ -162,7 +179,7 @@ class SwarmModel:
 
     def power_state(self, i: int) -> int:
         """``pm.state`` of drone ``i``."""
-        return int(self.batteries.power_state(self.t_s)[i])
+        return self.batteries.power_state_of(i, self.t_s)
 
     @property
     def vbat_v(self) -> np.ndarray:
@@ -175,22 +192,21 @@ class SwarmModel:
 
     def supervisor_bits(self, i: int) -> int:
         """The supervisor's state bitfield of drone ``i``."""
-        hl_state = int(self.planner.state[i])
-        hl_active = hl_state in (FLYING, LANDING) and self.commander.priority[i] == PRIORITY_HIGHLEVEL
-        bits = {
-            BIT_IS_ARMED: self.armed[i],
-            BIT_CAN_BE_ARMED: not self.locked[i] and not self.armed[i],
-            BIT_AUTO_ARMED: self.auto_armed[i],
-            BIT_CAN_FLY: self.can_fly(i),
-            BIT_IS_FLYING: self.flying[i],
-            BIT_TUMBLED: self.tumbled[i],
-            BIT_LOCKED: self.locked[i],
-            BIT_CRASHED: self.crashed[i],
-            BIT_HL_ACTIVE: hl_active,
-            BIT_HL_FINISHED: hl_active and bool(self.planner.trajectory_finished(self.t_s)[i]),
-            BIT_HL_DISABLED: hl_state == DISABLED,
-        }
-        return sum(1 << bit for bit, on in bits.items() if on)
+        # Read drone i's values only: the telemetry block asks for this 10 times a second per
+        # drone, and the whole-swarm properties (flying, trajectory_finished) cost 10x as much.
+        planner = self.planner
+        hl_state = int(planner.state[i])
+        hl_active = hl_state in (FLYING, LANDING) and bool(self.commander.priority[i] == PRIORITY_HIGHLEVEL)
+        armed, locked = bool(self.armed[i]), bool(self.locked[i])
+        flying = bool(self.thrust_cmd_pwm[i] > 0.0) and not bool(self.body.on_ground[i])
+        finished = hl_active and bool((self.t_s - planner.t_begin_s[i]) >= planner.duration_s[i])
+        bits = ((armed << BIT_IS_ARMED) | ((not locked and not armed) << BIT_CAN_BE_ARMED)
+                | (bool(self.auto_armed[i]) << BIT_AUTO_ARMED) | (self.can_fly(i) << BIT_CAN_FLY)
+                | (flying << BIT_IS_FLYING) | (bool(self.tumbled[i]) << BIT_TUMBLED)
+                | (locked << BIT_LOCKED) | (bool(self.crashed[i]) << BIT_CRASHED)
+                | (hl_active << BIT_HL_ACTIVE) | (finished << BIT_HL_FINISHED)
+                | ((hl_state == DISABLED) << BIT_HL_DISABLED))
+        return int(bits)
 
     # ------------------------------------------------------------- commands (one drone each)
     def apply_setpoint(self, i: int, sp: Setpoint) -> bool:
@@ -342,10 +358,7 @@ class SwarmModel:
     def _detect_collisions(self, t: float) -> None:
         if self.n < 2:
             return
-        pos = self.body.pos_m
-        diff = pos[:, None, :] - pos[None, :, :]
-        d2 = (diff * diff).sum(axis=2)
-        np.fill_diagonal(d2, np.inf)
+        d2 = pairwise_distance2_m2(self.body.pos_m)
         self.min_distance_m = np.sqrt(d2.min(axis=1))
         close = d2 < self.config.collision_distance_m ** 2
         if not (close.any() or self._pair_close.any()):
