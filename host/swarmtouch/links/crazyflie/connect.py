@@ -9,6 +9,7 @@ on the callbacks with a deadline and says, per drone, how far it got.
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -124,9 +125,10 @@ def close_quietly(cfs: Sequence[Crazyflie], timeout_s: float = 3.0) -> None:
 def close_in_background(cfs: Sequence[Crazyflie]) -> list[threading.Thread]:
     """Start closing links on daemon threads and return at once (the threads, to join later).
 
-    cflib's ``close_link`` on a UDP link that never answered takes about 1.9 s (it joins the
-    driver's receive thread and its own packet handler, 1 s timeout each): nobody should wait
-    for that before hearing that the drone is missing.
+    cflib's ``close_link`` on a UDP link takes about 1.9 s (it joins the driver's receive
+    thread and its own packet handler, 1 s timeout each; ``_wake_udp_readers`` cuts that to
+    milliseconds, but a radio link still takes it): nobody should wait for that before hearing
+    that the drone is missing.
     """
     threads = [threading.Thread(target=_close_one, args=(cf,), daemon=True,
                                 name=f"cf-close-{k}") for k, cf in enumerate(cfs)]
@@ -140,8 +142,39 @@ def _close_one(cf: Crazyflie) -> None:
         # Stop cflib's ping thread first: if it sends while the UDP socket closes, cflib's
         # error path tries to join that thread from itself and dies with a traceback.
         cf.link_statistics.stop()
+        _wake_udp_readers(cf)
         cf.close_link()
     except Exception:  # noqa: BLE001 - a link that is already broken may fail to close
+        pass
+
+
+def _wake_udp_readers(cf: Crazyflie) -> None:
+    """Let ``close_link`` of a UDP link return in milliseconds instead of about 1.9 s.
+
+    ``close_link`` joins two threads that each look at their stop flag only between blocking
+    reads with a 1 s timeout: the UDP driver's ``_UdpReceiveThread`` (``socket.recv``) and the
+    ``Crazyflie``'s packet handler (``in_queue.get(True, 1)``). Set both flags, then wake both
+    reads: the handler with a ``None`` in its queue (it skips it, as a timeout), the receiver by
+    shutting the socket's read side. Python waits for a socket with a timeout by polling a
+    non-blocking descriptor, and Linux answers a non-blocking ``recv`` after ``SHUT_RD`` with
+    EAGAIN, so the poll would spin until the timeout; a blocking descriptor returns b''
+    (an empty datagram, which the receiver drops). Sending is unaffected, so ``close_link``'s
+    last zero setpoint still goes out. Other drivers (the radio) are left to cflib.
+    """
+    from cflib.crtp.udpdriver import UdpDriver
+
+    link = cf.link
+    receiver = getattr(link, "_thread", None)
+    sock = getattr(link, "socket", None)
+    if not isinstance(link, UdpDriver) or sock is None or not hasattr(receiver, "_sp"):
+        return
+    cf.incoming.stop()
+    link.in_queue.put(None)
+    receiver._sp = True
+    sock.settimeout(None)
+    try:
+        sock.shutdown(socket.SHUT_RD)
+    except OSError:  # never connected: the receiver's own timeout ends it
         pass
 
 
