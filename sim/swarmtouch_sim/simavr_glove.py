@@ -29,6 +29,7 @@ from pathlib import Path
 
 from swarmtouch import protocol
 
+from swarmtouch_sim.build_lock import build_dir_lock
 from swarmtouch_sim.pattern_timeline import DutyChange
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -60,7 +61,8 @@ def _make(directory: Path, target: str | None, build_dir: Path) -> None:
     if target:
         command.append(target)
     try:
-        result = subprocess.run(command, capture_output=True, text=True)
+        with build_dir_lock(build_dir):
+            result = subprocess.run(command, capture_output=True, text=True)
     except FileNotFoundError:
         raise SimavrBuildError(f"`make` is not installed; install build-essential and {SYSTEM_PACKAGES}") from None
     if result.returncode != 0:

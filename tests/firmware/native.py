@@ -11,6 +11,8 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarmtouch_sim.build_lock import build_dir_lock
+
 ROOT = Path(__file__).resolve().parents[2]
 GLOVE = ROOT / "firmware" / "glove"
 BUILD = ROOT / "build"
@@ -34,10 +36,11 @@ class DoctestCase:
 
 def make(target: str) -> None:
     """Run ``make -C firmware/glove TARGET``; raise with the output if it fails."""
-    result = subprocess.run(
-        ["make", "-s", "-j2", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
-        capture_output=True, text=True,
-    )
+    with build_dir_lock(BUILD):  # xdist workers and demo worlds build into the same build/
+        result = subprocess.run(
+            ["make", "-s", "-j2", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
+            capture_output=True, text=True,
+        )
     if result.returncode != 0:
         raise NativeBuildError(f"make {target} failed:\n{result.stdout}\n{result.stderr}")
 

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import os
 import subprocess
-import threading
 from pathlib import Path
+
+from swarmtouch_sim.build_lock import build_dir_lock
 
 ROOT = Path(__file__).resolve().parents[3]
 EMULATOR_SOURCES = ROOT / "sim" / "glove_emulator"
 DEFAULT_BUILD = ROOT / "build"
 BINARY_ENV = "SWARMTOUCH_GLOVE_EMULATOR"
 """Environment variable naming a prebuilt emulator, which is then used as is."""
-
-_lock = threading.Lock()
 
 
 class EmulatorBuildError(RuntimeError):
@@ -35,7 +34,7 @@ def emulator_binary(build_dir: Path | None = None) -> Path:
     if not (EMULATOR_SOURCES / "Makefile").exists():
         raise EmulatorBuildError(f"the glove emulator's sources are not at {EMULATOR_SOURCES}: run from a source "
                                  f"checkout, or set {BINARY_ENV} to a built emulator")
-    with _lock:
+    with build_dir_lock(build_dir):
         result = subprocess.run(["make", "-s", "-C", str(EMULATOR_SOURCES), f"BUILD={build_dir}"],
                                 capture_output=True, text=True)
     if result.returncode != 0:
