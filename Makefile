@@ -29,8 +29,13 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/swarmtouch demo
 
+# The suite runs on WORKERS xdist processes, more than this 2-core machine's cores: most tests
+# wait on real-time flights, child processes and sockets (a demo flight uses ~0.55 core).
+# --dist loadgroup keeps the real-time tests on one worker, one at a time, and each shared
+# fixture's users together (tests/xdist_groups.py). WORKERS=0 runs everything in one process.
 # The 25 slowest tests close every run, so the suite's 5-minute budget (issue 19) stays visible.
-PYTEST_ARGS ?= --durations=25
+WORKERS ?= 4
+PYTEST_ARGS ?= -n $(WORKERS) --dist loadgroup --durations=25
 
 test: setup
 	$(VPY) -m pytest $(PYTEST_ARGS)

@@ -39,3 +39,25 @@ def children_get_no_terminal():
     finally:
         os.dup2(saved, 0)
         os.close(saved)
+
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Give real-time tests the ``realtime`` marker and an ``xdist_group`` to every test that must
+    share a worker (tests/xdist_groups.py says which and why); xdist reads it after this hook."""
+    from tests.xdist_groups import assign_groups, is_realtime, shared_fixture_keys
+
+    described = []
+    for item in items:
+        realtime = is_realtime(item.nodeid, (m.name for m in item.iter_markers()))
+        if realtime and item.get_closest_marker("realtime") is None:
+            item.add_marker(pytest.mark.realtime)
+        fixtureinfo = getattr(item, "_fixtureinfo", None)
+        keys = shared_fixture_keys(fixtureinfo.name2fixturedefs) if fixtureinfo is not None else []
+        described.append((item.nodeid, realtime, keys))
+    groups = assign_groups(described)
+    for item in items:
+        group = groups.get(item.nodeid)
+        if group is not None and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(group))

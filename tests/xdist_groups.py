@@ -1,0 +1,105 @@
+"""Which tests must share an xdist worker when ``make test`` runs them in parallel.
+
+``make test`` runs pytest-xdist with ``--dist loadgroup``: tests with the same ``xdist_group``
+run on one worker, one after the other; every other test goes wherever a worker is free.
+Two kinds of tests get a group here (tests/conftest.py applies it, so test files stay as
+they are):
+
+- **realtime**: tests that assert real-time behaviour (80 Hz streams without loss, link-loss
+  timeouts of 0.4-0.5 s, latency and rate bounds, how long a close takes) or drive Chromium.
+  They share the group ``realtime``, so two of them never run at the same time; last session
+  ``-n 4`` with no groups failed three of them (80 Hz stream, silent-drone detection, the
+  standalone simulator's truth stream) at load 11. Mark new ones ``@pytest.mark.realtime``
+  or list their path in ``REALTIME``.
+- **shared fixtures**: a module-, package- or session-scoped fixture is set up once per
+  worker that needs it, so the tests reading one shared demo flight (``nominal_demo``, ~20 s)
+  or one PlatformIO CI step (``ci_step``, ~30 s) keep to one worker, or each worker would fly
+  or build it again. Fixtures that are cheap to repeat (``CHEAP_SHARED``) do not group.
+
+A test in both kinds (or using two shared fixtures) joins everything into one group, named
+``realtime`` when any part is.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping, Sequence
+
+REALTIME_GROUP = "realtime"
+
+# Node-id prefixes (a file, or a file::test) of the real-time tests that are not marked.
+REALTIME: tuple[str, ...] = (
+    "tests/crazyflie/test_swarm_link.py",  # 80 Hz without loss, silent drone within 0.4 s
+    "tests/crazyflie/test_cli_sim_swarm.py::test_standalone_simulator_streams_its_truth_to_another_process",
+    "tests/crazyflie/test_link_close.py",  # closing 3 links < 0.6 s
+    "tests/console/test_console_browser.py",  # Chromium; landed <= 5 s after the click
+    "tests/runtime/test_foxglove_live.py",  # /scene rate bounds, land within 1 s
+    "tests/glove_link/test_link_commands.py::test_play_returns_immediately_while_the_glove_does_not_answer",
+)
+
+# Shared fixtures that are cheap to set up once per worker (a make that is up to date, a flag).
+CHEAP_SHARED = frozenset({"repo_root", "children_get_no_terminal", "cflib_drivers", "emulator_path",
+                          "artifacts"})
+
+_SHARED_SCOPES = frozenset({"session", "package", "module", "class"})
+
+
+def is_realtime(nodeid: str, marker_names: Iterable[str]) -> bool:
+    """True for a test marked ``realtime`` or listed in :data:`REALTIME`."""
+    return "realtime" in set(marker_names) or any(
+        nodeid == prefix or nodeid.startswith(prefix + "::") or nodeid.startswith(prefix + "[")
+        for prefix in REALTIME)
+
+
+def assign_groups(tests: Sequence[tuple[str, bool, Iterable[str]]]) -> dict[str, str]:
+    """Group name per test id, for the tests that need one.
+
+    Parameters
+    ----------
+    tests
+        ``(nodeid, realtime, shared_fixture_keys)`` per test; a key names one shared fixture
+        definition (its defining directory or module and its name).
+
+    Returns
+    -------
+    dict
+        nodeid -> group, only for tests in a group; tests joined through any common key (or
+        through ``realtime``) get the same name.
+    """
+    parent: dict[str, str] = {}
+
+    def find(key: str) -> str:
+        parent.setdefault(key, key)
+        while parent[key] != key:
+            parent[key] = parent[parent[key]]
+            key = parent[key]
+        return key
+
+    def union(a: str, b: str) -> None:
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            if rb == REALTIME_GROUP or (ra != REALTIME_GROUP and rb < ra):
+                ra, rb = rb, ra  # "realtime" (else the smallest key) names the group
+            parent[rb] = ra
+
+    keys_of: dict[str, list[str]] = {}
+    for nodeid, realtime, shared in tests:
+        keys = ([REALTIME_GROUP] if realtime else []) + sorted(set(shared))
+        if keys:
+            keys_of[nodeid] = keys
+            for key in keys[1:]:
+                union(keys[0], key)
+    return {nodeid: find(keys[0]) for nodeid, keys in keys_of.items()}
+
+
+def shared_fixture_keys(name2fixturedefs: Mapping[str, Sequence[object]]) -> list[str]:
+    """Keys of the shared fixtures a test uses (from pytest's ``item._fixtureinfo``)."""
+    keys = []
+    for name, defs in name2fixturedefs.items():
+        if not defs:
+            continue
+        fixturedef = defs[-1]  # the definition in effect for this test
+        scope = getattr(fixturedef, "scope", "function")
+        baseid = getattr(fixturedef, "baseid", "")
+        if scope in _SHARED_SCOPES and baseid and name not in CHEAP_SHARED:
+            keys.append(f"{baseid}::{name}")
+    return keys
