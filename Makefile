@@ -37,8 +37,12 @@ demo: setup
 WORKERS ?= 4
 PYTEST_ARGS ?= -n $(WORKERS) --dist loadgroup --durations=25
 
+# Python may write bytecode here even where the environment says not to: the suite starts ~a
+# hundred Python processes (demo worlds, runtimes, link hosts, CLIs) and every xdist worker
+# collects every test module; without __pycache__ (gitignored) each one compiles our sources and
+# rewrites the tests' asserts again (collection: 9.4 -> 4.5 CPU-s per worker).
 test: setup
-	$(VPY) -m pytest $(PYTEST_ARGS)
+	PYTHONDONTWRITEBYTECODE= $(VPY) -m pytest $(PYTEST_ARGS)
 
 # The glove firmware's libFuzzer target for 10 minutes (make test gives it 20 s).
 fuzz: setup

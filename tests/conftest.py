@@ -61,3 +61,44 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         group = groups.get(item.nodeid)
         if group is not None and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(group))
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--cpu-log", metavar="PATH", default=None,
+                     help="append one line per test to PATH: node id, CPU seconds (the test's process and the "
+                          "children it waited for), wall seconds, xdist worker, nice value (to see where the CPU goes)")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    """Under xdist, run BACKGROUND tests at low priority (tests/xdist_groups.py); with
+    ``--cpu-log``, account each test's CPU."""
+    import os
+    import resource
+    import time
+
+    from tests.xdist_groups import BACKGROUND_NICE, is_background
+
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    niced = None
+    if worker and is_background(item.nodeid):
+        niced = os.getpriority(os.PRIO_PROCESS, 0)  # this thread's; its children inherit it
+        os.setpriority(os.PRIO_PROCESS, 0, max(niced, BACKGROUND_NICE))
+    nice = os.getpriority(os.PRIO_PROCESS, 0)
+    log = item.config.getoption("--cpu-log")
+    if log:
+        usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+        cpu0, wall0 = sum(u.ru_utime + u.ru_stime for u in usage), time.monotonic()
+    try:
+        yield
+    finally:
+        if niced is not None:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, niced)
+            except OSError:  # not allowed to raise priority again: the worker stays background
+                pass
+        if log:
+            usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+            cpu_s = sum(u.ru_utime + u.ru_stime for u in usage) - cpu0
+            with open(log, "a", encoding="utf-8") as out:
+                out.write(f"{item.nodeid}\t{cpu_s:.2f}\t{time.monotonic() - wall0:.2f}\t{worker or '-'}\t{nice}\n")

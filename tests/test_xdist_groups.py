@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.xdist_groups import REALTIME, REALTIME_GROUP, assign_groups, is_realtime, shared_fixture_keys
+from tests.xdist_groups import (REALTIME, REALTIME_GROUP, assign_groups, is_background, is_realtime,
+                                shared_fixture_keys)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,6 +45,13 @@ def test_realtime_is_a_marker_or_a_listed_file_or_test():
     assert is_realtime("anything.py::t", ["parametrize", "realtime"])
     assert is_realtime("tests/crazyflie/test_swarm_link.py::test_x[4]", [])
     assert not is_realtime("tests/crazyflie/test_swarm_link_config.py::test_x", [])  # a prefix, not a file
+
+
+def test_background_is_the_cpu_bound_tests_by_directory_or_file():
+    assert is_background("tests/firmware/test_fuzz.py::test_fuzzing_finds_no_crash_and_no_stuck_motor")
+    assert is_background("tests/simavr/test_link.py::test_x[1]")
+    assert not is_background("tests/runtime/test_demo.py::test_x")
+    assert not is_background("tests/firmware_extra/test_x.py::test_y")
 
 
 @pytest.fixture(scope="module")

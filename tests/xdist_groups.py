@@ -36,6 +36,19 @@ REALTIME: tuple[str, ...] = (
     "tests/glove_link/test_link_commands.py::test_play_returns_immediately_while_the_glove_does_not_answer",
 )
 
+# CPU-bound tests with no real-time assertion (compilers, the fuzzer, simavr, lockstep
+# simulations): under xdist their worker thread runs at nice BACKGROUND_NICE while they run, and
+# so does every process they start, so they fill the cores the real-time flights leave idle
+# instead of taking the CPU from them.
+BACKGROUND: tuple[str, ...] = (
+    "tests/firmware",  # PlatformIO CI step (~45 CPU-s cold), 20 s fuzz, native and UNO builds
+    "tests/simavr",  # the UNO binary in simavr (simulated time)
+    "tests/crazyflie/test_sim_dynamics.py",  # lockstep
+    "tests/study/test_analysis.py",
+    "tests/study/test_statistics.py",
+)
+BACKGROUND_NICE = 10
+
 # Shared fixtures that are cheap to set up once per worker (a make that is up to date, a flag).
 CHEAP_SHARED = frozenset({"repo_root", "children_get_no_terminal", "cflib_drivers", "emulator_path",
                           "artifacts"})
@@ -45,9 +58,17 @@ _SHARED_SCOPES = frozenset({"session", "package", "module", "class"})
 
 def is_realtime(nodeid: str, marker_names: Iterable[str]) -> bool:
     """True for a test marked ``realtime`` or listed in :data:`REALTIME`."""
-    return "realtime" in set(marker_names) or any(
-        nodeid == prefix or nodeid.startswith(prefix + "::") or nodeid.startswith(prefix + "[")
-        for prefix in REALTIME)
+    return "realtime" in set(marker_names) or _listed(nodeid, REALTIME)
+
+
+def _listed(nodeid: str, prefixes: Iterable[str]) -> bool:
+    return any(nodeid == p or nodeid.startswith(p + "/") or nodeid.startswith(p + "::") or nodeid.startswith(p + "[")
+               for p in prefixes)
+
+
+def is_background(nodeid: str) -> bool:
+    """True for a CPU-bound test listed in :data:`BACKGROUND`."""
+    return _listed(nodeid, BACKGROUND)
 
 
 def assign_groups(tests: Sequence[tuple[str, bool, Iterable[str]]]) -> dict[str, str]:
