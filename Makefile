@@ -32,10 +32,11 @@ demo: setup
 # The suite runs on WORKERS xdist processes, more than this 2-core machine's cores: most tests
 # wait on real-time flights, child processes and sockets (a demo flight uses ~0.55 core).
 # --dist loadgroup keeps the real-time tests on one worker, one at a time, and each shared
-# fixture's users together (tests/xdist_groups.py). WORKERS=0 runs everything in one process.
+# fixture's users together; tests are handed out longest chain first, in the order
+# tests/xdist_groups.py gives (--no-loadscope-reorder). WORKERS=0 runs everything in one process.
 # The 25 slowest tests close every run, so the suite's 5-minute budget (issue 19) stays visible.
 WORKERS ?= 4
-PYTEST_ARGS ?= -n $(WORKERS) --dist loadgroup --durations=25
+PYTEST_ARGS ?= -n $(WORKERS) --dist loadgroup --no-loadscope-reorder --durations=25
 
 # Python may write bytecode here even where the environment says not to: the suite starts ~a
 # hundred Python processes (demo worlds, runtimes, link hosts, CLIs) and every xdist worker

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -46,7 +47,7 @@ def children_get_no_terminal():
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Give real-time tests the ``realtime`` marker and an ``xdist_group`` to every test that must
     share a worker (tests/xdist_groups.py says which and why); xdist reads it after this hook."""
-    from tests.xdist_groups import assign_groups, is_realtime, shared_fixture_keys
+    from tests.xdist_groups import assign_groups, hand_out_order, is_realtime, same_worker_keys, shared_fixture_keys
 
     described = []
     for item in items:
@@ -55,12 +56,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.realtime)
         fixtureinfo = getattr(item, "_fixtureinfo", None)
         keys = shared_fixture_keys(fixtureinfo.name2fixturedefs) if fixtureinfo is not None else []
+        keys += same_worker_keys(item.nodeid)
         described.append((item.nodeid, realtime, keys))
     groups = assign_groups(described)
     for item in items:
         group = groups.get(item.nodeid)
         if group is not None and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(group))
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # every worker sorts alike, so collections still match
+        items.sort(key=lambda item: hand_out_order(item.nodeid, groups.get(item.nodeid)))
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -73,7 +77,6 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     """Under xdist, run BACKGROUND tests at low priority (tests/xdist_groups.py); with
     ``--cpu-log``, account each test's CPU."""
-    import os
     import resource
     import time
 

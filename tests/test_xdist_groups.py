@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.xdist_groups import (REALTIME, REALTIME_GROUP, assign_groups, is_background, is_realtime,
-                                shared_fixture_keys)
+from tests.xdist_groups import (REALTIME, REALTIME_GROUP, SLOW_FIRST, assign_groups, hand_out_order, is_background,
+                                is_realtime, same_worker_keys, shared_fixture_keys)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -52,6 +52,20 @@ def test_background_is_the_cpu_bound_tests_by_directory_or_file():
     assert is_background("tests/simavr/test_link.py::test_x[1]")
     assert not is_background("tests/runtime/test_demo.py::test_x")
     assert not is_background("tests/firmware_extra/test_x.py::test_y")
+
+
+def test_the_real_time_chain_is_handed_out_first_then_the_slow_files_in_order():
+    ids = ["tests/study/test_design.py::test_a", f"{SLOW_FIRST[1]}::test_b", "tests/x.py::test_rt",
+           f"{SLOW_FIRST[0]}::test_c"]
+    groups = {"tests/x.py::test_rt": REALTIME_GROUP}
+    ordered = sorted(ids, key=lambda i: hand_out_order(i, groups.get(i)))
+    assert ordered == ["tests/x.py::test_rt", f"{SLOW_FIRST[0]}::test_c", f"{SLOW_FIRST[1]}::test_b",
+                       "tests/study/test_design.py::test_a"]
+
+
+def test_the_platformio_tests_share_a_worker_for_their_build_directories():
+    assert same_worker_keys("tests/firmware/test_platformio.py::test_no_env_unflags_a_flag_it_sets")
+    assert not same_worker_keys("tests/firmware/test_fuzz.py::test_fuzzing_finds_no_crash_and_no_stuck_motor")
 
 
 @pytest.fixture(scope="module")

@@ -49,6 +49,35 @@ BACKGROUND: tuple[str, ...] = (
 )
 BACKGROUND_NICE = 10
 
+# Files whose tests are long (real-time flights of 10-26 s, the PlatformIO CI step, the fuzzer),
+# measured with --durations=0 on main (issue 19). Under xdist they are handed out first, after
+# the real-time group (the longest chain): a long test handed out last would run alone at the
+# end while the other workers idle. Only the order depends on this list.
+SLOW_FIRST: tuple[str, ...] = (
+    "tests/firmware/test_platformio.py",
+    "tests/runtime/test_demo.py",
+    "tests/runtime/test_fault_matrix.py",
+    "tests/crazyflie/test_link_hosts.py",
+    "tests/runtime/test_recorded_hands.py",
+    "tests/runtime/test_rehearsal.py",
+    "tests/firmware/test_fuzz.py",
+    "tests/runtime/test_flight_hands.py",
+    "tests/runtime/test_crazyflies_yaml.py",
+    "tests/runtime/test_glove_supply.py",
+    "tests/runtime/test_demo_obstacles.py",
+    "tests/runtime/test_battery_flight.py",
+    "tests/runtime/test_approach_flight.py",
+    "tests/console/test_console_guarded.py",
+    "tests/runtime/test_flight_keys.py",
+    "tests/study/test_run.py",
+    "tests/simavr/test_patterns.py",
+)
+
+# Files whose tests share state outside a fixture and so must share a worker.
+SAME_WORKER_FILES: tuple[str, ...] = (
+    "tests/firmware/test_platformio.py",  # every test sets up and uses build/pio-core and build/pio-cache
+)
+
 # Shared fixtures that are cheap to set up once per worker (a make that is up to date, a flag).
 CHEAP_SHARED = frozenset({"repo_root", "children_get_no_terminal", "cflib_drivers", "emulator_path",
                           "artifacts"})
@@ -69,6 +98,17 @@ def _listed(nodeid: str, prefixes: Iterable[str]) -> bool:
 def is_background(nodeid: str) -> bool:
     """True for a CPU-bound test listed in :data:`BACKGROUND`."""
     return _listed(nodeid, BACKGROUND)
+
+
+def hand_out_order(nodeid: str, group: str | None) -> tuple[int, int]:
+    """Sort key (stable) for xdist's hand-out: the real-time group, then SLOW_FIRST in its
+    order, then the rest in collection order."""
+    if group == REALTIME_GROUP:
+        return (0, 0)
+    for position, prefix in enumerate(SLOW_FIRST):
+        if _listed(nodeid, (prefix,)):
+            return (1, position)
+    return (2, 0)
 
 
 def assign_groups(tests: Sequence[tuple[str, bool, Iterable[str]]]) -> dict[str, str]:
@@ -98,8 +138,8 @@ def assign_groups(tests: Sequence[tuple[str, bool, Iterable[str]]]) -> dict[str,
     def union(a: str, b: str) -> None:
         ra, rb = find(a), find(b)
         if ra != rb:
-            if rb == REALTIME_GROUP or (ra != REALTIME_GROUP and rb < ra):
-                ra, rb = rb, ra  # "realtime" (else the smallest key) names the group
+            if rb == REALTIME_GROUP or (ra != REALTIME_GROUP and (len(rb), rb) < (len(ra), ra)):
+                ra, rb = rb, ra  # "realtime" (else the shortest key: the widest fixture) names the group
             parent[rb] = ra
 
     keys_of: dict[str, list[str]] = {}
@@ -110,6 +150,11 @@ def assign_groups(tests: Sequence[tuple[str, bool, Iterable[str]]]) -> dict[str,
             for key in keys[1:]:
                 union(keys[0], key)
     return {nodeid: find(keys[0]) for nodeid, keys in keys_of.items()}
+
+
+def same_worker_keys(nodeid: str) -> list[str]:
+    """The group key of a test in :data:`SAME_WORKER_FILES` (its file), else none."""
+    return [f for f in SAME_WORKER_FILES if _listed(nodeid, (f,))]
 
 
 def shared_fixture_keys(name2fixturedefs: Mapping[str, Sequence[object]]) -> list[str]:
