@@ -6,6 +6,7 @@ firmware tests too. Each case runs in its own process: a sanitizer abort fails o
 
 from __future__ import annotations
 
+import re
 import subprocess
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -43,6 +44,29 @@ def make(target: str) -> None:
         )
     if result.returncode != 0:
         raise NativeBuildError(f"make {target} failed:\n{result.stdout}\n{result.stderr}")
+
+
+# Doctest cases as the sources declare them: TEST_CASE("name") at the start of a line.
+_DECLARED = re.compile(r'^[ \t]*TEST_CASE[ \t]*\([ \t]*"((?:[^"\\\n]|\\.)*)"[ \t]*\)', re.MULTILINE)
+
+
+def declared_cases() -> list[DoctestCase]:
+    """Every doctest case the suites' sources declare, read without building anything.
+
+    Collection uses this, so no xdist worker waits for the sanitizer build (~60 CPU-s cold)
+    before it can start other tests; the build runs with the first native test.
+    ``test_native_firmware_tests_build_and_exist`` fails if this list and the built binaries'
+    ``--list-test-cases`` ever differ, so a case this reader misses cannot go unrun.
+    """
+    cases: list[DoctestCase] = []
+    for suite in sorted(p for p in (GLOVE / "test").glob("test_*") if p.is_dir()):  # the Makefile's TEST_DIRS
+        for source in sorted([*suite.glob("*.cpp"), *suite.glob("*.inc"), *suite.glob("*.h")]):
+            text = source.read_text(encoding="utf-8")
+            for match in _DECLARED.finditer(text):
+                line = text.count("\n", 0, match.start()) + 1
+                name = match.group(1).encode().decode("unicode_escape")
+                cases.append(DoctestCase(NATIVE / suite.name, name, f"{source.relative_to(GLOVE)}:{line}"))
+    return cases
 
 
 def list_cases() -> list[DoctestCase]:
