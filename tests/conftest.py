@@ -83,6 +83,7 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     from tests.xdist_groups import BACKGROUND_NICE, is_background
 
     worker = os.environ.get("PYTEST_XDIST_WORKER")
+    realtime_lock = _realtime_lock(item) if worker else None
     niced = None
     if worker and is_background(item.nodeid):
         niced = os.getpriority(os.PRIO_PROCESS, 0)  # this thread's; its children inherit it
@@ -95,6 +96,8 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     try:
         yield
     finally:
+        if realtime_lock is not None:
+            realtime_lock.close()  # releases the flock
         if niced is not None:
             try:
                 os.setpriority(os.PRIO_PROCESS, 0, niced)
@@ -105,3 +108,25 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
             cpu_s = sum(u.ru_utime + u.ru_stime for u in usage) - cpu0
             with open(log, "a", encoding="utf-8") as out:
                 out.write(f"{item.nodeid}\t{cpu_s:.2f}\t{time.monotonic() - wall0:.2f}\t{worker or '-'}\t{nice}\n")
+
+
+_realtime_fixtures_set_up: set[str] = set()
+
+
+def _realtime_lock(item: pytest.Item):
+    """Under xdist, hold the run's realtime lock (an flock shared by all workers) for a test in the
+    realtime group, or for the test that sets up a REALTIME_FIXTURES flight in this worker."""
+    import fcntl
+    import tempfile
+
+    from tests.xdist_groups import REALTIME_FIXTURES, REALTIME_GROUP
+
+    group = item.get_closest_marker("xdist_group")
+    fixtures = set(getattr(item, "fixturenames", ())) & REALTIME_FIXTURES - _realtime_fixtures_set_up
+    if not fixtures and not (group is not None and group.args == (REALTIME_GROUP,)):
+        return None
+    _realtime_fixtures_set_up.update(fixtures)
+    run_id = getattr(item.config, "workerinput", {}).get("testrunuid", "run")
+    handle = open(Path(tempfile.gettempdir()) / f"swarmtouch-realtime-{run_id}.lock", "a")
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    return handle

@@ -7,7 +7,8 @@ they are):
 
 - **realtime**: tests that assert real-time behaviour (80 Hz streams without loss, link-loss
   timeouts of 0.4-0.5 s, latency and rate bounds, how long a close takes) or drive Chromium.
-  They share the group ``realtime``, so two of them never run at the same time; last session
+  They share the group ``realtime``, so two of them never run at the same time (and a test that
+  sets up a REALTIME_FIXTURES flight elsewhere takes the same cross-worker lock); last session
   ``-n 4`` with no groups failed three of them (80 Hz stream, silent-drone detection, the
   standalone simulator's truth stream) at load 11. Mark new ones ``@pytest.mark.realtime``
   or list their path in ``REALTIME``.
@@ -33,6 +34,7 @@ REALTIME: tuple[str, ...] = (
     "tests/crazyflie/test_link_close.py",  # closing 3 links < 0.6 s
     "tests/console/test_console_browser.py",  # Chromium; landed <= 5 s after the click
     "tests/runtime/test_foxglove_live.py",  # /scene rate bounds, land within 1 s
+    "tests/runtime/test_fault_matrix.py",  # loop latency max < 100 ms through each fault
     "tests/glove_link/test_link_commands.py::test_play_returns_immediately_while_the_glove_does_not_answer",
 )
 
@@ -72,6 +74,12 @@ SLOW_FIRST: tuple[str, ...] = (
     "tests/study/test_run.py",
     "tests/simavr/test_patterns.py",
 )
+
+# Shared fixtures that fly in real time for tests that assert its timing (test_demo: the nominal
+# flight's loop latency and tick log). Their readers (20 tests, the plots ~40 CPU-s) would make
+# the realtime chain ~65 s longer, so instead the test that sets the fixture up takes the
+# realtime lock: it waits while a realtime test runs, and no realtime test starts meanwhile.
+REALTIME_FIXTURES = frozenset({"nominal_demo"})
 
 # Files whose tests share state outside a fixture and so must share a worker.
 SAME_WORKER_FILES: tuple[str, ...] = (
