@@ -75,19 +75,23 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
-    """Under xdist, run BACKGROUND tests at low priority (tests/xdist_groups.py); with
-    ``--cpu-log``, account each test's CPU."""
+    """Under xdist, run realtime tests one at a time at high priority and BACKGROUND tests at low
+    priority (tests/xdist_groups.py); with ``--cpu-log``, account each test's CPU."""
     import resource
     import time
 
-    from tests.xdist_groups import BACKGROUND_NICE, is_background
+    from tests.xdist_groups import BACKGROUND_NICE, REALTIME_NICE, is_background
 
     worker = os.environ.get("PYTEST_XDIST_WORKER")
     realtime_lock = _realtime_lock(item) if worker else None
     niced = None
-    if worker and is_background(item.nodeid):
+    if worker and (realtime_lock is not None or is_background(item.nodeid)):
         niced = os.getpriority(os.PRIO_PROCESS, 0)  # this thread's; its children inherit it
-        os.setpriority(os.PRIO_PROCESS, 0, max(niced, BACKGROUND_NICE))
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, REALTIME_NICE if realtime_lock is not None else
+                           max(niced, BACKGROUND_NICE))
+        except OSError:  # may not raise priority here: the realtime test runs at the usual one
+            pass
     nice = os.getpriority(os.PRIO_PROCESS, 0)
     log = item.config.getoption("--cpu-log")
     if log:

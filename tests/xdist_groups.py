@@ -50,6 +50,11 @@ BACKGROUND: tuple[str, ...] = (
     "tests/study/test_statistics.py",
 )
 BACKGROUND_NICE = 10
+# The realtime tests (and the REALTIME_FIXTURES flights) run at this priority where the worker
+# may raise it (root, CAP_SYS_NICE; elsewhere they stay at 0): the flights beside them on the
+# other workers must not starve their 80 Hz loops, simulators and worlds (the slow files at
+# -n 4, load 3-15: the 80 Hz stream test failed in 3 of 3 runs without it, passed with it).
+REALTIME_NICE = -5
 
 # Files whose tests are long (real-time flights of 10-26 s, the PlatformIO CI step, the fuzzer),
 # measured with --durations=0 on main (issue 19). Under xdist they are handed out first, after

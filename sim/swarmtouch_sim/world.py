@@ -337,6 +337,7 @@ class SimWorld:
 
     def close(self, out: Path | None = None) -> None:
         """Stop everything; with ``out``, write the true states (and glove motor events) there."""
+        self._let_falling_drones_land()
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
             names = self.names
@@ -352,6 +353,18 @@ class SimWorld:
             self.glove.close(out)
         self.server.close()
         self.swarm.close()
+
+
+    def _let_falling_drones_land(self, timeout_s: float = 1.5) -> None:
+        """Keep simulating while a drone falls with its motors off, so the truth record shows it
+        come down: a run cut by an emergency stop ends (and closes this world) within
+        milliseconds of the cut, while a fall from 1 m takes 0.45 s."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            state = self.swarm.states()
+            if not np.any(~state.motors_on & ~state.on_ground):
+                return
+            time.sleep(0.02)
 
 
 def main(argv: list[str] | None = None) -> int:
