@@ -61,7 +61,7 @@ def _make(directory: Path, target: str | None, build_dir: Path) -> None:
     if target:
         command.append(target)
     try:
-        with build_dir_lock(build_dir):
+        with build_dir_lock(build_dir, target or directory.name):
             result = subprocess.run(command, capture_output=True, text=True)
     except FileNotFoundError:
         raise SimavrBuildError(f"`make` is not installed; install build-essential and {SYSTEM_PACKAGES}") from None

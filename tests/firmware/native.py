@@ -37,7 +37,7 @@ class DoctestCase:
 
 def make(target: str) -> None:
     """Run ``make -C firmware/glove TARGET``; raise with the output if it fails."""
-    with build_dir_lock(BUILD):  # xdist workers and demo worlds build into the same build/
+    with build_dir_lock(BUILD, target):  # xdist workers may ask for the same target at once
         result = subprocess.run(
             ["make", "-s", "-j2", "-C", str(GLOVE), target, f"BUILD={BUILD}"],
             capture_output=True, text=True,

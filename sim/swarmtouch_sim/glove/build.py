@@ -34,7 +34,7 @@ def emulator_binary(build_dir: Path | None = None) -> Path:
     if not (EMULATOR_SOURCES / "Makefile").exists():
         raise EmulatorBuildError(f"the glove emulator's sources are not at {EMULATOR_SOURCES}: run from a source "
                                  f"checkout, or set {BINARY_ENV} to a built emulator")
-    with build_dir_lock(build_dir):
+    with build_dir_lock(build_dir, "glove_emulator"):
         result = subprocess.run(["make", "-s", "-C", str(EMULATOR_SOURCES), f"BUILD={build_dir}"],
                                 capture_output=True, text=True)
     if result.returncode != 0:
