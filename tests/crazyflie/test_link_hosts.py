@@ -270,8 +270,13 @@ def test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes(
 
     from tests.runtime.runtime_testkit import QUICK_FLIGHT, QUICK_LINK
 
+    # This test is about a whole flight through two host processes, not about how fast a loss is
+    # seen (the tests above and the fault matrix judge the 0.5 s defaults): under make test's four
+    # workers on 2 cores a process here stalled for 0.53 s once (clean-clone CI, 15:04 UTC), so the
+    # loss timeouts get 1 s of slack.
+    slack = {"lost_link_timeout_s": 1.0, "lost_runtime_timeout_s": 1.0, "lost_host_timeout_s": 1.0}
     result, _ = run_demo(guidance_s=3.0, glove=False, run_root=tmp_path, console=None,
-                         flight=QUICK_FLIGHT, swarm_link={"hosts": 2, **QUICK_LINK})
+                         flight=QUICK_FLIGHT, swarm_link={"hosts": 2, **QUICK_LINK, **slack})
     assert result.summary["completed"], result.summary["faults"]
     run = load_run(result.run_dir)
     guidance = run.column("phase") == "guidance"
