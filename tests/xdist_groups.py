@@ -36,6 +36,9 @@ REALTIME: tuple[str, ...] = (
     "tests/runtime/test_foxglove_live.py",  # /scene rate bounds, land within 1 s
     "tests/runtime/test_fault_matrix.py",  # loop latency max < 100 ms through each fault
     "tests/glove_link/test_link_commands.py::test_play_returns_immediately_while_the_glove_does_not_answer",
+    # guidance ticks and latencies measured through two host processes (87.9 % of latencies
+    # finite against > 90 % beside three other workers, clean-clone CI 15:13 UTC)
+    "tests/crazyflie/test_link_hosts.py::test_the_demo_flies_to_completion_with_its_links_in_two_link_host_processes",
 )
 
 # CPU-bound tests with no real-time assertion (compilers, the fuzzer, simavr, lockstep

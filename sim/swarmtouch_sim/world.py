@@ -363,8 +363,18 @@ class SimWorld:
         while time.monotonic() < deadline:
             state = self.swarm.states()
             if not np.any(~state.motors_on & ~state.on_ground):
-                return
+                break
             time.sleep(0.02)
+        else:
+            return
+        # ... and until the truth record (a row every 20 ms) holds a state from after the touchdown:
+        # a drone falls up to 9 cm between two rows, and a row from just before it hit the floor read
+        # "cf4 still at 0.06 m" once (clean-clone CI at 15:13 UTC).
+        while time.monotonic() < deadline:
+            with self._truth_lock:
+                if self._truth and self._truth[-1][0] >= state.t_s:
+                    return
+            time.sleep(0.005)
 
 
 def main(argv: list[str] | None = None) -> int:
