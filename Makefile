@@ -35,7 +35,10 @@ demo: setup
 # fixture's users together; tests are handed out longest chain first, in the order
 # tests/xdist_groups.py gives (--no-loadscope-reorder). WORKERS=0 runs everything in one process.
 # The 25 slowest tests close every run, so the suite's 5-minute budget (issue 19) stays visible.
-WORKERS ?= 4
+# Three workers, not four: clean-clone runs on a quiet machine took 249-265 s of pytest on four
+# but each of three failed one or two different flights, once because the simulated world's
+# process froze for 1.66 s (world_truth.csv); on three, 288 s and all 1528 passed.
+WORKERS ?= 3
 PYTEST_ARGS ?= -n $(WORKERS) --dist loadgroup --no-loadscope-reorder --durations=25
 
 # Python may write bytecode here even where the environment says not to: the suite starts ~a
