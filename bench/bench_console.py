@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT / "tests" / "console")]
+sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT)]
 
 from swarmtouch.console import publisher as publisher_module  # noqa: E402
 from swarmtouch.console import session  # noqa: E402
@@ -166,7 +166,7 @@ def pin_children(cores: set[int]) -> None:
 
 def start_browser(profile: Path, cores: set[int] | None):
     """Chromium via chromedriver, started from this thread with ``cores`` (its children inherit)."""
-    from console_browser_kit import chromium
+    from tests.console.console_browser_kit import chromium
 
     before = os.sched_getaffinity(0)
     if cores:
@@ -413,7 +413,7 @@ def synthetic(args) -> None:
     """A/B without the flight: an 80 Hz thread doing a tick's worth of Python and numpy, the real
     server, publisher and viewer, the console publishing in alternate seconds. No simulated world
     or cflib threads share the process, so what remains between the blocks is the console's."""
-    from console_browser_kit import chromium  # noqa: F401  (the browser mode needs it importable)
+    from tests.console.console_browser_kit import chromium  # noqa: F401  (the browser mode needs it importable)
     from swarmtouch.console.publisher import ConsolePublisher
 
     mode = args.modes.split(",")[-1]

@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT / "tests" / "console")]
+sys.path[:0] = [str(ROOT / "host"), str(ROOT / "sim"), str(ROOT)]
 
-from console_browser_kit import moving_snapshot  # noqa: E402
+from tests.console.console_browser_kit import moving_snapshot  # noqa: E402
 from swarmtouch.console.server import ConsoleServer  # noqa: E402
 
 STATIC = ROOT / "host" / "swarmtouch" / "console" / "static"
@@ -157,7 +157,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--hidden", action="store_true", help="also measure each variant with its tab hidden")
     args = parser.parse_args()
-    from console_browser_kit import chromium
+    from tests.console.console_browser_kit import chromium
 
     variants = [(v.split("@")[0], float(v.split("@")[1]) if "@" in v else 20.0) for v in args.variants.split(",")]
     feeder = Feeder()
