@@ -451,21 +451,11 @@ class Runtime(FlightDayShell):
             self._carry_out(out)
             if out.row is None:
                 break  # the tick ended the run before its row (an abort, an emergency stop)
-            send_tick = getattr(self.swarm, "send_tick", None)
-            if send_tick is not None:  # the swarm links: one message per link host per tick (issue 16)
-                send_tick(None if out.setpoints is None else {"positions_m": out.setpoints[1], "indices": out.setpoints[0]},
-                          None if out.extpos is None else {"positions_m": out.extpos[1], "indices": out.extpos[0]})
-                sent = end = time.monotonic()  # the setpoints' latency ends with both handed over
-            else:
-                if out.setpoints is not None:
-                    rows, goals = out.setpoints
-                    self.swarm.send_setpoints(goals, indices=rows)
-                sent = time.monotonic()
-                # After the setpoints: the estimators can take the measurement a millisecond later.
-                if out.extpos is not None:
-                    rows, positions = out.extpos
-                    self.swarm.send_extpos(positions, indices=rows)
-                end = time.monotonic()
+            # One call for both streams: one message per link host per tick (issue 16); the
+            # setpoints go first, and their latency ends once both are handed over.
+            self.swarm.send_tick(None if out.setpoints is None else {"positions_m": out.setpoints[1], "indices": out.setpoints[0]},
+                                 None if out.extpos is None else {"positions_m": out.extpos[1], "indices": out.extpos[0]})
+            sent = end = time.monotonic()
             flying = out.setpoints is not None
             row = out.row
             row.latency_ms, row.period_ms, row.overrun = timer.record(start - self._t0, sent - self._t0,
